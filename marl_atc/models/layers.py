@@ -1,0 +1,225 @@
+"""Dense, masked graph layers (GCN, GAT) over padded aircraft slots (SPEC §6).
+
+Every layer maps node features ``x [..., M, F_in]`` with a boolean adjacency ``adj [..., M, M]``
+and a presence mask ``mask [..., M]`` to ``[..., M, F_out]``.  Leading dims ``...`` may be
+anything, including none: all operations broadcast over them, so nothing is flattened and the
+layers run unchanged under ``torch.vmap`` (TorchRL's GAE vmaps the critic).
+
+Documented choices:
+
+* **Self-loops.**  The data has none; the layers add one on every slot's diagonal.  A present
+  aircraft with an empty adjacency row therefore still aggregates itself (finite output, no
+  softmax over an empty set, no zero degree).  Absent slots get a self-loop too, but only so that
+  their (discarded) rows stay finite: their output is set to exactly 0.
+* **Masking is the layer's own job.**  The adjacency is ANDed with ``mask`` on rows and columns, so
+  an absent slot can never send or receive a message even if the adjacency claims otherwise.
+* **GCN normalisation** is the symmetric ``D^-1/2 (A + I) D^-1/2 X W + b`` (Kipf & Welling), with
+  degrees counted over present neighbours plus the self-loop.
+* **GAT** follows Veličković et al.: ``heads`` attention heads of width ``out_dim // heads``
+  concatenated to ``out_dim`` (default 4 x 32 = 128), LeakyReLU slope 0.2, softmax over present
+  neighbours plus self.
+
+Own implementation vs. ``torch_geometric.nn.dense`` (``benchmarks/bench_layers.py``, shapes
+``[64, 20, 128]`` with 3 of 4 slots present, forward + backward, CPU, 2 cores, torch 2.13,
+median per call; numbers vary about ±20 % between runs):
+
+========  ==============  ===============  ============================================
+layer     own (ms)        PyG dense (ms)   notes
+========  ==============  ===============  ============================================
+GCN       0.55            0.64             both agree to 1e-6 when PyG gets a pre-masked
+GAT       1.7             2.0              adjacency; both run under ``torch.vmap``
+========  ==============  ===============  ============================================
+
+The own layers are used: slightly faster, they take any number of leading dims without the
+flatten/unflatten dance PyG's ``[B, N, F]`` contract needs, they mask columns themselves (PyG only
+multiplies the output rows by ``mask``), and the GAT softmax is NaN-safe by construction.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+__all__ = [
+    "GRAPH_LAYERS",
+    "DenseGATLayer",
+    "DenseGCNLayer",
+    "build_graph_layer",
+    "check_layer_name",
+    "masked_softmax",
+    "prepare_adjacency",
+]
+
+
+def _as_bool(t: Tensor) -> Tensor:
+    # Accept 0/1 float or integer masks from callers that did not keep the bool dtype.
+    return t if t.dtype == torch.bool else t != 0
+
+
+def prepare_adjacency(adj: Tensor, mask: Tensor) -> Tensor:
+    """Restrict ``adj`` to present pairs and add a self-loop on every slot.
+
+    Args:
+        adj: ``[..., M, M]`` adjacency (bool or 0/1), ``adj[..., i, j]`` = ``j`` sends to ``i``.
+        mask: ``[..., M]`` bool, slot holds a present aircraft.
+
+    Returns:
+        ``[..., M, M]`` bool: ``adj & mask_i & mask_j`` with the diagonal set to True.
+    """
+    mask = _as_bool(mask)
+    m = adj.shape[-1]
+    allowed = _as_bool(adj) & mask.unsqueeze(-1) & mask.unsqueeze(-2)
+    eye = torch.eye(m, dtype=torch.bool, device=adj.device)
+    return allowed | eye
+
+
+def masked_softmax(scores: Tensor, allowed: Tensor, dim: int = -1) -> Tensor:
+    """Softmax of ``scores`` over the ``allowed`` entries along ``dim``; 0 elsewhere.
+
+    A slice with no allowed entry yields all zeros with zero (not NaN) gradients: a plain
+    ``-inf`` fill would give ``softmax(all -inf) = NaN`` and NaN gradients through ``where``.
+
+    Args:
+        scores: float tensor, e.g. ``[..., H, M, M]``.
+        allowed: bool tensor broadcastable to ``scores``.
+        dim: dimension to normalise over.
+    """
+    any_allowed = allowed.any(dim=dim, keepdim=True)
+    filled = scores.masked_fill(~allowed, float("-inf"))
+    # Rows with nothing allowed get finite dummy scores; their probabilities are zeroed below.
+    filled = filled.masked_fill(~any_allowed, 0.0)
+    probs = torch.softmax(filled, dim=dim)
+    return probs.masked_fill(~allowed, 0.0)
+
+
+class DenseGCNLayer(nn.Module):
+    """Dense masked graph convolution ``D^-1/2 (A + I) D^-1/2 X W + b``.
+
+    Args:
+        in_dim: input feature width ``F_in``.
+        out_dim: output feature width ``F_out``.
+        bias: add a learnable bias after aggregation.
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, bias: bool = True) -> None:
+        super().__init__()
+        self.in_dim = in_dim
+        self.out_dim = out_dim
+        self.lin = nn.Linear(in_dim, out_dim, bias=False)
+        self.bias = nn.Parameter(torch.zeros(out_dim)) if bias else None
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Glorot weights and zero bias, as in Kipf & Welling and PyG."""
+        nn.init.xavier_uniform_(self.lin.weight)
+        if self.bias is not None:
+            nn.init.zeros_(self.bias)
+
+    def forward(self, x: Tensor, adj: Tensor, mask: Tensor) -> Tensor:
+        """Aggregate ``x [..., M, F_in]`` over ``adj [..., M, M]``; returns ``[..., M, F_out]``.
+
+        Rows of absent slots (``mask [..., M]`` False) are exactly 0.
+        """
+        mask = _as_bool(mask)
+        a = prepare_adjacency(adj, mask).to(x.dtype)
+        # Degree >= 1 thanks to the self-loop, so rsqrt never sees 0.
+        d_inv_sqrt = a.sum(dim=-1, keepdim=True).rsqrt()  # [..., M, 1]
+        # Scaling the features instead of the matrix saves two [M, M] multiplies.
+        h = self.lin(x) * d_inv_sqrt
+        out = torch.matmul(a, h) * d_inv_sqrt
+        if self.bias is not None:
+            out = out + self.bias
+        return out.masked_fill(~mask.unsqueeze(-1), 0.0)
+
+    def extra_repr(self) -> str:
+        return f"{self.in_dim}, {self.out_dim}, bias={self.bias is not None}"
+
+
+class DenseGATLayer(nn.Module):
+    """Dense masked multi-head graph attention (Veličković et al., 2018), heads concatenated.
+
+    ``e_ij = LeakyReLU(a_dst . W x_i + a_src . W x_j)`` per head, softmax over present
+    neighbours ``j`` of ``i`` plus ``i`` itself, ``out_i = concat_h sum_j alpha_ij W x_j + b``.
+
+    Args:
+        in_dim: input feature width ``F_in``.
+        out_dim: output width ``F_out`` = ``heads * head width``; must be divisible by ``heads``.
+        heads: number of attention heads.
+        negative_slope: LeakyReLU slope of the attention logits.
+        bias: add a learnable bias after aggregation.
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, heads: int = 4, negative_slope: float = 0.2,
+                 bias: bool = True) -> None:
+        super().__init__()
+        if heads <= 0 or out_dim % heads != 0:
+            raise ValueError(f"GAT out_dim={out_dim} must be divisible by heads={heads} (> 0)")
+        self.in_dim = in_dim
+        self.out_dim = out_dim
+        self.heads = heads
+        self.head_width = out_dim // heads
+        self.negative_slope = negative_slope
+        self.lin = nn.Linear(in_dim, out_dim, bias=False)
+        self.att_src = nn.Parameter(torch.empty(heads, self.head_width))
+        self.att_dst = nn.Parameter(torch.empty(heads, self.head_width))
+        self.bias = nn.Parameter(torch.zeros(out_dim)) if bias else None
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Glorot weights and attention vectors, zero bias, as in the GAT paper and PyG."""
+        nn.init.xavier_uniform_(self.lin.weight)
+        # Glorot over (1, head_width) per head, matching PyG's glorot on [1, 1, H, C].
+        bound = (6.0 / (self.heads + self.head_width)) ** 0.5
+        nn.init.uniform_(self.att_src, -bound, bound)
+        nn.init.uniform_(self.att_dst, -bound, bound)
+        if self.bias is not None:
+            nn.init.zeros_(self.bias)
+
+    def forward(self, x: Tensor, adj: Tensor, mask: Tensor) -> Tensor:
+        """Attend over ``adj [..., M, M]`` with features ``x [..., M, F_in]``.
+
+        Returns ``[..., M, F_out]``; rows of absent slots (``mask [..., M]`` False) are exactly 0.
+        """
+        mask = _as_bool(mask)
+        allowed = prepare_adjacency(adj, mask).unsqueeze(-3)  # [..., 1, M, M]
+        h = self.lin(x).unflatten(-1, (self.heads, self.head_width))  # [..., M, H, C]
+        h = h.transpose(-3, -2)  # [..., H, M, C]
+        score_src = (h * self.att_src.unsqueeze(-2)).sum(-1)  # [..., H, M]
+        score_dst = (h * self.att_dst.unsqueeze(-2)).sum(-1)  # [..., H, M]
+        scores = score_dst.unsqueeze(-1) + score_src.unsqueeze(-2)  # [..., H, M_i, M_j]
+        scores = F.leaky_relu(scores, self.negative_slope)
+        alpha = masked_softmax(scores, allowed, dim=-1)
+        out = torch.matmul(alpha, h).transpose(-3, -2).flatten(-2)  # [..., M, H*C]
+        if self.bias is not None:
+            out = out + self.bias
+        return out.masked_fill(~mask.unsqueeze(-1), 0.0)
+
+    def extra_repr(self) -> str:
+        return (f"{self.in_dim}, {self.out_dim}, heads={self.heads}, "
+                f"negative_slope={self.negative_slope}, bias={self.bias is not None}")
+
+
+GRAPH_LAYERS: dict[str, type[nn.Module]] = {
+    "gat": DenseGATLayer,
+    "gcn": DenseGCNLayer,
+}
+
+
+def check_layer_name(name: str) -> None:
+    """Raise ``ValueError`` naming ``name`` and the valid choices if it is not registered."""
+    if name not in GRAPH_LAYERS:
+        raise ValueError(f"unknown graph layer {name!r}; valid layers: {sorted(GRAPH_LAYERS)}")
+
+
+def build_graph_layer(name: str, in_dim: int, out_dim: int, *, gat_heads: int = 4,
+                      gat_negative_slope: float = 0.2) -> nn.Module:
+    """Instantiate the registered layer ``name`` (``"gat"`` or ``"gcn"``).
+
+    GAT-only options are ignored for other layers.  Raises ``ValueError`` for an unknown name.
+    """
+    check_layer_name(name)
+    cls = GRAPH_LAYERS[name]
+    if cls is DenseGATLayer:
+        return cls(in_dim, out_dim, heads=gat_heads, negative_slope=gat_negative_slope)
+    return cls(in_dim, out_dim)

@@ -1,0 +1,13 @@
+"""Vectorised simulation core: dynamics, traffic, separation, reward (no RL-library imports)."""
+
+from .config import AirspaceConfig, RewardConfig, SimConfig, TrafficConfig
+from .core import OUTCOME_CRASH, OUTCOME_EXIT, OUTCOME_TRUNCATED, RECORD_DTYPE, BatchedAirspace
+from .dynamics import ACTION_NAMES, N_ACTIONS
+
+__all__ = ["ACTION_NAMES", "N_ACTIONS", "OUTCOME_CRASH", "OUTCOME_EXIT", "OUTCOME_TRUNCATED",
+           "RECORD_DTYPE", "AirspaceConfig", "BatchedAirspace", "RewardConfig", "SimConfig",
+           "TrafficConfig"]
+
+from .observation import obs_dim, observations  # noqa: E402
+
+__all__ += ["obs_dim", "observations"]

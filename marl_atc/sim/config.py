@@ -1,0 +1,161 @@
+"""Typed configuration of the simulation core (SPEC §1–5).
+
+Every number the paper leaves open lives here as a dataclass field, with the SPEC's value as the
+default.  The dataclasses are plain (no Hydra import); ``marl_atc.configs`` registers them as
+structured-config schemas for the command-line edges.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+
+def _require(cond: bool, message: str) -> None:
+    if not cond:
+        raise ValueError(message)
+
+
+@dataclass
+class AirspaceConfig:
+    """Geometry, flight envelope, point-mass dynamics and separation volumes (SPEC §1–3)."""
+
+    radius_m: float = 150_000.0
+    alt_min_m: float = 6000.0
+    alt_max_m: float = 10000.0
+    speed_min_mps: float = 215.0
+    speed_max_mps: float = 250.0
+    decision_dt_s: float = 5.0
+    # Only used to sub-sample each step for crash detection and by the reference integrator.
+    tick_s: float = 0.1
+    max_turn_rate_dps: float = 1.5
+    max_flight_path_angle_deg: float = 7.5
+    alt_step_m: float = 100.0
+    # Choice (SPEC §2): 5 m/s instead of the paper's "5 kts" so the 5 m/s speed grid is reachable.
+    speed_step_mps: float = 5.0
+    heading_step_deg: float = 5.0
+    c1_radius_m: float = 30_000.0
+    c1_half_height_m: float = 1200.0
+    c2_radius_m: float = 10_000.0
+    c2_half_height_m: float = 600.0
+    crash_distance_m: float = 100.0
+    # Choice (SPEC §3): an uncontrollable aircraft regains control once its pair leaves C2.
+    uncontrollable_permanent: bool = False
+    goal_alt_tol_m: float = 50.0
+    goal_speed_tol_mps: float = 2.5
+    goal_heading_tol_deg: float = 2.5
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        for name in ("radius_m", "decision_dt_s", "tick_s", "max_turn_rate_dps", "alt_step_m",
+                     "speed_step_mps", "heading_step_deg", "c1_radius_m", "c1_half_height_m",
+                     "c2_radius_m", "c2_half_height_m", "crash_distance_m"):
+            value = getattr(self, name)
+            _require(math.isfinite(value) and value > 0,
+                     f"airspace.{name} must be a positive number, got {value!r}")
+        _require(0 < self.max_flight_path_angle_deg < 90,
+                 f"airspace.max_flight_path_angle_deg must be in (0, 90), got "
+                 f"{self.max_flight_path_angle_deg!r}")
+        _require(self.alt_min_m < self.alt_max_m, "airspace.alt_min_m must be below alt_max_m")
+        _require(0 < self.speed_min_mps < self.speed_max_mps,
+                 "airspace.speed_min_mps must be positive and below speed_max_mps")
+        _require(self.c2_radius_m <= self.c1_radius_m and
+                 self.c2_half_height_m <= self.c1_half_height_m,
+                 "airspace C2 must lie inside C1 (c2_radius_m <= c1_radius_m, "
+                 "c2_half_height_m <= c1_half_height_m)")
+        _require(self.tick_s <= self.decision_dt_s, "airspace.tick_s must not exceed decision_dt_s")
+
+
+@dataclass
+class RewardConfig:
+    """Reward of eq. 7 plus potential-based shaping (eq. 6, 8, 9), SPEC §5."""
+
+    goal_reward: float = 1.0
+    conflict_penalty: float = -1.0
+    crash_penalty: float = -100.0
+    gamma: float = 0.99
+    shaping: bool = True
+    # Φ = -k·(|z_diff|/alt_step + |s_diff|/speed_step + |h_diff|/heading_step) when alone.
+    goal_potential_k: float = 0.1
+    # eq. 9 offset b; c1 = b/(2·R_C2), c2 = b/(2·H_C2).
+    conflict_potential_b: float = 1.0
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        _require(0.0 < self.gamma <= 1.0, f"reward.gamma must be in (0, 1], got {self.gamma!r}")
+        for name in ("goal_reward", "conflict_penalty", "crash_penalty", "goal_potential_k",
+                     "conflict_potential_b"):
+            _require(math.isfinite(getattr(self, name)), f"reward.{name} must be finite")
+
+
+TRAFFIC_MODES = ("training", "poisson", "scenario")
+
+
+@dataclass
+class TrafficConfig:
+    """Where aircraft come from (SPEC §4).
+
+    ``mode``: ``"training"`` (≤ ``max_concurrent`` at once, pairs, stop after ``max_total``),
+    ``"poisson"`` (the 24-hour day at ``density``) or ``"scenario"`` (a user-given list).
+    """
+
+    mode: str = "training"
+    max_concurrent: int = 10
+    max_total: int = 30
+    # Choice: the training episode is truncated after this many decision steps (5000 s).
+    step_limit: int = 1000
+    density: float = 1.0
+    # 1× = 650 pairs (≈ 1300 overflights) a day; the "paper_count" traffic preset sets ≈ 0.68×.
+    pairs_per_day_at_1x: float = 650.0
+    duration_s: float = 86_400.0
+    # Choice: reject pair draws whose collision would come sooner than this after entry.
+    min_warning_time_s: float = 120.0
+    desired_heading_offset_max_deg: float = 30.0
+    # Scenario mode: a YAML/CSV path, or a list of aircraft dicts (see ``marl_atc.sim.scenario``).
+    scenario: Any = None
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        _require(self.mode in TRAFFIC_MODES,
+                 f"traffic.mode must be one of {TRAFFIC_MODES}, got {self.mode!r}")
+        _require(math.isfinite(self.density) and self.density >= 0,
+                 f"traffic.density must be a non-negative number, got {self.density!r}")
+        _require(self.max_concurrent >= 2, "traffic.max_concurrent must be >= 2 (pairs)")
+        _require(self.max_total >= 2, "traffic.max_total must be >= 2 (pairs)")
+        _require(self.step_limit >= 1, "traffic.step_limit must be >= 1")
+        _require(self.duration_s > 0, "traffic.duration_s must be positive")
+        _require(self.pairs_per_day_at_1x > 0, "traffic.pairs_per_day_at_1x must be positive")
+        _require(self.min_warning_time_s >= 0, "traffic.min_warning_time_s must be >= 0")
+        _require(self.mode != "scenario" or self.scenario is not None,
+                 "traffic.mode='scenario' needs traffic.scenario (a path or a list of aircraft)")
+
+
+@dataclass
+class SimConfig:
+    """Everything the batched simulation core needs."""
+
+    airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    # Slots per airspace at start; the core grows them when traffic needs more (``grow_slots``).
+    initial_slots: int = 16
+    grow_slots: bool = True
+    # Per-pair CPA prediction for the IPR metric (costs time; evaluation turns it on).
+    track_predicted_conflicts: bool = False
+    cpa_lookahead_s: float = 300.0
+
+    def validate(self) -> None:
+        """Validate every sub-config; raise ``ValueError`` naming the problem."""
+        self.airspace.validate()
+        self.reward.validate()
+        self.traffic.validate()
+        _require(self.initial_slots >= 2, "initial_slots must be >= 2")
+        _require(self.cpa_lookahead_s > 0, "cpa_lookahead_s must be positive")
+
+    @property
+    def step_limit(self) -> int:
+        """Decision steps after which an episode is truncated."""
+        if self.traffic.mode == "poisson":
+            return int(round(self.traffic.duration_s / self.airspace.decision_dt_s))
+        return self.traffic.step_limit

@@ -1,0 +1,52 @@
+"""Reward of eq. 7 and the shaping potential of eq. 8–9 (SPEC §5), on batched arrays."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import AirspaceConfig, RewardConfig
+
+
+def at_goal(z_diff_m: np.ndarray, s_diff_mps: np.ndarray, h_diff_deg: np.ndarray,
+            air: AirspaceConfig) -> np.ndarray:
+    """True where altitude, speed and heading sit on their desired grid values (SPEC §2)."""
+    return ((np.abs(z_diff_m) < air.goal_alt_tol_m) & (np.abs(s_diff_mps) < air.goal_speed_tol_mps)
+            & (np.abs(h_diff_deg) < air.goal_heading_tol_deg))
+
+
+def goal_distance_steps(z_diff_m: np.ndarray, s_diff_mps: np.ndarray, h_diff_deg: np.ndarray,
+                        air: AirspaceConfig) -> np.ndarray:
+    """‖s − goal‖₁ in action steps: |Δz|/100 m + |Δs|/5 m/s + |Δh|/5° (also the nominal
+    minimum number of maneuvers)."""
+    return (np.abs(z_diff_m) / air.alt_step_m + np.abs(s_diff_mps) / air.speed_step_mps
+            + np.abs(h_diff_deg) / air.heading_step_deg)
+
+
+def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray, any_c1: np.ndarray,
+              controllable: np.ndarray, rew: RewardConfig) -> np.ndarray:
+    """Φ(s) of eq. 8, per aircraft ``[...]``.
+
+    ``nearest_c2_norm``: min over neighbours of max(|x|/R_C2, |y|/H_C2) (≥ 1 when none is in
+    C2).  With c1 = b/(2R_C2), c2 = b/(2H_C2), eq. 9 equals −b + 2·max(c1|x|, c2|y|) =
+    b·(nearest_c2_norm − 1): −b when the two coincide, 0 on the C2 boundary.
+    """
+    in_c2 = nearest_c2_norm < 1.0
+    phi = np.where(in_c2, rew.conflict_potential_b * (nearest_c2_norm - 1.0),
+                   np.where(any_c1, 0.0, -rew.goal_potential_k * goal_steps))
+    return np.where(controllable, phi, 0.0)
+
+
+def step_reward(crashed: np.ndarray, in_c2: np.ndarray, goal: np.ndarray, was_controllable:
+                np.ndarray, phi_before: np.ndarray, phi_after: np.ndarray,
+                rew: RewardConfig) -> np.ndarray:
+    """r = R(s, a, s') + γΦ(s') − Φ(s) per aircraft that was present at the step's start.
+
+    Priority crash > penalty > goal.  An aircraft whose action was ignored (uncontrollable at
+    the start of the step) gets 0, unless it crashed.  ``phi_after`` must already be 0 for
+    aircraft that left or crashed.
+    """
+    base = np.where(in_c2, rew.conflict_penalty, np.where(goal, rew.goal_reward, 0.0))
+    shaping = rew.gamma * phi_after - phi_before if rew.shaping else 0.0 * phi_after
+    r = np.where(was_controllable, base + shaping, 0.0)
+    crash = rew.crash_penalty + (-phi_before if rew.shaping else 0.0)
+    return np.where(crashed, crash, r)
