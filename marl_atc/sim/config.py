@@ -141,6 +141,8 @@ class SimConfig:
     # Slots per airspace at start; the core grows them when traffic needs more (``grow_slots``).
     initial_slots: int = 16
     grow_slots: bool = True
+    # K nearest intruders appended to each observation (0 = the paper's bare 8-tuple).
+    n_intruders: int = 0
     # Per-pair CPA prediction for the IPR metric (costs time; evaluation turns it on).
     track_predicted_conflicts: bool = False
     cpa_lookahead_s: float = 300.0
@@ -151,6 +153,7 @@ class SimConfig:
         self.reward.validate()
         self.traffic.validate()
         _require(self.initial_slots >= 2, "initial_slots must be >= 2")
+        _require(self.n_intruders >= 0, f"n_intruders must be >= 0, got {self.n_intruders!r}")
         _require(self.cpa_lookahead_s > 0, "cpa_lookahead_s must be positive")
 
     @property
