@@ -30,16 +30,23 @@ except ImportError:  # pragma: no cover - PyG is an optional comparison only
     DenseGATConv = DenseGCNConv = None
 
 
-def _time(fn: Callable[[], torch.Tensor], repeats: int, warmup: int = 10) -> float:
-    """Median seconds of ``fn()`` followed by ``.sum().backward()``."""
-    for _ in range(warmup):
-        fn().sum().backward()
-    samples = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn().sum().backward()
-        samples.append(time.perf_counter() - t0)
-    return statistics.median(samples)
+def _time(fns: dict[str, Callable[[], torch.Tensor]], calls: int, rounds: int = 7,
+          warmup: int = 10) -> dict[str, float]:
+    """Median over ``rounds`` of the mean seconds of ``fn().sum().backward()``.
+
+    The candidates are interleaved round by round so that machine noise hits them alike.
+    """
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn().sum().backward()
+    samples: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                fn().sum().backward()
+            samples[name].append((time.perf_counter() - t0) / calls)
+    return {name: statistics.median(v) for name, v in samples.items()}
 
 
 def _pyg_pair(kind: str, dim: int, heads: int):
@@ -79,7 +86,7 @@ def main() -> None:
     parser.add_argument("--dim", type=int, default=128)
     parser.add_argument("--heads", type=int, default=4)
     parser.add_argument("--present", type=float, default=0.75, help="fraction of slots present")
-    parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--calls", type=int, default=30, help="calls per timing round")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: default)")
     args = parser.parse_args()
     if args.threads:
@@ -92,12 +99,12 @@ def main() -> None:
     adj = torch.rand(b, n, n) < 0.3
     adj = (adj | adj.transpose(-1, -2)) & ~torch.eye(n, dtype=torch.bool)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, "
-          f"x [{b}, {n}, {d}], {mask.float().mean():.2f} present, forward+backward median")
+          f"x [{b}, {n}, {d}], {mask.float().mean():.2f} present, forward+backward per call")
 
     for kind in ("gcn", "gat"):
         if DenseGCNConv is None:
             own = DenseGCNLayer(d, d) if kind == "gcn" else DenseGATLayer(d, d, heads=args.heads)
-            t_own = _time(lambda: own(x, adj, mask), args.repeats)
+            t_own = _time({"own": lambda: own(x, adj, mask)}, args.calls)["own"]
             print(f"{kind}: own {t_own * 1e3:7.3f} ms   (torch_geometric not installed)")
             continue
         own, pyg = _pyg_pair(kind, d, args.heads)
@@ -115,15 +122,16 @@ def main() -> None:
                 vmap_ok[name] = torch.allclose(v.reshape(b, n, d), ref, atol=1e-5)
             except Exception as exc:  # report, do not crash the benchmark
                 vmap_ok[name] = f"fails ({type(exc).__name__})"
-        t_own = _time(lambda: own(x, adj, mask), args.repeats)
-        t_pyg = _time(lambda: _pyg_call(pyg, x, adj, mask), args.repeats)
+        t = _time({"own": lambda: own(x, adj, mask),
+                   "pyg": lambda: _pyg_call(pyg, x, adj, mask)}, args.calls)
+        t_own, t_pyg = t["own"], t["pyg"]
         print(f"{kind}: own {t_own * 1e3:7.3f} ms | PyG dense {t_pyg * 1e3:7.3f} ms | "
               f"max |own - PyG| {err:.1e} | vmap own={vmap_ok['own']} pyg={vmap_ok['pyg']}")
 
     obs = torch.randn(b, n, 9)
     for kind in ("gcn", "gat"):
         net = make_actor_net(9, layer=kind)
-        t_net = _time(lambda: net(obs, mask, adj, adj, adj), max(args.repeats // 4, 10))
+        t_net = _time({"net": lambda: net(obs, mask, adj, adj, adj)}, args.calls)["net"]
         print(f"GraphNet actor ({kind}), obs [{b}, {n}, 9]: {t_net * 1e3:7.3f} ms")
 
 

@@ -13,6 +13,8 @@ Documented choices:
   their (discarded) rows stay finite: their output is set to exactly 0.
 * **Masking is the layer's own job.**  The adjacency is ANDed with ``mask`` on rows and columns, so
   an absent slot can never send or receive a message even if the adjacency claims otherwise.
+  Features of absent slots must be finite (a zero weight times NaN is still NaN in a matmul);
+  ``GraphNet`` guarantees this by zeroing padded observations before the first layer.
 * **GCN normalisation** is the symmetric ``D^-1/2 (A + I) D^-1/2 X W + b`` (Kipf & Welling), with
   degrees counted over present neighbours plus the self-loop.
 * **GAT** follows Veličković et al.: ``heads`` attention heads of width ``out_dim // heads``
@@ -86,11 +88,13 @@ def masked_softmax(scores: Tensor, allowed: Tensor, dim: int = -1) -> Tensor:
         dim: dimension to normalise over.
     """
     any_allowed = allowed.any(dim=dim, keepdim=True)
-    filled = scores.masked_fill(~allowed, float("-inf"))
-    # Rows with nothing allowed get finite dummy scores; their probabilities are zeroed below.
-    filled = filled.masked_fill(~any_allowed, 0.0)
-    probs = torch.softmax(filled, dim=dim)
-    return probs.masked_fill(~allowed, 0.0)
+    # The -inf bias is built on ``allowed`` (often a broadcast [..., 1, M, M] mask, smaller than
+    # ``scores``); exp(-inf) is exactly 0, so masked entries need no second fill.
+    bias = torch.zeros_like(allowed, dtype=scores.dtype).masked_fill(~allowed, float("-inf"))
+    # Rows with nothing allowed get a finite dummy bias; their probabilities are zeroed below.
+    bias = bias.masked_fill(~any_allowed, 0.0)
+    probs = torch.softmax(scores + bias, dim=dim)
+    return probs * any_allowed.to(scores.dtype)
 
 
 class DenseGCNLayer(nn.Module):
@@ -124,10 +128,10 @@ class DenseGCNLayer(nn.Module):
         mask = _as_bool(mask)
         a = prepare_adjacency(adj, mask).to(x.dtype)
         # Degree >= 1 thanks to the self-loop, so rsqrt never sees 0.
-        d_inv_sqrt = a.sum(dim=-1, keepdim=True).rsqrt()  # [..., M, 1]
-        # Scaling the features instead of the matrix saves two [M, M] multiplies.
-        h = self.lin(x) * d_inv_sqrt
-        out = torch.matmul(a, h) * d_inv_sqrt
+        d_inv_sqrt = a.sum(dim=-1).rsqrt()  # [..., M]
+        # Normalise the matrix, not the features: it needs no gradient and M < F here.
+        a = d_inv_sqrt.unsqueeze(-1) * a * d_inv_sqrt.unsqueeze(-2)
+        out = torch.matmul(a, self.lin(x))
         if self.bias is not None:
             out = out + self.bias
         return out.masked_fill(~mask.unsqueeze(-1), 0.0)
@@ -169,7 +173,7 @@ class DenseGATLayer(nn.Module):
     def reset_parameters(self) -> None:
         """Glorot weights and attention vectors, zero bias, as in the GAT paper and PyG."""
         nn.init.xavier_uniform_(self.lin.weight)
-        # Glorot over (1, head_width) per head, matching PyG's glorot on [1, 1, H, C].
+        # Same bound as PyG's glorot on its [1, 1, H, C] attention tensors: sqrt(6 / (H + C)).
         bound = (6.0 / (self.heads + self.head_width)) ** 0.5
         nn.init.uniform_(self.att_src, -bound, bound)
         nn.init.uniform_(self.att_dst, -bound, bound)
@@ -182,14 +186,22 @@ class DenseGATLayer(nn.Module):
         Returns ``[..., M, F_out]``; rows of absent slots (``mask [..., M]`` False) are exactly 0.
         """
         mask = _as_bool(mask)
+        heads, width = self.heads, self.head_width
         allowed = prepare_adjacency(adj, mask).unsqueeze(-3)  # [..., 1, M, M]
-        h = self.lin(x).unflatten(-1, (self.heads, self.head_width))  # [..., M, H, C]
-        h = h.transpose(-3, -2)  # [..., H, M, C]
-        score_src = (h * self.att_src.unsqueeze(-2)).sum(-1)  # [..., H, M]
-        score_dst = (h * self.att_dst.unsqueeze(-2)).sum(-1)  # [..., H, M]
-        scores = score_dst.unsqueeze(-1) + score_src.unsqueeze(-2)  # [..., H, M_i, M_j]
+        # a . (W x) = (a^T W) x: fold both attention vectors into the projection so one matmul
+        # yields features and per-head scores (faster than mul + sum over [..., M, H, C]).
+        w = self.lin.weight.view(heads, width, self.in_dim)
+        w_src = torch.einsum("hc,hci->hi", self.att_src, w)  # [H, F_in]
+        w_dst = torch.einsum("hc,hci->hi", self.att_dst, w)  # [H, F_in]
+        z = F.linear(x, torch.cat([self.lin.weight, w_src, w_dst], dim=0))
+        h, score_src, score_dst = z.split([self.out_dim, heads, heads], dim=-1)
+        h = h.unflatten(-1, (heads, width)).transpose(-3, -2)  # [..., H, M, C]
+        score_src = score_src.transpose(-1, -2)  # [..., H, M]
+        score_dst = score_dst.transpose(-1, -2)  # [..., H, M]
+        # [..., H, M_i, M_j]: target i's score + source j's score.
+        scores = score_dst.unsqueeze(-1) + score_src.unsqueeze(-2)
         scores = F.leaky_relu(scores, self.negative_slope)
-        alpha = masked_softmax(scores, allowed, dim=-1)
+        alpha = torch.softmax(scores, dim=-1)
         out = torch.matmul(alpha, h).transpose(-3, -2).flatten(-2)  # [..., M, H*C]
         if self.bias is not None:
             out = out + self.bias

@@ -44,7 +44,7 @@ RECORD_DTYPE = np.dtype([
     ("desired_heading_deg", np.float64), ("end_x_m", np.float64), ("end_y_m", np.float64),
     ("end_z_m", np.float64), ("end_heading_deg", np.float64), ("end_speed_mps", np.float64),
     ("n_actions", np.int64), ("n_conflicts", np.int64), ("ever_in_c2", np.bool_),
-    ("ever_in_partner_c2", np.bool_),
+    ("ever_in_partner_c2", np.bool_), ("crash_with", np.int64),
 ])
 
 # Per-slot float state, and per-slot integer/bool bookkeeping, grown together with the slots.
@@ -52,7 +52,8 @@ _FLOAT_SLOTS = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "vz_mps", "alt_
                 "heading_cmd_deg", "desired_alt_m", "desired_speed_mps", "desired_heading_deg",
                 "entry_time_s", "entry_x_m", "entry_y_m", "entry_z_m", "entry_heading_deg",
                 "entry_speed_mps", "phi", "nearest_c2_norm")
-_INT_SLOTS = ("agent_id", "pair_id", "entry_step", "n_actions", "n_conflicts")
+_INT_SLOTS = ("agent_id", "pair_id", "entry_step", "n_actions", "n_conflicts", "crash_with")
+_NEG_INIT = ("agent_id", "pair_id", "crash_with")
 _BOOL_SLOTS = ("present", "controllable", "ever_in_c2", "ever_in_partner_c2", "any_c1")
 _PAIR_SLOTS = ("in_c1", "in_c2", "lock", "predicted_ever", "los_ever")
 
@@ -119,7 +120,7 @@ class BatchedAirspace:
         for name in _FLOAT_SLOTS:
             setattr(self, name, np.zeros((b, m)))
         for name in _INT_SLOTS:
-            setattr(self, name, np.full((b, m), -1 if name in ("agent_id", "pair_id") else 0,
+            setattr(self, name, np.full((b, m), -1 if name in _NEG_INIT else 0,
                                         np.int64))
         for name in _BOOL_SLOTS:
             setattr(self, name, np.zeros((b, m), bool))
@@ -182,7 +183,7 @@ class BatchedAirspace:
             getattr(self, name)[mask] = 0.0
         self.nearest_c2_norm[mask] = np.inf
         for name in _INT_SLOTS:
-            getattr(self, name)[mask] = -1 if name in ("agent_id", "pair_id") else 0
+            getattr(self, name)[mask] = -1 if name in _NEG_INIT else 0
         for name in _BOOL_SLOTS + _PAIR_SLOTS + ("freed",):
             getattr(self, name)[mask] = False
         self.hdist_m[mask] = np.inf
@@ -267,6 +268,7 @@ class BatchedAirspace:
         self.entry_step[b, slots] = self.step_count[b]
         self.n_actions[b, slots] = 0
         self.n_conflicts[b, slots] = 0
+        self.crash_with[b, slots] = -1
         self.present[b, slots] = True
         self.controllable[b, slots] = True
         self.ever_in_c2[b, slots] = False
@@ -484,6 +486,8 @@ class BatchedAirspace:
         if hit.any():
             crashed[bs[hit], is_[hit]] = True
             crashed[bs[hit], js[hit]] = True
+            self.crash_with[bs[hit], is_[hit]] = self.agent_id[bs[hit], js[hit]]
+            self.crash_with[bs[hit], js[hit]] = self.agent_id[bs[hit], is_[hit]]
             np.add.at(self.crash_events, bs[hit], 1)
         return crashed
 
@@ -494,7 +498,7 @@ class BatchedAirspace:
         for name in ("agent_id", "pair_id", "entry_time_s", "entry_x_m", "entry_y_m",
                      "entry_z_m", "entry_heading_deg", "entry_speed_mps", "desired_alt_m",
                      "desired_speed_mps", "desired_heading_deg", "n_actions", "n_conflicts",
-                     "ever_in_c2", "ever_in_partner_c2"):
+                     "ever_in_c2", "ever_in_partner_c2", "crash_with"):
             rec[name] = getattr(self, name)[bs, ms]
         for src, dst in (("x_m", "end_x_m"), ("y_m", "end_y_m"), ("z_m", "end_z_m"),
                          ("heading_deg", "end_heading_deg"), ("speed_mps", "end_speed_mps")):

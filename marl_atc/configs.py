@@ -1,0 +1,234 @@
+"""Typed configuration of a training job, and its registration as Hydra structured configs.
+
+The dataclasses are plain: library code receives a ``TrainConfig`` object and never sees Hydra.
+Only :func:`register_configs` touches Hydra (imported lazily), storing the dataclasses in the
+ConfigStore as schemas, so a misspelt key (``trainig.lr_actor=1``) or a wrong type
+(``training.n_airspaces=abc``) fails when the config is composed, not hours into a run.
+
+Traffic and density: training always uses the paper's §V.C training traffic
+(``sim.traffic.mode = "training"``: ≤ 10 aircraft at once, 30 per episode), whatever ``density``
+says.  The top-level ``density`` is copied into ``sim.traffic.density`` and stored in every
+checkpoint, so that the evaluation of a (model, density) grid cell runs the 24-hour day at the
+density the cell was trained for.  It is a plain key (no ``density/`` config group: a key must not
+share its name with a group folder).
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from typing import Any
+
+from marl_atc.models.config import ModelConfig
+from marl_atc.sim.config import AirspaceConfig, RewardConfig, SimConfig, TrafficConfig
+
+__all__ = [
+    "ALGORITHMS",
+    "COLLECTOR_BACKENDS",
+    "LOGGER_BACKENDS",
+    "LoggerConfig",
+    "TrainConfig",
+    "TrainingConfig",
+    "config_to_dict",
+    "register_configs",
+    "train_config_from_dict",
+]
+
+ALGORITHMS = ("a2c", "ppo")
+COLLECTOR_BACKENDS = ("sync", "ray")
+LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
+CRITIC_LOSSES = ("l1", "l2", "smooth_l1")
+
+
+def _require(cond: bool, message: str) -> None:
+    if not cond:
+        raise ValueError(message)
+
+
+def _positive_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value > 0
+
+
+@dataclass
+class TrainingConfig:
+    """Optimisation and data-collection settings (SPEC §7; A2C is the paper's algorithm).
+
+    One update consumes ``n_airspaces × steps_per_batch`` airspace-steps (every present aircraft
+    in them is a sample).  The budget is ``episodes`` finished airspace episodes (paper: 5000);
+    ``max_updates`` (when set) stops earlier, for tests and throughput measurements.
+    """
+
+    algorithm: str = "a2c"
+    n_airspaces: int = 16
+    steps_per_batch: int = 32
+    # Fixed slot count per airspace for the TorchRL env (None: the env's own default).
+    max_slots: int | None = None
+    episodes: int = 5000
+    max_updates: int | None = None
+    lr_actor: float = 3e-4
+    lr_critic: float = 1e-3
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    entropy_coef: float = 0.01
+    critic_coef: float = 1.0
+    critic_loss: str = "smooth_l1"
+    # Choice: actor and critic gradients are clipped separately, each to this norm, so the large
+    # value errors of crash rewards (-100) cannot swamp the policy gradient in a joint norm.
+    max_grad_norm: float = 0.5
+    # Masked standardisation of advantages over present aircraft (done by us, see losses.py).
+    normalize_advantage: bool = True
+    # Multiplies env rewards before GAE/critic (1.0 = the paper's rewards; logs stay unscaled).
+    reward_scale: float = 1.0
+    # GAE calls the critic under torch.vmap; the dense graph layers support it.
+    deactivate_vmap: bool = False
+    # PPO only.
+    ppo_epochs: int = 4
+    ppo_minibatches: int = 4
+    clip_epsilon: float = 0.2
+    # Data collection: "sync" = one in-process collector over the batched env; "ray" = TorchRL's
+    # Ray collector (needs `pip install -e .[ray]`), ``num_collectors`` workers, synchronous.
+    collector_backend: str = "sync"
+    num_collectors: int = 1
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        _require(self.algorithm in ALGORITHMS,
+                 f"training.algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
+        _require(self.collector_backend in COLLECTOR_BACKENDS,
+                 f"training.collector_backend must be one of {COLLECTOR_BACKENDS}, got "
+                 f"{self.collector_backend!r}")
+        _require(self.critic_loss in CRITIC_LOSSES,
+                 f"training.critic_loss must be one of {CRITIC_LOSSES}, got {self.critic_loss!r}")
+        for name in ("n_airspaces", "steps_per_batch", "episodes", "ppo_epochs",
+                     "ppo_minibatches", "num_collectors"):
+            _require(_positive_int(getattr(self, name)),
+                     f"training.{name} must be a positive integer, got {getattr(self, name)!r}")
+        for name in ("max_slots", "max_updates"):
+            value = getattr(self, name)
+            _require(value is None or _positive_int(value),
+                     f"training.{name} must be a positive integer or null, got {value!r}")
+        for name in ("lr_actor", "lr_critic", "max_grad_norm", "clip_epsilon", "reward_scale"):
+            value = getattr(self, name)
+            _require(math.isfinite(value) and value > 0,
+                     f"training.{name} must be a positive number, got {value!r}")
+        for name in ("gamma", "gae_lambda"):
+            value = getattr(self, name)
+            _require(0.0 <= value <= 1.0, f"training.{name} must be in [0, 1], got {value!r}")
+        for name in ("entropy_coef", "critic_coef"):
+            value = getattr(self, name)
+            _require(math.isfinite(value) and value >= 0,
+                     f"training.{name} must be a number >= 0, got {value!r}")
+        if self.algorithm == "ppo":
+            batch = self.n_airspaces * self.steps_per_batch
+            _require(self.ppo_minibatches <= batch,
+                     f"training.ppo_minibatches={self.ppo_minibatches} exceeds the "
+                     f"{batch} airspace-steps of a batch")
+
+
+@dataclass
+class LoggerConfig:
+    """Where per-update metrics go: TorchRL's CSV (default), TensorBoard or W&B logger."""
+
+    backend: str = "csv"
+    # Experiment name inside the run directory (CSV: <run_dir>/<exp_name>/scalars/*.csv).
+    exp_name: str = "train"
+    # W&B only.
+    project: str = "marl_atc"
+    wandb_mode: str = "online"
+    # tqdm progress bar over episodes.
+    progress_bar: bool = True
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        _require(self.backend in LOGGER_BACKENDS,
+                 f"logger.backend must be one of {LOGGER_BACKENDS}, got {self.backend!r}")
+        _require(bool(self.exp_name), "logger.exp_name must not be empty")
+
+
+@dataclass
+class TrainConfig:
+    """A whole training job: seed, device, output, model, simulator, optimisation, logging.
+
+    ``run_dir`` holds ``last.pt`` (every ``checkpoint_every`` updates), ``final.pt`` and the
+    logger output; under Hydra it is the job's output directory.  ``resume=True`` continues from
+    ``<run_dir>/last.pt`` (a finished run resumes to an immediate stop).
+    """
+
+    seed: int = 0
+    device: str = "cpu"
+    num_threads: int = 1
+    run_dir: str = "runs/default"
+    resume: bool = False
+    # Density of the evaluation day this run is meant for (SPEC §4); see the module docstring.
+    density: float = 1.0
+    checkpoint_every: int = 10
+    model: ModelConfig = field(default_factory=ModelConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    training: TrainingConfig = field(default_factory=TrainingConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+    def validate(self) -> None:
+        """Validate every part; raise ``ValueError`` naming the problem."""
+        _require(isinstance(self.seed, int) and self.seed >= 0,
+                 f"seed must be an integer >= 0, got {self.seed!r}")
+        _require(self.device == "cpu" or self.device.startswith("cuda"),
+                 f"device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
+        _require(_positive_int(self.num_threads),
+                 f"num_threads must be a positive integer, got {self.num_threads!r}")
+        _require(_positive_int(self.checkpoint_every),
+                 f"checkpoint_every must be a positive integer, got {self.checkpoint_every!r}")
+        _require(math.isfinite(self.density) and self.density >= 0,
+                 f"density must be a non-negative number, got {self.density!r}")
+        _require(bool(self.run_dir), "run_dir must not be empty")
+        _require(self.sim.traffic.mode == "training",
+                 "sim.traffic.mode must be 'training' for training (SPEC §4/§V.C); "
+                 "density selects the evaluation day")
+        self.model.validate()
+        self.sim.validate()
+        self.training.validate()
+        self.logger.validate()
+
+
+def config_to_dict(cfg: Any) -> dict[str, Any]:
+    """A plain, picklable dict of a (nested) config dataclass, as stored in checkpoints."""
+    if not is_dataclass(cfg):
+        raise TypeError(f"expected a config dataclass, got {type(cfg).__name__}")
+    return asdict(cfg)
+
+
+def _from_dict(cls: type, data: dict[str, Any], where: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    unknown = sorted(set(data) - {f.name for f in fields(cls)})
+    if unknown:
+        raise ValueError(f"unknown config keys at {where or 'top level'}: {unknown}")
+    kwargs = {}
+    for name, value in data.items():
+        hint = hints[name]
+        if is_dataclass(hint) and isinstance(value, dict):
+            kwargs[name] = _from_dict(hint, value, f"{where}{name}.")
+        else:
+            kwargs[name] = value
+    return cls(**kwargs)
+
+
+def train_config_from_dict(data: dict[str, Any]) -> TrainConfig:
+    """Rebuild a ``TrainConfig`` from :func:`config_to_dict` output (e.g. a checkpoint's
+    ``config``); unknown keys raise ``ValueError``."""
+    return _from_dict(TrainConfig, data, "")
+
+
+def register_configs() -> None:
+    """Store the schemas in Hydra's ConfigStore (idempotent).
+
+    ``train_schema`` is the top-level schema that ``conf/train.yaml`` lists first in its
+    defaults; every group file (``model/gat.yaml`` ...) is merged onto its typed node, so a
+    key that the dataclass lacks, or a value of the wrong type, fails at compose time.
+    """
+    from hydra.core.config_store import ConfigStore
+
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=TrainConfig)
+    cs.store(group="model", name="model_schema", node=ModelConfig)
+    cs.store(group="training", name="training_schema", node=TrainingConfig)
+    cs.store(group="logger", name="logger_schema", node=LoggerConfig)

@@ -1,0 +1,128 @@
+"""Flat keyword arguments of :func:`marl_atc.env.parallel_env`, mapped onto :class:`SimConfig`.
+
+Every field of ``SimConfig`` and of its three sub-configs (``airspace``, ``reward``,
+``traffic``) may be given by its bare name (``density=1.5``, ``c2_radius_m=9000``); field names
+are unique across the sub-configs, so the mapping is unambiguous.  A few conveniences sit on top:
+
+* ``traffic="poisson"`` sets ``traffic.mode`` (a ``TrafficConfig`` instance replaces the whole
+  sub-config; the same holds for ``airspace=`` and ``reward=``);
+* ``scenario=<list | path>`` alone implies ``traffic.mode="scenario"``;
+* ``max_cycles`` is an alias of ``step_limit`` (PettingZoo's ``make`` passes that name).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+import numbers
+from typing import Any
+
+from ..sim.config import AirspaceConfig, RewardConfig, SimConfig, TrafficConfig
+
+_SUBCONFIGS: dict[str, type] = {"airspace": AirspaceConfig, "reward": RewardConfig,
+                                "traffic": TrafficConfig}
+_ALIASES = {"max_cycles": "step_limit"}
+
+
+def _field_index() -> dict[str, tuple[str | None, dataclasses.Field]]:
+    """Bare field name → (sub-config name or None for top level, field)."""
+    index: dict[str, tuple[str | None, dataclasses.Field]] = {}
+    for f in dataclasses.fields(SimConfig):
+        if f.name not in _SUBCONFIGS:
+            index[f.name] = (None, f)
+    for sub, cls in _SUBCONFIGS.items():
+        for f in dataclasses.fields(cls):
+            if f.name in index:  # would make a flat name ambiguous; fail loudly at import
+                raise RuntimeError(f"config field name {f.name!r} is not unique")
+            index[f.name] = (sub, f)
+    return index
+
+
+_FIELDS = _field_index()
+
+#: Every flat keyword accepted besides ``config`` and ``render_mode``.
+FLAT_KWARGS: tuple[str, ...] = tuple(sorted(set(_FIELDS) | set(_SUBCONFIGS) | set(_ALIASES)))
+
+
+def _coerce(name: str, field: dataclasses.Field, value: Any) -> Any:
+    """Check a flat override against its field's default type (the dataclasses carry no runtime
+    type checks, and ``validate`` would otherwise fail with an obscure ``TypeError``)."""
+    default = field.default
+    if default is dataclasses.MISSING or default is None:
+        return value
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} must be True or False, got {value!r}")
+        return value
+    if isinstance(default, numbers.Integral):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        if not (math.isfinite(value) and float(value).is_integer()):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        return int(value)
+    if isinstance(default, numbers.Real):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ValueError(f"{name} must be a number, got {value!r}")
+        return float(value)
+    if isinstance(default, str) and not isinstance(value, str):
+        raise ValueError(f"{name} must be a string, got {value!r}")
+    return value
+
+
+def _unknown(name: str) -> TypeError:
+    close = difflib.get_close_matches(name, FLAT_KWARGS + ("config", "render_mode"), n=3)
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    return TypeError(f"parallel_env() got an unknown keyword argument {name!r}{hint} "
+                     "(valid: config, render_mode and any SimConfig / sub-config field name)")
+
+
+def build_config(config: SimConfig | None = None, **overrides: Any) -> SimConfig:
+    """Return a validated copy of ``config`` (default ``SimConfig()``) with flat overrides.
+
+    Raises ``TypeError`` for an unknown keyword (naming it, with close matches) and
+    ``ValueError`` for an invalid value.  The caller's ``config`` is never mutated.
+    """
+    if config is None:
+        cfg = SimConfig()
+    elif isinstance(config, SimConfig):
+        cfg = copy.deepcopy(config)
+    else:
+        raise TypeError(f"config must be a SimConfig or None, got {type(config).__name__}")
+
+    flat: dict[str, Any] = {}
+    for key, value in overrides.items():
+        if key in _SUBCONFIGS and isinstance(value, _SUBCONFIGS[key]):
+            setattr(cfg, key, copy.deepcopy(value))
+        elif key == "traffic" and isinstance(value, str):
+            flat["mode"] = value
+        elif key in _SUBCONFIGS:
+            raise ValueError(f"{key} must be a {_SUBCONFIGS[key].__name__}"
+                             + (" or a traffic mode string" if key == "traffic" else "")
+                             + f", got {value!r}")
+        else:
+            name = _ALIASES.get(key, key)
+            if name not in _FIELDS:
+                raise _unknown(key)
+            if name in flat:
+                raise TypeError(f"parallel_env() got {name!r} twice (also as an alias)")
+            flat[name] = value
+
+    # Sub-config instances are applied first, so flat fields win regardless of keyword order.
+    for name, value in flat.items():
+        sub, field = _FIELDS[name]
+        target = cfg if sub is None else getattr(cfg, sub)
+        setattr(target, name, _coerce(name, field, value))
+
+    if "scenario" in flat and flat["scenario"] is not None:
+        if "mode" not in flat:
+            cfg.traffic.mode = "scenario"
+        elif cfg.traffic.mode != "scenario":
+            raise ValueError(f"scenario= only applies to traffic='scenario', got "
+                             f"traffic={cfg.traffic.mode!r}")
+    if "step_limit" in flat and cfg.traffic.mode == "poisson":
+        raise ValueError("in traffic='poisson' the step limit is duration_s / decision_dt_s "
+                         f"({cfg.step_limit} steps); set duration_s instead of step_limit")
+    cfg.validate()
+    return cfg

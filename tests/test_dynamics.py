@@ -1,0 +1,76 @@
+"""The closed-form step against the literal 0.1 s reference integrator (SPEC §1)."""
+
+import numpy as np
+import pytest
+from reference import reference_fly
+
+from marl_atc.sim import AirspaceConfig
+from marl_atc.sim.dynamics import apply_actions, plan_step, position_at
+
+AIR = AirspaceConfig()
+
+
+def _core_fly(x, y, z, h, s, alt_cmd, spd_cmd, hdg_cmd, t):
+    a = lambda v: np.array([float(v)])  # noqa: E731
+    m = plan_step(a(x), a(y), a(z), a(h), a(alt_cmd), a(spd_cmd), a(hdg_cmd), AIR)
+    px, py, pz, ph = position_at(m, t, AIR)
+    return px[0], py[0], pz[0], ph[0]
+
+
+def test_climb_100m_settles_like_the_reference_sim():
+    ref = reference_fly(0, 0, 8000, 0, 230, 8100, 230, 0, 5.0)
+    z = {round(t, 1): zz for t, _, _, zz, _ in ref}
+    assert abs(z[3.4] - 8100) < 1.5          # at target 3.4 s after the command
+    assert max(zz for _, _, _, zz, _ in ref) - 8100 <= 1.5   # ≤ 1.5 m overshoot
+    assert all(abs(z[round(t, 1)] - 8100) < 1.0 for t in np.arange(3.7, 5.0, 0.1))
+    assert abs(_core_fly(0, 0, 8000, 0, 230, 8100, 230, 0, 5.0)[2] - 8100) < 1e-9
+    # the closed form reaches the target at 100 / (230 sin 7.5°) ≈ 3.33 s
+    assert abs(_core_fly(0, 0, 8000, 0, 230, 8100, 230, 0, 3.4)[2] - 8100) < 1e-9
+
+
+def test_5deg_turn_takes_3_4s():
+    ref = reference_fly(0, 0, 8000, 0, 230, 8000, 230, 5, 5.0)
+    h = {round(t, 1): hh for t, _, _, _, hh in ref}
+    assert h[3.3] < 5.0 - 1e-6 and abs(h[3.4] - 5.0) < 1e-9
+    assert abs(_core_fly(0, 0, 8000, 0, 230, 8000, 230, 5, 3.4)[3] - 5.0) < 1e-9
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_closed_form_matches_reference_over_many_steps(seed):
+    """Random action sequences: after every 5 s step the positions agree within a few metres."""
+    rng = np.random.default_rng(seed)
+    x, y, z, h, s = 1000.0, -2000.0, 8000.0, float(rng.integers(0, 72) * 5), 230.0
+    alt_c, spd_c, hdg_c = z, s, h
+    rx, ry, rz, rh = x, y, z, h
+    for _ in range(40):
+        act = np.array([int(rng.integers(0, 7))])
+        alt_c, spd_c, hdg_c = (float(v[0]) for v in apply_actions(
+            act, np.array([alt_c]), np.array([spd_c]), np.array([hdg_c]), AIR))
+        x, y, z, h = _core_fly(x, y, z, h, s, alt_c, spd_c, hdg_c, AIR.decision_dt_s)
+        s = spd_c
+        ref = reference_fly(rx, ry, rz, rh, s, alt_c, spd_c, hdg_c, AIR.decision_dt_s)
+        _, rx, ry, rz, rh = ref[-1]
+        assert np.hypot(x - rx, y - ry) < 3.0
+        assert abs(z - rz) < 1.5
+        assert abs((h - rh + 180) % 360 - 180) < 1e-6
+        # keep integrating both from their own states, so errors would accumulate if biased
+    assert np.hypot(x - rx, y - ry) < 5.0
+
+
+def test_sub_step_positions_match_reference():
+    """Mid-step positions (used by crash detection) follow the reference within a metre."""
+    ref = reference_fly(0, 0, 8000, 90, 240, 7900, 240, 85, 5.0)
+    for t, rx, ry, rz, _ in ref[::7]:
+        x, y, z, _ = _core_fly(0, 0, 8000, 90, 240, 7900, 240, 85, t)
+        assert np.hypot(x - rx, y - ry) < 1.0 and abs(z - rz) < 1.6
+
+
+def test_clamps_hold():
+    alt, spd, hdg = apply_actions(np.array([1, 3, 6, 2, 4, 5]),
+                                  np.array([10000.0, 8000, 8000, 6000, 8000, 8000]),
+                                  np.array([230.0, 250, 230, 230, 215, 230]),
+                                  np.array([0.0, 0, 357.5, 0, 0, 2.5]), AIR)
+    assert alt[0] == 10000 and alt[3] == 6000
+    assert spd[1] == 250 and spd[4] == 215
+    assert 0 <= hdg[2] < 360 and abs(hdg[2] - 2.5) < 1e-9
+    assert abs(hdg[5] - 357.5) < 1e-9
