@@ -348,3 +348,16 @@ def test_slots_grow_with_traffic():
     sim = scenario_sim(items, initial_slots=4)
     assert sim.n_slots >= 40 and sim.present[0].sum() == 40
     sim.step(noop(sim))
+
+
+def test_reset_with_own_done_array_as_mask():
+    """``reset(mask=sim.done)`` must not be confused by reset() clearing ``done`` itself."""
+    cfg = SimConfig()
+    cfg.traffic.step_limit = 3
+    sim = BatchedAirspace(cfg, n_airspaces=2)
+    sim.reset(seed=0)
+    for _ in range(3):
+        sim.step(noop(sim))
+    assert sim.done.all()
+    sim.reset(mask=sim.done)
+    assert (sim.present.sum(axis=1) == 10).all() and not sim.done.any()

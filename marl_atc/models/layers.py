@@ -94,7 +94,7 @@ def masked_softmax(scores: Tensor, allowed: Tensor, dim: int = -1) -> Tensor:
     # Rows with nothing allowed get a finite dummy bias; their probabilities are zeroed below.
     bias = bias.masked_fill(~any_allowed, 0.0)
     probs = torch.softmax(scores + bias, dim=dim)
-    return probs * any_allowed.to(scores.dtype)
+    return probs
 
 
 class DenseGCNLayer(nn.Module):
@@ -201,7 +201,7 @@ class DenseGATLayer(nn.Module):
         # [..., H, M_i, M_j]: target i's score + source j's score.
         scores = score_dst.unsqueeze(-1) + score_src.unsqueeze(-2)
         scores = F.leaky_relu(scores, self.negative_slope)
-        alpha = torch.softmax(scores, dim=-1)
+        alpha = masked_softmax(scores, allowed, dim=-1)
         out = torch.matmul(alpha, h).transpose(-3, -2).flatten(-2)  # [..., M, H*C]
         if self.bias is not None:
             out = out + self.bias

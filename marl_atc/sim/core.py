@@ -107,6 +107,9 @@ class BatchedAirspace:
         self.los_pairs = np.zeros(b, np.int64)
         self.predicted_pairs = np.zeros(b, np.int64)
         self.done = np.ones(b, bool)
+        # Per-airspace summary of the queues, so a step finds due spawns without a Python loop.
+        self.queue_remaining = np.zeros(b, np.int64)
+        self.queue_next_time_s = np.full(b, np.inf)
         self.queues: list[SpawnQueue] = [SpawnQueue(np.zeros((0, len(SPAWN_FIELDS))))] * b
         self._records: list[list[np.ndarray]] = [[] for _ in range(b)]
         self._scenario_queue: SpawnQueue | None = None
@@ -164,7 +167,8 @@ class BatchedAirspace:
     def _mask(self, mask: np.ndarray | None) -> np.ndarray:
         if mask is None:
             return np.ones(self.n_airspaces, bool)
-        mask = np.asarray(mask, bool)
+        # A copy: callers commonly pass ``sim.done`` itself, which reset() modifies.
+        mask = np.array(mask, dtype=bool, copy=True)
         if mask.shape != (self.n_airspaces,):
             raise ValueError(f"reset mask must have shape ({self.n_airspaces},), got {mask.shape}")
         return mask
@@ -201,22 +205,30 @@ class BatchedAirspace:
                 self.queues[b] = poisson_queue(self.rngs[b], cfg.airspace, cfg.traffic)
             else:
                 self.queues[b] = SpawnQueue(self._scenario_queue.table.copy())
+            self._sync_queue(b)
         spawned = self._spawn(mask)
         self._update_pairs(spawned)
         self.phi[:] = self._potential()
         return spawned
 
     # ------------------------------------------------------------------ spawning
+    def _sync_queue(self, b: int) -> None:
+        q = self.queues[b]
+        self.queue_remaining[b] = q.remaining
+        self.queue_next_time_s[b] = q.table[q.next_index, 0] if q.remaining else np.inf
+
     def _spawn(self, active: np.ndarray) -> np.ndarray:
         """Move due aircraft from the queues into free slots; returns the ``spawned`` mask."""
         cfg = self.config
         spawned = np.zeros((self.n_airspaces, self.n_slots), bool)
         now_s = self.step_count * cfg.airspace.decision_dt_s
         n_present = self.present.sum(axis=1)
-        for b in np.flatnonzero(active):
+        if cfg.traffic.mode == "training":
+            due = (self.queue_remaining > 0) & (n_present + 2 <= cfg.traffic.max_concurrent)
+        else:
+            due = self.queue_next_time_s <= now_s + 1e-9
+        for b in np.flatnonzero(active & due):
             q = self.queues[b]
-            if q.remaining == 0:
-                continue
             if cfg.traffic.mode == "training":
                 n_pairs = max(0, (cfg.traffic.max_concurrent - int(n_present[b])) // 2)
                 n_new = min(2 * n_pairs, q.remaining)
@@ -242,6 +254,7 @@ class BatchedAirspace:
             rows = q.table[q.next_index:q.next_index + n_new]
             q.next_index += n_new
             self._place(b, slots, rows, now_s[b])
+            self._sync_queue(b)
             spawned[b, slots] = True
         return spawned
 
@@ -407,8 +420,7 @@ class BatchedAirspace:
                           ("speed_mps", spd_cmd), ("alt_cmd_m", alt_cmd),
                           ("heading_cmd_deg", hdg_cmd),
                           ("vz_mps", vertical_rate_at_end(motion, air))):
-            arr = getattr(self, name)
-            arr[upd] = new[upd]
+            np.copyto(getattr(self, name), new, where=upd)
         self.step_count[active] += 1
 
         # 4. exits and the step limit
@@ -448,8 +460,7 @@ class BatchedAirspace:
         truncated = self.present & limit[:, None] & was_present
         if truncated.any():
             self._record(truncated, crashed, exited, goal)
-        queue_empty = np.array([q.remaining == 0 for q in self.queues])
-        ep_term = active & ~limit & queue_empty & ~self.present.any(axis=1)
+        ep_term = active & ~limit & (self.queue_remaining == 0) & ~self.present.any(axis=1)
         self.done |= ep_term | limit
         return StepResult(reward=reward, terminated=crashed | exited, truncated=truncated,
                           crashed=crashed, exited=exited, was_present=was_present,
@@ -465,10 +476,11 @@ class BatchedAirspace:
         reach_h = 2.0 * air.speed_max_mps * dt + air.crash_distance_m
         reach_v = 2.0 * air.speed_max_mps * np.sin(np.deg2rad(air.max_flight_path_angle_deg)) \
             * dt + air.crash_distance_m
-        both = acting[:, :, None] & acting[:, None, :]
-        cand = np.triu(both & (self.hdist_m < reach_h) & (self.dz_abs_m < reach_v), k=1)
         crashed = np.zeros_like(acting)
-        bs, is_, js = np.nonzero(cand)
+        # hdist_m is +inf for pairs that are not both present, and symmetric: keep i < j.
+        bs, is_, js = np.nonzero((self.hdist_m < reach_h) & (self.dz_abs_m < reach_v))
+        keep = (is_ < js) & acting[bs, is_] & acting[bs, js]
+        bs, is_, js = bs[keep], is_[keep], js[keep]
         if bs.size == 0:
             return crashed
         n_sub = max(1, int(np.ceil(dt / air.tick_s - 1e-9)))

@@ -1,0 +1,273 @@
+"""The Modified Voltage Potential (MVP) resolver of BlueSky, mapped onto the 7 discrete actions.
+
+SPEC §9.  Every decision step, for every ordered pair (own i, intruder j) of present aircraft:
+
+**Detection** (BlueSky's state-based detector, vectorised over ``[B, M, M]``): straight-line
+extrapolation of the current velocities; the horizontal intrusion interval
+``[t_in_h, t_out_h]`` (miss distance below ``R_C2``) is intersected with the vertical one
+(|Δz| below ``H_C2``); a conflict exists when the intersection is non-empty, ends after now and
+starts within the lookahead (300 s).  Pairs already in loss of separation are conflicts too.
+``t_LOS`` = start of the intersection.
+
+**Resolution** (BlueSky ``MVP.MVP``), with d = p_j − p_i, v_r = v_j − v_i, horizontal
+t_cpa = −(d·v_r)/|v_r|², miss vector d_c = d + v_r·t_cpa of horizontal norm m,
+R' = 1.05·R_C2, H' = 1.05·H_C2:
+
+* head-on (m ≤ 10 m): m := 10 m and d_c := 10 m · (d_y, −d_x)/|d| (BlueSky's perpendicular);
+* horizontal Δv_h = (R'/E − m)·d̂_c/|t_cpa| with E = cos(asin(R'/|d|) − asin(m/|d|)) when
+  |d| > R' and m < |d|, else (R' − m)·d̂_c/|t_cpa|;
+* vertical Δv_z = (i_V/t_V)·dir: with a vertical relative speed vz_r ≠ 0, i_V = H',
+  t_V = |Δz/vz_r| (if that exceeds the lookahead: t_V = t_LOS, i_V = H'), dir = −sign(vz_r);
+  with vz_r = 0, i_V = H' − |Δz|, t_V = t_LOS.
+* own velocity change: −(Δv_h, ½·Δv_z), summed over all its conflicts (the full horizontal
+  correction, half the vertical, as BlueSky's cooperative default without priority rules).
+
+*Choices* (documented deviations/completions): |t_cpa| and t_V are floored at one decision step
+(5 s), so a pair already at or past CPA inside C2 does not divide by ~0.  With vz_r = 0 BlueSky
+sets dir = +1 for *both* aircraft (both descend, which never separates them); here
+dir = sign(Δz), so each moves away from the other, and for Δz = 0 the lower slot index descends
+and the other climbs.  In our dynamics every climb finishes inside its 5 s step, so vz_r is
+(almost) always 0 at decision instants and this branch is the common one.
+
+**Mapping to an action**: each of the 7 actions is given the velocity change it produces over
+one step — climb/descend ±100 m per 5 s = ±20 m/s vertical; speed ±5 m/s along track; turn ±5°
+= v_h·(u(h±5°) − u(h)); no action = 0 — and the aircraft takes the action whose velocity change
+is nearest (Euclidean, m/s) to its MVP Δv.  Actions that the envelope would clamp to nothing
+(climb at the ceiling ...) are excluded.  The resolver re-runs every step, so consecutive steps
+accumulate the manoeuvre until the predicted miss reaches R'.
+
+**Resume**: a conflict pair stays "in resolution" until it is past CPA (horizontal
+d·v_r > 0) and out of C2.  An aircraft with a current conflict takes its MVP action; one whose
+pairs are all resolved but not yet past CPA holds its commands (action 0); otherwise it flies
+the nominal controller (:mod:`marl_atc.baselines.simple`) toward its desired state.
+Uncontrollable aircraft get 0.  Nothing loops over aircraft or pairs in Python.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from marl_atc.sim.core import BatchedAirspace
+from marl_atc.sim.dynamics import N_ACTIONS
+from marl_atc.sim.geometry import pairwise_delta
+
+from .base import RngLike
+from .simple import sim_nominal_actions
+
+__all__ = ["MVP_MODES", "MVPConfig", "MVPPolicy", "detect_conflicts", "mvp_velocity_change"]
+
+MVP_MODES = ("both", "horizontal", "vertical")
+_BIG = 1e9
+
+
+@dataclass
+class MVPConfig:
+    """MVP settings (SPEC §9)."""
+
+    lookahead_s: float = 300.0
+    # R' = margin·R_C2, H' = margin·H_C2 (BlueSky resofach / resofacv).
+    margin: float = 1.05
+    # "both" (SPEC: horizontal + half vertical), or BlueSky's horizontal-only / vertical-only.
+    mode: str = "both"
+    headon_miss_m: float = 10.0
+
+    def validate(self) -> None:
+        if self.mode not in MVP_MODES:
+            raise ValueError(f"mvp.mode must be one of {MVP_MODES}, got {self.mode!r}")
+        if not self.lookahead_s > 0:
+            raise ValueError(f"mvp.lookahead_s must be positive, got {self.lookahead_s!r}")
+        if not self.margin >= 1.0:
+            raise ValueError(f"mvp.margin must be >= 1, got {self.margin!r}")
+
+
+@dataclass
+class PairGeometry:
+    """Relative state of every ordered pair ``[B, M, M]`` (``[b, i, j]`` = j relative to i)."""
+
+    valid: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    dz: np.ndarray
+    dvx: np.ndarray
+    dvy: np.ndarray
+    dvz: np.ndarray
+    tcpa: np.ndarray
+    tlos: np.ndarray
+    conflict: np.ndarray
+
+
+def velocities(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """East, north, up velocity ``[B, M]`` (speed is the 3-D magnitude, SPEC §1)."""
+    h = np.deg2rad(sim.heading_deg)
+    vz = sim.vz_mps
+    vh = np.sqrt(np.maximum(sim.speed_mps ** 2 - vz ** 2, 0.0))
+    return vh * np.sin(h), vh * np.cos(h), vz
+
+
+def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = 300.0) -> PairGeometry:
+    """BlueSky-style state-based conflict detection over all ordered pairs (module docstring)."""
+    air = sim.config.airspace
+    r, hh = air.c2_radius_m, air.c2_half_height_m
+    vx, vy, vz = velocities(sim)
+    m = sim.n_slots
+    valid = sim.present[:, :, None] & sim.present[:, None, :]
+    valid[:, np.arange(m), np.arange(m)] = False
+    dx, dy, dz = pairwise_delta(sim.x_m), pairwise_delta(sim.y_m), pairwise_delta(sim.z_m)
+    dvx, dvy, dvz = pairwise_delta(vx), pairwise_delta(vy), pairwise_delta(vz)
+    # Horizontal interval.
+    vr2 = dvx * dvx + dvy * dvy
+    moving = vr2 > 1e-9
+    vr2s = np.where(moving, vr2, 1.0)
+    tcpa = np.where(moving, -(dx * dvx + dy * dvy) / vr2s, 0.0)
+    dist2 = dx * dx + dy * dy
+    dcpa2 = np.maximum(dist2 - tcpa * tcpa * vr2, 0.0)
+    hor = np.where(moving, dcpa2 < r * r, dist2 < r * r)
+    half = np.sqrt(np.maximum(r * r - dcpa2, 0.0) / vr2s)
+    tin_h = np.where(moving, tcpa - half, -_BIG)
+    tout_h = np.where(moving, tcpa + half, _BIG)
+    # Vertical interval.
+    vmove = np.abs(dvz) > 1e-6
+    dvzs = np.where(vmove, dvz, 1.0)
+    t1, t2 = (-hh - dz) / dvzs, (hh - dz) / dvzs
+    ver = np.where(vmove, True, np.abs(dz) < hh)
+    tin_v = np.where(vmove, np.minimum(t1, t2), -_BIG)
+    tout_v = np.where(vmove, np.maximum(t1, t2), _BIG)
+    tin = np.maximum(tin_h, tin_v)
+    tout = np.minimum(tout_h, tout_v)
+    conflict = valid & hor & ver & (tin <= tout) & (tout > 0.0) & (tin < lookahead_s)
+    return PairGeometry(valid=valid, dx=dx, dy=dy, dz=dz, dvx=dvx, dvy=dvy, dvz=dvz, tcpa=tcpa,
+                        tlos=tin, conflict=conflict)
+
+
+def mvp_velocity_change(sim: BatchedAirspace, geo: PairGeometry, cfg: MVPConfig) -> np.ndarray:
+    """Own velocity change ``[B, M, 3]`` (east, north, up), summed over each aircraft's
+    conflicts; only the conflicting pairs (a sparse set) are evaluated."""
+    air = sim.config.airspace
+    dv = np.zeros((sim.n_airspaces, sim.n_slots, 3))
+    bs, is_, js = np.nonzero(geo.conflict)
+    if bs.size == 0:
+        return dv
+    k = (bs, is_, js)
+    dx, dy, dz = geo.dx[k], geo.dy[k], geo.dz[k]
+    dvx, dvy, dvz = geo.dvx[k], geo.dvy[k], geo.dvz[k]
+    tcpa, tlos = geo.tcpa[k], geo.tlos[k]
+    t_min = air.decision_dt_s
+    r_p = cfg.margin * air.c2_radius_m
+    h_p = cfg.margin * air.c2_half_height_m
+    # Horizontal.
+    dist = np.maximum(np.hypot(dx, dy), 1e-6)
+    dcx, dcy = dx + dvx * tcpa, dy + dvy * tcpa
+    miss = np.hypot(dcx, dcy)
+    headon = miss <= cfg.headon_miss_m
+    dcx = np.where(headon, dy / dist * cfg.headon_miss_m, dcx)
+    dcy = np.where(headon, -dx / dist * cfg.headon_miss_m, dcy)
+    miss = np.where(headon, cfg.headon_miss_m, miss)
+    use_e = (r_p < dist) & (miss < dist)
+    e = np.cos(np.arcsin(np.clip(r_p / dist, -1, 1)) - np.arcsin(np.clip(miss / dist, -1, 1)))
+    e = np.where(use_e & (e > 1e-9), e, 1.0)
+    abs_t = np.maximum(np.abs(tcpa), t_min)
+    mag = np.where(use_e, r_p / e - miss, r_p - miss) / abs_t
+    dvh_x, dvh_y = mag * dcx / miss, mag * dcy / miss
+    # Vertical.
+    vmove = np.abs(dvz) > 1e-6
+    i_v = np.where(vmove, h_p, h_p - np.abs(dz))
+    t_v = np.where(vmove, np.abs(dz / np.where(vmove, dvz, 1.0)), tlos)
+    long = t_v > cfg.lookahead_s
+    t_v = np.where(long, tlos, t_v)
+    i_v = np.where(long, h_p, i_v)
+    t_v = np.maximum(t_v, t_min)
+    tie = np.where(dz != 0, np.sign(dz), np.where(is_ < js, 1.0, -1.0))
+    direction = np.where(vmove, -np.sign(dvz), tie)
+    dvz_mvp = i_v / t_v * direction
+    if cfg.mode == "horizontal":
+        dvz_mvp = np.zeros_like(dvz_mvp)
+    elif cfg.mode == "vertical":
+        dvh_x = np.zeros_like(dvh_x)
+        dvh_y = np.zeros_like(dvh_y)
+    contrib = -np.stack([dvh_x, dvh_y, 0.5 * dvz_mvp], axis=-1)
+    np.add.at(dv, (bs, is_), contrib)
+    return dv
+
+
+def action_velocity_changes(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity change of each action over one step, ``[B, M, 7, 3]``, and which actions do
+    anything (not clamped by the envelope), ``[B, M, 7]`` bool."""
+    air = sim.config.airspace
+    b, m = sim.n_airspaces, sim.n_slots
+    vx, vy, _ = velocities(sim)
+    vh = np.hypot(vx, vy)
+    h = np.deg2rad(sim.heading_deg)
+    step = np.deg2rad(air.heading_step_deg)
+    ux, uy = np.sin(h), np.cos(h)
+    out = np.zeros((b, m, N_ACTIONS, 3))
+    w = air.alt_step_m / air.decision_dt_s
+    out[..., 1, 2] = w
+    out[..., 2, 2] = -w
+    out[..., 3, 0], out[..., 3, 1] = air.speed_step_mps * ux, air.speed_step_mps * uy
+    out[..., 4, 0], out[..., 4, 1] = -air.speed_step_mps * ux, -air.speed_step_mps * uy
+    out[..., 5, 0], out[..., 5, 1] = vh * (np.sin(h - step) - ux), vh * (np.cos(h - step) - uy)
+    out[..., 6, 0], out[..., 6, 1] = vh * (np.sin(h + step) - ux), vh * (np.cos(h + step) - uy)
+    ok = np.ones((b, m, N_ACTIONS), bool)
+    eps = 1e-6
+    ok[..., 1] = sim.alt_cmd_m + air.alt_step_m <= air.alt_max_m + eps
+    ok[..., 2] = sim.alt_cmd_m - air.alt_step_m >= air.alt_min_m - eps
+    ok[..., 3] = sim.speed_mps + air.speed_step_mps <= air.speed_max_mps + eps
+    ok[..., 4] = sim.speed_mps - air.speed_step_mps >= air.speed_min_mps - eps
+    return out, ok
+
+
+def nearest_action(sim: BatchedAirspace, dv: np.ndarray) -> np.ndarray:
+    """Index ``[B, M]`` of the action whose velocity change is nearest to ``dv`` ``[B, M, 3]``."""
+    vecs, ok = action_velocity_changes(sim)
+    cost = ((vecs - dv[..., None, :]) ** 2).sum(axis=-1)
+    cost = np.where(ok & sim.action_mask(), cost, np.inf)
+    return cost.argmin(axis=-1).astype(np.int64)
+
+
+class MVPPolicy:
+    """MVP conflict resolution with nominal navigation otherwise (module docstring)."""
+
+    name = "mvp"
+
+    def __init__(self, config: MVPConfig | None = None) -> None:
+        self.config = config if config is not None else MVPConfig()
+        self.config.validate()
+        self._reso: np.ndarray | None = None
+        self._ids: np.ndarray | None = None
+
+    def reset(self, sim: BatchedAirspace, seeds: Sequence[int] | None = None) -> None:
+        self._reso = np.zeros((sim.n_airspaces, sim.n_slots, sim.n_slots), bool)
+        self._ids = sim.agent_id.copy()
+
+    def _sync_state(self, sim: BatchedAirspace) -> np.ndarray:
+        """The per-pair "in resolution" flags, aligned with the sim's current slots."""
+        b, m = sim.n_airspaces, sim.n_slots
+        if self._reso is None or self._reso.shape[0] != b:
+            self.reset(sim)
+        if self._reso.shape[1] != m:  # slots grew
+            old = self._reso.shape[1]
+            self._reso = np.pad(self._reso, ((0, 0), (0, m - old), (0, m - old)))
+            self._ids = np.pad(self._ids, ((0, 0), (0, m - old)), constant_values=-1)
+        changed = (sim.agent_id != self._ids) | ~sim.present
+        stale = changed[:, :, None] | changed[:, None, :]
+        self._reso &= ~stale
+        self._ids = sim.agent_id.copy()
+        return self._reso
+
+    def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
+        reso = self._sync_state(sim)
+        geo = detect_conflicts(sim, self.config.lookahead_s)
+        diverging = (geo.dx * geo.dvx + geo.dy * geo.dvy) > 0.0
+        reso |= geo.conflict
+        reso &= ~(diverging & ~sim.in_c2 & ~geo.conflict) & geo.valid
+        in_conflict = geo.conflict.any(axis=2)
+        holding = reso.any(axis=2) & ~in_conflict
+        actions = sim_nominal_actions(sim)
+        if in_conflict.any():
+            dv = mvp_velocity_change(sim, geo, self.config)
+            actions = np.where(in_conflict, nearest_action(sim, dv), actions)
+        actions = np.where(holding, 0, actions)
+        return np.where(sim.controllable, actions, 0).astype(np.int64)

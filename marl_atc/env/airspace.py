@@ -1,0 +1,479 @@
+# ruff: noqa: E501
+"""
+# Airspace
+
+| Import               | `from marl_atc.env import parallel_env` (also `marl_atc.parallel_env`)      |
+|----------------------|------------------------------------------------------------------------------|
+| Registered id        | `marl_atc/Airspace-v0` (`pettingzoo.make("parallel", ...)` or `"aec"`)       |
+| Actions              | Discrete                                                                     |
+| Parallel API         | Yes (AEC through `parallel_to_aec`, or `marl_atc.env.aec_env`)               |
+| Manual Control       | No                                                                           |
+| Agents               | `agents = ['aircraft_0', 'aircraft_1', ...]`, appearing and leaving in-episode |
+| Agents (possible)    | training: `2·(max_total // 2)` = 30; poisson: a bound from the density (below); scenario: scenario aircraft |
+| Action Shape         | `Discrete(7)`                                                                |
+| Action Values        | 0 no action, 1 climb 100 m, 2 descend 100 m, 3 speed +5 m/s, 4 speed −5 m/s, 5 left 5°, 6 right 5° |
+| Observation Shape    | `(9 + 7·K,)`, K = `n_intruders` (default 0: `(9,)`)                          |
+| Observation Values   | `Box(-inf, inf)`, float32; normalised, mostly within [−1, 1]                 |
+| State Shape          | `(len(possible_agents) · 11,)`                                               |
+| State Values         | `Box(-inf, inf)`, float32                                                    |
+
+## Description
+
+En-route air traffic control in a free-route circular sector (radius 150 km, flight levels
+6000–10000 m), after Mollinga & van Hoof.  Aircraft enter on the border in pairs on a
+guaranteed collision course; every 5 s each aircraft (an agent) picks one of seven discrete
+commands.  The agents must keep the aircraft apart (C2: 10 km / ±600 m; a crash is a 3-D
+distance under 100 m) while steering each one to its desired altitude, speed and heading before
+it leaves.  The physics, traffic and reward live in :class:`marl_atc.sim.BatchedAirspace`; this
+class is a thin PettingZoo face over one airspace (B = 1).  The simulator itself is reachable as
+``env.sim`` (e.g. ``env.sim.finished_records(0)`` for per-aircraft outcomes).
+
+## Agents
+
+Agent ``aircraft_<k>`` is the k-th aircraft to enter in the current episode (the core's
+``agent_id``); names count up and are never reused within an episode.
+
+* **Appearing**: an aircraft that enters during a step is in ``env.agents`` after that step and
+  in that step's observation, reward (0), termination (False), truncation (False) and info
+  dicts.  Aircraft present at reset are in ``reset()``'s dicts.
+* **Leaving**: an aircraft that exits the circle or crashes is *terminated*; at the step limit
+  every aircraft still flying is *truncated*.  Either way it is in that step's dicts one last time
+  and then removed from ``env.agents`` (PettingZoo semantics).
+* **End of episode**: ``env.agents`` is empty exactly when the episode is over, so
+  ``while env.agents:`` runs a whole episode.  When the sector empties while more traffic is still
+  scheduled (Poisson arrivals, scenario entry times), the environment advances the simulator
+  through the empty steps inside the same ``step()`` (or ``reset()``) call until the next
+  aircraft enters or the step limit is reached; nobody observes those steps.  ``env.time_s`` and
+  ``env.sim_step`` give the simulated clock.
+* ``possible_agents`` is a fixed cap, available before ``reset()``: training mode
+  ``2·(max_total // 2)``; scenario mode the number of scenario aircraft; poisson mode
+  ``2·⌊E + 10·√E + 20⌋`` with ``E = density · pairs_per_day_at_1x · duration_s / 86400``, the
+  size of the arrival draw in ``marl_atc.sim.traffic.poisson_queue`` (checked on every reset).
+
+## Observation
+
+Per aircraft, from :mod:`marl_atc.sim.observation` (float32):
+
+* own state (9): ``x / R``, ``y / R``, ``(z − z_mid) / z_half``, ``sin h``, ``cos h``,
+  ``(s − s_mid) / s_half``, ``z_diff / z_range``, ``s_diff / s_range``, ``h_diff / 180°``
+  (``*_diff`` = desired − current, heading wrapped to (−180°, 180°]);
+* K nearest intruders by horizontal distance (7 each): relative east/north/up position over the
+  C1 size (30 km, 1200 m), relative east/north velocity over ``2·v_max``, horizontal distance over
+  ``R_C1`` and a validity flag (all zero when fewer than K other aircraft are present).
+
+The observation returned together with ``terminated=True`` is the aircraft's final own state
+(outside the circle after an exit) with an all-zero intruder block; its value is 0, so learners
+must not bootstrap from it.  A truncated aircraft's observation is complete (bootstrap from it).
+
+Global state (``env.state()``, ``env.state_space``): row ``k`` describes ``aircraft_k``: its 9 own
+features followed by ``present`` and ``controllable`` flags (all zero before it enters and after it
+leaves), flattened row-major to ``len(possible_agents) · 11`` floats.
+
+## Actions
+
+Each action moves the aircraft's *command* by one grid step (clamped to the envelope, heading
+wrapped to [0°, 360°)); the aircraft flies toward it at ≤ 1.5 °/s and a flight-path angle ≤ 7.5°,
+and every action completes within its 5 s step.
+
+* An agent missing from the action dict (or given ``None``) takes action 0, "no action".
+* An action for a name that is not in ``env.agents`` (a typo, an aircraft that already left or has
+  not entered yet), or a value that is not an integer in 0–6 (``7``, ``-1``, ``2.5``, NaN, a
+  string), raises ``ValueError`` naming the agent and the value; nothing is stepped.
+* An aircraft that lost control (it entered another's C2 and the seeded RNG picked it) ignores its
+  actions: a nonzero action is silently replaced by 0, not an error.  ``infos[agent]["action_mask"]``
+  then allows only action 0.  It regains control when that pair leaves C2 (unless
+  ``uncontrollable_permanent=True``).
+
+## Rewards
+
+Per aircraft per step (SPEC §5; paper eq. 6–9): ``r = R(s, a, s') + γ·Φ(s') − Φ(s)``.
+
+* ``R`` (eq. 7): −100 if it crashed; else −1 if inside another aircraft's C2; else +1 if at its
+  desired altitude, speed and heading (|Δz| < 50 m, |Δs| < 2.5 m/s, |Δh| < 2.5°); else 0.
+* ``Φ`` (eq. 8): ``−k·‖s − goal‖₁`` in action steps (|Δz|/100 m + |Δs|/5 m/s + |Δh|/5°,
+  k = 0.1) when no aircraft is within its C1; ``b·(max(d_h/R_C2, d_z/H_C2) − 1)`` toward its
+  nearest C2 intruder (eq. 9 with c1 = b/2R_C2, c2 = b/2H_C2, b = 1) when one is in its C2;
+  0 otherwise, while uncontrollable, and after exit or crash.  ``shaping=False`` drops ``F``.
+* An aircraft that was uncontrollable at the start of the step gets 0, unless it crashed.
+  A newly entered aircraft gets 0 in its first dicts.
+
+## Termination and truncation
+
+* ``terminated``: the aircraft exited (horizontal distance > radius) or crashed (both aircraft of
+  a crash).  ``truncated``: the step limit was reached while it was still flying.
+* Step limit: ``step_limit`` (default 1000 steps = 5000 s) in training and scenario modes;
+  ``duration_s / decision_dt_s`` (17 280 steps for the 24-hour day) in poisson mode.
+* Training episodes also end when all ``max_total`` aircraft have left; poisson and scenario
+  episodes when the sector is empty and nothing more is scheduled.
+
+## Arguments
+
+``parallel_env(config=None, render_mode=None, **overrides)``.  ``config`` is a
+:class:`marl_atc.sim.SimConfig` (copied, never mutated); any field of it or of its sub-configs may
+be overridden by bare name (unknown names raise ``TypeError`` with close matches; invalid values
+raise ``ValueError``).  The common ones, with defaults:
+
+* ``render_mode=None``: ``"rgb_array"`` (``render()`` returns an ``H×W×3`` uint8 frame) or
+  ``"human"`` (a matplotlib window, redrawn every step).
+* ``traffic="training"``: ``"training"`` (≤ ``max_concurrent=10`` at once, ``max_total=30``
+  aircraft), ``"poisson"`` (the evaluation day: ``density=1.0`` × 650 pairs/day over
+  ``duration_s=86400``) or ``"scenario"``.
+* ``scenario=None``: a list of aircraft dicts or a YAML/CSV path (see
+  :mod:`marl_atc.sim.scenario`); giving it selects ``traffic="scenario"``.
+* ``n_intruders=0``: K nearest intruders in each observation.
+* ``step_limit=1000`` (alias ``max_cycles``): truncation in training/scenario mode (poisson mode
+  rejects it: set ``duration_s``).
+* ``min_warning_time_s=120``, ``desired_heading_offset_max_deg=30``: traffic generation.
+* ``c1_radius_m=30000``, ``c1_half_height_m=1200``, ``c2_radius_m=10000``,
+  ``c2_half_height_m=600``, ``crash_distance_m=100``, ``uncontrollable_permanent=False``,
+  ``radius_m=150000``: geometry and separation.
+* ``gamma=0.99``, ``shaping=True``, ``goal_potential_k=0.1``, ``conflict_potential_b=1.0``,
+  ``goal_reward=1``, ``conflict_penalty=-1``, ``crash_penalty=-100``: reward.
+
+Seeding: ``reset(seed=s)`` re-seeds the simulator (traffic draws and the uncontrollable pick);
+the same seed and actions give the same trajectory.  ``reset(seed=None)`` continues the current
+generator.  ``options`` is accepted and ignored.
+
+## Version History
+
+* v0: initial release (marl_atc 0.1.0).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from ..sim.config import SimConfig
+from ..sim.core import BatchedAirspace, StepResult
+from ..sim.dynamics import N_ACTIONS
+from ..sim.observation import OWN_FEATURES, obs_dim, observations, own_features
+from ..sim.scenario import load_scenario
+from .options import build_config
+
+AGENT_PREFIX = "aircraft_"
+#: Per-aircraft columns of ``state()``.
+STATE_FEATURES = (*OWN_FEATURES, "present", "controllable")
+#: Keys of ``infos[agent]`` (besides ``action_mask``): the raw physical state, SI units.
+INFO_KEYS = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "desired_alt_m",
+             "desired_speed_mps", "desired_heading_deg", "controllable", "pair_id")
+_FLOAT_INFO = INFO_KEYS[:8]
+
+_ONLY_NO_ACTION = np.zeros(N_ACTIONS, np.int8)
+_ONLY_NO_ACTION[0] = 1
+_ALL_ACTIONS = np.ones(N_ACTIONS, np.int8)
+
+
+def agent_name(agent_id: int) -> str:
+    """PettingZoo name of the aircraft with per-episode id ``agent_id``."""
+    return f"{AGENT_PREFIX}{int(agent_id)}"
+
+
+def max_agents(config: SimConfig) -> int:
+    """The ``possible_agents`` cap of a (validated) config; see the module docstring."""
+    traffic = config.traffic
+    if traffic.mode == "training":
+        return 2 * (traffic.max_total // 2)
+    if traffic.mode == "scenario":
+        return load_scenario(traffic.scenario, config.airspace).table.shape[0]
+    rate_per_s = traffic.density * traffic.pairs_per_day_at_1x / 86_400.0
+    if rate_per_s <= 0:
+        return 0
+    expected = rate_per_s * traffic.duration_s
+    # Same draw size as poisson_queue: arrivals beyond it would need a ~10-sigma excess.
+    return 2 * int(expected + 10 * math.sqrt(expected) + 20)
+
+
+class _FinalView:
+    """The simulator seen with some just-departed slots counted as present, so that the shared
+    observation code yields their final own state (their pair distances are already inf)."""
+
+    def __init__(self, sim: BatchedAirspace, present: np.ndarray):
+        self._sim = sim
+        self.present = present
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._sim, name)
+
+
+class AirspaceParallelEnv(ParallelEnv):
+    """PettingZoo ``ParallelEnv`` over one :class:`BatchedAirspace`; see the module docstring."""
+
+    metadata = {"name": "marl_atc_airspace_v0", "render_modes": ["human", "rgb_array"],
+                "render_fps": 10, "is_parallelizable": True}
+
+    def __init__(self, config: SimConfig | None = None, render_mode: str | None = None,
+                 **overrides: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+        self.config = build_config(config, **overrides)
+        self.render_mode = render_mode
+        self.sim = BatchedAirspace(self.config, n_airspaces=1)
+        self.n_intruders = self.config.n_intruders
+        self.possible_agents = [agent_name(k) for k in range(max_agents(self.config))]
+        self._possible = frozenset(self.possible_agents)
+        self._obs_space = spaces.Box(-np.inf, np.inf, (obs_dim(self.n_intruders),), np.float32)
+        self._act_space = spaces.Discrete(N_ACTIONS)
+        self.state_space = spaces.Box(-np.inf, np.inf,
+                                      (len(self.possible_agents) * len(STATE_FEATURES),),
+                                      np.float32)
+        self.agents: list[str] = []
+        self._slot: dict[str, int] = {}
+        self._started = False
+        self._crash_marks: list[tuple[str, float, float, float]] = []
+        self._renderer = None
+
+    # ------------------------------------------------------------------ spaces
+    def _check_possible(self, agent: str) -> None:
+        if agent not in self._possible:
+            raise ValueError(f"unknown agent {agent!r}: agents are named {AGENT_PREFIX}<k> with "
+                             f"0 <= k < {len(self.possible_agents)}")
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        """The (shared) observation space: ``Box(-inf, inf, (9 + 7·K,), float32)``."""
+        self._check_possible(agent)
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        """The (shared) action space: ``Discrete(7)``."""
+        self._check_possible(agent)
+        return self._act_space
+
+    # ------------------------------------------------------------------ clock
+    @property
+    def sim_step(self) -> int:
+        """Decision steps simulated in this episode (including skipped empty ones)."""
+        return int(self.sim.step_count[0])
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time since reset, in seconds."""
+        return self.sim_step * self.config.airspace.decision_dt_s
+
+    # ------------------------------------------------------------------ helpers
+    def _live_slots(self) -> dict[str, int]:
+        # Truncated aircraft stay present in the core (their last state bootstraps), but the
+        # episode is over for them: no live agents once the airspace is done.
+        if self.sim.done[0]:
+            return {}
+        slots = np.flatnonzero(self.sim.present[0])
+        ids = self.sim.agent_id[0, slots]
+        order = np.argsort(ids, kind="stable")
+        return {agent_name(ids[i]): int(slots[i]) for i in order}
+
+    def _info(self, slot: int, mask_row: np.ndarray) -> dict[str, Any]:
+        sim = self.sim
+        info: dict[str, Any] = {"action_mask": mask_row}
+        for key in _FLOAT_INFO:
+            info[key] = float(getattr(sim, key)[0, slot])
+        info["controllable"] = bool(sim.controllable[0, slot])
+        info["pair_id"] = int(sim.pair_id[0, slot])
+        return info
+
+    def _mask_row(self, slot: int) -> np.ndarray:
+        if self.sim.present[0, slot] and self.sim.controllable[0, slot]:
+            return _ALL_ACTIONS.copy()
+        return _ONLY_NO_ACTION.copy()
+
+    def _skip_empty(self) -> dict[str, int]:
+        """Advance through steps in which the sector is empty but traffic is still due; returns
+        the slots of the aircraft that entered at the end (empty if the episode ended)."""
+        sim = self.sim
+        spawned: dict[str, int] = {}
+        while not sim.done[0] and not sim.present[0].any():
+            res = sim.step(np.zeros((1, sim.n_slots), np.int64))
+            for slot in np.flatnonzero(res.spawned[0]):
+                spawned[agent_name(sim.agent_id[0, slot])] = int(slot)
+        return spawned
+
+    def _check_cap(self) -> None:
+        n_total = self.sim.queues[0].table.shape[0]
+        if n_total > len(self.possible_agents):
+            raise RuntimeError(f"the traffic holds {n_total} aircraft, more than the "
+                               f"possible_agents cap {len(self.possible_agents)}; "
+                               "max_agents() no longer matches marl_atc.sim.traffic")
+
+    def _parse_action(self, agent: Any, value: Any) -> int:
+        if value is None:
+            return 0
+        try:
+            arr = np.asarray(value)
+        except Exception:  # noqa: BLE001 - anything unconvertible is a bad action
+            arr = np.asarray(object())
+        scalar = arr.reshape(()).item() if arr.size == 1 else None
+        problem = None
+        if isinstance(scalar, bool) or not isinstance(scalar, (int, float)):
+            problem = "not an integer"
+        elif isinstance(scalar, float) and not math.isfinite(scalar):
+            problem = "not finite"
+        elif isinstance(scalar, float) and not scalar.is_integer():
+            problem = "not an integer"
+        elif not 0 <= scalar < N_ACTIONS:
+            problem = "out of range"
+        if problem is not None:
+            raise ValueError(f"invalid action for {agent!r}: {value!r} ({problem}; expected an "
+                             f"integer in 0–{N_ACTIONS - 1})")
+        return int(scalar)
+
+    def _unknown_agent(self, agent: Any) -> ValueError:
+        if agent in self._possible:
+            agent_id = int(agent[len(AGENT_PREFIX):])
+            why = ("it already left the airspace" if agent_id < int(self.sim.n_spawned[0])
+                   else "it has not entered yet")
+        else:
+            close = difflib.get_close_matches(str(agent), self.agents, n=3)
+            why = "no such agent" + (f"; did you mean {', '.join(map(repr, close))}?"
+                                     if close else "")
+        return ValueError(f"step() got an action for {agent!r}, which is not a live agent "
+                          f"({why})")
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None
+              ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode; ``seed`` re-seeds the simulator, ``options`` is ignored."""
+        self.sim.reset(seed=seed)
+        self._check_cap()
+        self._skip_empty()
+        self._started = True
+        self._crash_marks = []
+        self._slot = self._live_slots()
+        self.agents = list(self._slot)
+        obs_all = observations(self.sim, self.config.airspace, self.n_intruders)[0]
+        obs = {a: obs_all[s] for a, s in self._slot.items()}
+        infos = {a: self._info(s, self._mask_row(s)) for a, s in self._slot.items()}
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    def step(self, actions: dict[str, Any]):
+        """Advance one decision step; see "Actions" in the module docstring for what is
+        accepted.  Returns ``(observations, rewards, terminations, truncations, infos)``."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        if actions is None:
+            actions = {}
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict {{agent: action}}, got "
+                             f"{type(actions).__name__}")
+        sim = self.sim
+        slot_actions = np.zeros((1, sim.n_slots), np.int64)
+        for agent, value in actions.items():
+            if agent not in self._slot:
+                raise self._unknown_agent(agent)
+            slot_actions[0, self._slot[agent]] = self._parse_action(agent, value)
+        if not self.agents:  # the episode is over: nothing to step
+            return {}, {}, {}, {}, {}
+
+        before = self._slot
+        res: StepResult = sim.step(slot_actions)
+        spawned = {agent_name(sim.agent_id[0, s]): int(s)
+                   for s in np.flatnonzero(res.spawned[0])}
+        gone = res.terminated[0]
+        view = _FinalView(sim, sim.present | res.terminated)
+        obs_all = observations(view, self.config.airspace, self.n_intruders)[0]
+
+        obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
+        for agent, s in before.items():
+            obs[agent] = obs_all[s]
+            rewards[agent] = float(res.reward[0, s])
+            terms[agent] = bool(gone[s])
+            truncs[agent] = bool(res.truncated[0, s])
+            infos[agent] = self._info(s, self._mask_row(s))
+            if res.crashed[0, s]:
+                self._crash_marks.append((agent, float(sim.x_m[0, s]), float(sim.y_m[0, s]),
+                                          float(sim.z_m[0, s])))
+        # Final observations are taken before skipping, which may hand freed slots to newcomers.
+        late = self._skip_empty()
+        if late:
+            obs_all = observations(sim, self.config.airspace, self.n_intruders)[0]
+            spawned.update(late)
+        for agent, s in spawned.items():
+            obs[agent] = obs_all[s]
+            rewards[agent] = 0.0
+            terms[agent] = False
+            truncs[agent] = False
+            infos[agent] = self._info(s, self._mask_row(s))
+
+        self._slot = self._live_slots()
+        self.agents = list(self._slot)
+        expected = {a for a in before if not (terms[a] or truncs[a])} | set(spawned)
+        if set(self.agents) != expected:
+            raise RuntimeError(f"simulator bookkeeping mismatch: present {sorted(self.agents)} "
+                               f"vs expected {sorted(expected)}")
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terms, truncs, infos
+
+    def state(self) -> np.ndarray:
+        """Global state, ``[len(possible_agents) · 11]`` float32 (see the module docstring)."""
+        out = np.zeros((len(self.possible_agents), len(STATE_FEATURES)), np.float32)
+        if self._slot:
+            sim = self.sim
+            slots = np.array(list(self._slot.values()), np.int64)
+            rows = sim.agent_id[0, slots]
+            out[rows, :len(OWN_FEATURES)] = own_features(sim, self.config.airspace)[0, slots]
+            out[rows, len(OWN_FEATURES)] = 1.0
+            out[rows, len(OWN_FEATURES) + 1] = sim.controllable[0, slots]
+        return out.reshape(-1)
+
+    # ------------------------------------------------------------------ rendering
+    def _frame(self):
+        from .render import RenderFrame
+
+        sim = self.sim
+        slots = np.array(list(self._slot.values()), np.int64)
+
+        def col(name):
+            return getattr(sim, name)[0, slots].astype(float)
+
+        return RenderFrame(
+            names=list(self._slot), x_m=col("x_m"), y_m=col("y_m"), z_m=col("z_m"),
+            heading_deg=col("heading_deg"), speed_mps=col("speed_mps"),
+            desired_alt_m=col("desired_alt_m"), desired_speed_mps=col("desired_speed_mps"),
+            desired_heading_deg=col("desired_heading_deg"),
+            controllable=sim.controllable[0, slots].astype(bool),
+            crashes=list(self._crash_marks), time_s=self.time_s, step=self.sim_step,
+            n_spawned=int(sim.n_spawned[0]), n_exited=int(sim.n_exited[0]),
+            n_crashed=int(sim.n_crashed[0]), n_conflicts=int(sim.los_events[0]))
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: an ``H×W×3`` uint8 frame; ``human``: draw the window, return None."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass "
+                                  "render_mode='rgb_array' or 'human' to parallel_env()")
+            return None
+        if not self._started:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            from .render import AirspaceRenderer
+
+            self._renderer = AirspaceRenderer(self.config.airspace, self.render_mode,
+                                              fps=self.metadata["render_fps"])
+        return self._renderer.draw(self._frame())
+
+    def close(self) -> None:
+        """Close the render window / figure (the simulator holds no other resources)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(config: SimConfig | None = None, render_mode: str | None = None,
+                 **overrides: Any) -> AirspaceParallelEnv:
+    """Build the airspace ``ParallelEnv``; arguments as in the module docstring."""
+    return AirspaceParallelEnv(config=config, render_mode=render_mode, **overrides)
+
+
+def aec_env(config: SimConfig | None = None, render_mode: str | None = None,
+            **overrides: Any):
+    """The same environment through PettingZoo's ``parallel_to_aec`` (turn-based AEC API)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(config=config, render_mode=render_mode, **overrides))

@@ -1,0 +1,210 @@
+"""Radar-style rendering of one airspace with matplotlib (imported lazily, on first draw).
+
+Left: top view (east/north, km) with the sector circle, each aircraft as a marker with a heading
+vector (one minute of flight), a dashed desired-heading hint, its C1 (dotted) and C2 (solid)
+rings, a label ``aircraft_<k>`` + flight level and speed, and crash marks.  Right: side view
+(east vs altitude) with each aircraft's C2 half-height and a hint toward its desired altitude.
+Uncontrollable aircraft are drawn in orange, controllable ones in blue.
+
+``rgb_array`` draws on a pyplot-free Agg canvas (no global backend change, nothing to leak);
+``human`` opens a pyplot figure and, under a non-interactive backend, just draws it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..sim.config import AirspaceConfig
+
+_CONTROLLABLE = "tab:blue"
+_UNCONTROLLABLE = "tab:orange"
+_DESIRED = "tab:green"
+_CRASH = "red"
+_FEET_PER_M = 1.0 / 0.3048
+# Heading vectors show where the aircraft will be in this many seconds.
+_LEAD_TIME_S = 60.0
+
+
+@dataclass
+class RenderFrame:
+    """What the renderer needs of one instant, per live aircraft (SI units)."""
+
+    names: list[str]
+    x_m: np.ndarray
+    y_m: np.ndarray
+    z_m: np.ndarray
+    heading_deg: np.ndarray
+    speed_mps: np.ndarray
+    desired_alt_m: np.ndarray
+    desired_speed_mps: np.ndarray
+    desired_heading_deg: np.ndarray
+    controllable: np.ndarray
+    #: ``(name, x_m, y_m, z_m)`` of every crash so far in the episode.
+    crashes: list[tuple[str, float, float, float]] = field(default_factory=list)
+    time_s: float = 0.0
+    step: int = 0
+    n_spawned: int = 0
+    n_exited: int = 0
+    n_crashed: int = 0
+    n_conflicts: int = 0
+
+
+def _is_interactive_backend() -> bool:
+    import matplotlib
+
+    backend = matplotlib.get_backend().lower()
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+
+        non_interactive = backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE)
+    except ImportError:  # matplotlib < 3.9
+        from matplotlib import rcsetup
+
+        non_interactive = [b.lower() for b in rcsetup.non_interactive_bk]
+    return backend not in non_interactive and not backend.startswith("module://matplotlib_inline")
+
+
+class AirspaceRenderer:
+    """Draws :class:`RenderFrame` s; one figure per renderer, reused between frames."""
+
+    def __init__(self, air: AirspaceConfig, mode: str, width_px: int = 1280,
+                 height_px: int = 640, dpi: int = 100, fps: float = 10.0):
+        if mode not in ("human", "rgb_array"):
+            raise ValueError(f"render mode must be 'human' or 'rgb_array', got {mode!r}")
+        self.air = air
+        self.mode = mode
+        self.fps = fps
+        figsize = (width_px / dpi, height_px / dpi)
+        if mode == "rgb_array":
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            self.fig = Figure(figsize=figsize, dpi=dpi)
+            FigureCanvasAgg(self.fig)
+        else:
+            import matplotlib.pyplot as plt
+
+            self.fig = plt.figure(figsize=figsize, dpi=dpi)
+        grid = self.fig.add_gridspec(1, 2, width_ratios=(1.0, 1.25), wspace=0.15, left=0.06,
+                                     right=0.98, bottom=0.09, top=0.88)
+        self.ax_top = self.fig.add_subplot(grid[0])
+        self.ax_side = self.fig.add_subplot(grid[1])
+
+    # ------------------------------------------------------------------ drawing
+    def _draw_top(self, f: RenderFrame) -> None:
+        from matplotlib.patches import Circle
+
+        ax, air = self.ax_top, self.air
+        r_km = air.radius_m / 1000.0
+        ax.clear()
+        ax.add_patch(Circle((0, 0), r_km, fill=False, color="black", lw=1.5))
+        ax.set_xlim(-1.08 * r_km, 1.08 * r_km)
+        ax.set_ylim(-1.08 * r_km, 1.08 * r_km)
+        ax.set_aspect("equal")
+        ax.set_xlabel("east (km)")
+        ax.set_ylabel("north (km)")
+        ax.set_title("top view")
+        ax.grid(True, alpha=0.25)
+        x, y = f.x_m / 1000.0, f.y_m / 1000.0
+        colours = np.where(f.controllable, _CONTROLLABLE, _UNCONTROLLABLE)
+        for k in range(len(f.names)):
+            ax.add_patch(Circle((x[k], y[k]), air.c2_radius_m / 1000.0, fill=False,
+                                color=colours[k], lw=0.9, alpha=0.8))
+            ax.add_patch(Circle((x[k], y[k]), air.c1_radius_m / 1000.0, fill=False,
+                                color=colours[k], lw=0.6, ls=":", alpha=0.6))
+        if f.names:
+            h = np.deg2rad(f.heading_deg)
+            lead_km = f.speed_mps * _LEAD_TIME_S / 1000.0
+            ax.quiver(x, y, lead_km * np.sin(h), lead_km * np.cos(h), color=colours,
+                      angles="xy", scale_units="xy", scale=1.0, width=0.004)
+            hd = np.deg2rad(f.desired_heading_deg)
+            hint_km = 0.6 * lead_km
+            for k in range(len(f.names)):
+                ax.annotate("", xy=(x[k] + hint_km[k] * np.sin(hd[k]),
+                                    y[k] + hint_km[k] * np.cos(hd[k])),
+                            xytext=(x[k], y[k]),
+                            arrowprops={"arrowstyle": "->", "color": _DESIRED, "ls": "--",
+                                        "lw": 1.0})
+            ax.scatter(x, y, c=colours, s=28, zorder=3, edgecolors="black", linewidths=0.4)
+            for k, name in enumerate(f.names):
+                fl = f.z_m[k] * _FEET_PER_M / 100.0
+                # Alternate sides so that the two labels of a close pair do not overprint.
+                dy = 6 if k % 2 == 0 else -18
+                ax.annotate(f"{name}\nFL{fl:03.0f} {f.speed_mps[k]:.0f} m/s", (x[k], y[k]),
+                            xytext=(6, dy), textcoords="offset points", fontsize=6.5,
+                            color=colours[k])
+        if f.crashes:
+            cx = [c[1] / 1000.0 for c in f.crashes]
+            cy = [c[2] / 1000.0 for c in f.crashes]
+            ax.scatter(cx, cy, marker="x", s=90, c=_CRASH, linewidths=2.0, zorder=4,
+                       label="crash")
+            ax.legend(loc="upper right", fontsize=7)
+
+    def _draw_side(self, f: RenderFrame) -> None:
+        ax, air = self.ax_side, self.air
+        r_km = air.radius_m / 1000.0
+        ax.clear()
+        ax.set_xlim(-1.05 * r_km, 1.05 * r_km)
+        margin = 0.15 * (air.alt_max_m - air.alt_min_m)
+        ax.set_ylim(air.alt_min_m - margin, air.alt_max_m + margin)
+        for alt in (air.alt_min_m, air.alt_max_m):
+            ax.axhline(alt, color="black", lw=0.8, ls="--", alpha=0.6)
+        ax.set_xlabel("east (km)")
+        ax.set_ylabel("altitude (m)")
+        ax.set_title("side view (dashes: envelope; green: desired altitude)")
+        ax.grid(True, alpha=0.25)
+        if f.names:
+            x = f.x_m / 1000.0
+            colours = np.where(f.controllable, _CONTROLLABLE, _UNCONTROLLABLE)
+            h_c2 = air.c2_half_height_m
+            ax.vlines(x, f.z_m - h_c2, f.z_m + h_c2, colors=colours, lw=0.8, alpha=0.6)
+            ax.scatter(np.r_[x, x], np.r_[f.z_m - h_c2, f.z_m + h_c2], marker="_", s=20,
+                       c=np.r_[colours, colours], alpha=0.6)
+            ax.vlines(x, f.z_m, f.desired_alt_m, colors=_DESIRED, linestyles=":", lw=1.0)
+            ax.scatter(x, f.desired_alt_m, marker="_", s=60, c=_DESIRED, zorder=2)
+            ax.scatter(x, f.z_m, c=colours, s=28, zorder=3, edgecolors="black",
+                       linewidths=0.4)
+            for k, name in enumerate(f.names):
+                ax.annotate(name.removeprefix("aircraft_"), (x[k], f.z_m[k]),
+                            xytext=(4, 4 if k % 2 == 0 else -10), textcoords="offset points",
+                            fontsize=7, color=colours[k])
+        if f.crashes:
+            ax.scatter([c[1] / 1000.0 for c in f.crashes], [c[3] for c in f.crashes],
+                       marker="x", s=90, c=_CRASH, linewidths=2.0, zorder=4)
+
+    def draw(self, frame: RenderFrame) -> np.ndarray | None:
+        """Draw one frame; ``rgb_array`` returns it as ``[H, W, 3]`` uint8, ``human`` None."""
+        self._draw_top(frame)
+        self._draw_side(frame)
+        hours, rem = divmod(int(round(frame.time_s)), 3600)
+        minutes, seconds = divmod(rem, 60)
+        n_unc = int(np.count_nonzero(~frame.controllable))
+        self.fig.suptitle(
+            f"t = {hours:02d}:{minutes:02d}:{seconds:02d} (step {frame.step})   aircraft "
+            f"{len(frame.names)} ({n_unc} uncontrollable)   entered {frame.n_spawned}   "
+            f"exited {frame.n_exited}   crashed {frame.n_crashed}   C2 conflicts "
+            f"{frame.n_conflicts}", fontsize=10)
+        if self.mode == "rgb_array":
+            canvas = self.fig.canvas
+            canvas.draw()
+            return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+        if _is_interactive_backend():
+            import matplotlib.pyplot as plt
+
+            # pause() refreshes the *active* figure, which need not be ours.
+            plt.figure(self.fig.number)
+            self.fig.canvas.draw_idle()
+            plt.pause(1.0 / self.fps)
+        else:
+            self.fig.canvas.draw()
+        return None
+
+    def close(self) -> None:
+        """Release the figure (and its window in human mode)."""
+        if self.mode == "human":
+            import matplotlib.pyplot as plt
+
+            plt.close(self.fig)
+        self.fig = None

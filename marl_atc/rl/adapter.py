@@ -1,0 +1,2 @@
+def fully_connected_adjacency(*a): pass
+class PettingZooGraphAdapter: pass

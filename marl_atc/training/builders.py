@@ -1,0 +1,148 @@
+"""Build the TorchRL pieces of a training job: env, actor, critic, loss, optimiser, collector.
+
+The networks are the plain ``GraphNet`` modules of :mod:`marl_atc.models`; this module wraps them
+as TensorDict modules on the keys of :mod:`marl_atc.rl.keys`:
+
+* actor: ``GraphNet -> ("aircraft", "logits")`` then a ``ProbabilisticActor`` with a
+  ``MaskedCategorical`` (mask = ``("aircraft", "action_mask")``) writing
+  ``("aircraft", "action")`` and ``("aircraft", "action_log_prob")``;
+* critic: ``GraphNet -> ("aircraft", "state_value")`` ``[B, M, 1]``, one value per aircraft.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import InteractionType, TensorDictModule
+from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator
+from torchrl.objectives import A2CLoss, ClipPPOLoss, LossModule, ValueEstimators
+
+from marl_atc.configs import TrainConfig, TrainingConfig
+from marl_atc.models import GraphNet, ModelConfig
+from marl_atc.rl import keys as K
+
+__all__ = [
+    "ADVANTAGE_KEY",
+    "LOG_PROB_KEY",
+    "LOGITS_KEY",
+    "NET_IN_KEYS",
+    "VALUE_KEY",
+    "VALUE_TARGET_KEY",
+    "Modules",
+    "build_collector",
+    "build_env",
+    "build_loss",
+    "build_modules",
+    "build_optimizer",
+]
+
+GROUP = K.GROUP
+LOGITS_KEY = (GROUP, "logits")
+LOG_PROB_KEY = (GROUP, "action_log_prob")
+VALUE_KEY = (GROUP, "state_value")
+ADVANTAGE_KEY = (GROUP, "advantage")
+VALUE_TARGET_KEY = (GROUP, "value_target")
+#: Positional inputs of ``GraphNet.forward``, in order.
+NET_IN_KEYS = [K.OBS_KEY, K.MASK_KEY, *K.ADJ_KEYS]
+
+
+@dataclass
+class Modules:
+    """The trainable networks and their TensorDict wrappers."""
+
+    actor_net: GraphNet
+    critic_net: GraphNet
+    policy: ProbabilisticActor
+    critic: TensorDictModule
+
+
+def build_env(cfg: TrainConfig, seed: int):
+    """The batched TorchRL airspace env (``B = training.n_airspaces``) on ``cfg.device``."""
+    from marl_atc.rl import AirspaceGraphEnv
+
+    return AirspaceGraphEnv(cfg.sim, n_airspaces=cfg.training.n_airspaces,
+                            max_slots=cfg.training.max_slots, device=cfg.device, seed=seed)
+
+
+def wrap_policy(actor_net: torch.nn.Module) -> ProbabilisticActor:
+    """``ProbabilisticActor`` sampling masked per-aircraft actions from ``actor_net``'s logits.
+
+    Also used by evaluation-style callers that load a bare actor network (``load_actor``).
+    """
+    logits = TensorDictModule(actor_net, in_keys=NET_IN_KEYS, out_keys=[LOGITS_KEY])
+    return ProbabilisticActor(
+        module=logits,
+        in_keys={"logits": LOGITS_KEY, "mask": K.ACTION_MASK_KEY},
+        out_keys=[K.ACTION_KEY],
+        distribution_class=MaskedCategorical,
+        return_log_prob=True,
+        log_prob_key=LOG_PROB_KEY,
+        default_interaction_type=InteractionType.RANDOM,
+    )
+
+
+def build_modules(model: ModelConfig, obs_dim: int, n_actions: int,
+                  device: str | torch.device = "cpu") -> Modules:
+    """Actor and critic with the same architecture and separate weights (SPEC §6)."""
+    actor_net = GraphNet.from_config(obs_dim, n_actions, model).to(device)
+    critic_net = GraphNet.from_config(obs_dim, 1, model).to(device)
+    critic = ValueOperator(critic_net, in_keys=NET_IN_KEYS, out_keys=[VALUE_KEY])
+    return Modules(actor_net, critic_net, wrap_policy(actor_net), critic)
+
+
+def build_loss(training: TrainingConfig, modules: Modules) -> LossModule:
+    """A2C (or clipped PPO) loss on nested per-aircraft keys, with a masked GAE estimator.
+
+    * ``loss_mask_key = ("aircraft", "mask")``: every loss term is a mean over present aircraft
+      only (TorchRL's ``_reduce_loss``), so absent slots contribute nothing.
+    * GAE ``valid = ("aircraft", "mask")``: absent slots get advantage and target 0 and cut the
+      recursion; done / terminated stay separate, so truncation bootstraps from V(s').
+    * TorchRL's own advantage normalisation would include absent slots; it is off and
+      ``losses.normalize_advantage`` does it over present aircraft.
+    """
+    common = dict(entropy_coeff=training.entropy_coef, critic_coeff=training.critic_coef,
+                  loss_critic_type=training.critic_loss, functional=False)
+    if training.algorithm == "a2c":
+        loss = A2CLoss(modules.policy, modules.critic, **common)
+    else:
+        loss = ClipPPOLoss(modules.policy, modules.critic, clip_epsilon=training.clip_epsilon,
+                           normalize_advantage=False, **common)
+    loss.set_keys(reward=K.REWARD_KEY, done=K.DONE_KEY, terminated=K.TERMINATED_KEY,
+                  value=VALUE_KEY, advantage=ADVANTAGE_KEY, value_target=VALUE_TARGET_KEY,
+                  action=K.ACTION_KEY, sample_log_prob=LOG_PROB_KEY)
+    loss.loss_mask_key = K.MASK_KEY
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=training.gamma,
+                              lmbda=training.gae_lambda,
+                              deactivate_vmap=training.deactivate_vmap)
+    loss.value_estimator.set_keys(valid=K.MASK_KEY)
+    return loss
+
+
+def build_optimizer(training: TrainingConfig, modules: Modules) -> torch.optim.Adam:
+    """Adam with one param group per network (SPEC §7: lr 3e-4 actor, 1e-3 critic)."""
+    return torch.optim.Adam([
+        {"params": list(modules.actor_net.parameters()), "lr": training.lr_actor,
+         "name": "actor"},
+        {"params": list(modules.critic_net.parameters()), "lr": training.lr_critic,
+         "name": "critic"},
+    ])
+
+
+def build_collector(cfg: TrainConfig, env_maker, policy: ProbabilisticActor):
+    """A synchronous collector yielding ``[B, T]`` batches (``T = training.steps_per_batch``).
+
+    ``sync`` runs in this process over the batched env (one ``env.step`` advances all B
+    airspaces).  ``ray`` hands ``num_collectors`` env constructors to TorchRL's Ray collector
+    (``Collector(backend="ray", sync=True)``); each worker then steps its own batched env.
+    """
+    from torchrl.collectors import Collector
+
+    training = cfg.training
+    frames = training.n_airspaces * training.steps_per_batch
+    kwargs = dict(frames_per_batch=frames, total_frames=-1, device=cfg.device,
+                  storing_device=cfg.device, exploration_type=InteractionType.RANDOM)
+    if training.collector_backend == "sync":
+        return Collector(env_maker(), policy, **kwargs)
+    return Collector([env_maker] * training.num_collectors, policy, backend="ray", sync=True,
+                     frames_per_batch=frames * training.num_collectors, total_frames=-1)
