@@ -156,6 +156,7 @@ class TrainConfig:
     """
 
     seed: int = 0
+    # "cpu", "cuda[:N]" (must be available) or "auto" (CUDA when available).
     device: str = "cpu"
     num_threads: int = 1
     run_dir: str = "runs/default"
@@ -172,8 +173,8 @@ class TrainConfig:
         """Validate every part; raise ``ValueError`` naming the problem."""
         _require(isinstance(self.seed, int) and self.seed >= 0,
                  f"seed must be an integer >= 0, got {self.seed!r}")
-        _require(self.device == "cpu" or self.device.startswith("cuda"),
-                 f"device must be 'cpu' or 'cuda[:N]', got {self.device!r}")
+        _require(self.device in ("cpu", "auto") or self.device.startswith("cuda"),
+                 f"device must be 'cpu', 'cuda[:N]' or 'auto', got {self.device!r}")
         _require(_positive_int(self.num_threads),
                  f"num_threads must be a positive integer, got {self.num_threads!r}")
         _require(_positive_int(self.checkpoint_every),

@@ -209,6 +209,19 @@ def test_absent_aircraft_have_no_influence(layer):
 
 
 @pytest.mark.parametrize("layer", LAYERS)
+def test_forward_is_fig4_composition(layer):
+    """out = head(ReLU(e + g(e, A_all) + g'(e, A_C1) + g''(e, A_C2))), e = embed(obs), masked."""
+    net = make_net(layer)
+    obs, mask, a_all, a_c1, a_c2 = make_inputs(lead=(2,), m=7, seed=2)
+    e = net.embed(torch.where(mask.unsqueeze(-1), obs, 0.0))
+    g = [mod(e, a, mask) for mod, a in zip(net.graph_layers, (a_all, a_c1, a_c2))]
+    expected = net.head(torch.relu(e + g[0] + g[1] + g[2])) * mask.unsqueeze(-1)
+    torch.testing.assert_close(net(obs, mask, a_all, a_c1, a_c2), expected)
+    # Each adjacency feeds its own layer: swapping two of them changes the result.
+    assert not torch.allclose(net(obs, mask, a_all, a_c2, a_c1), expected)
+
+
+@pytest.mark.parametrize("layer", LAYERS)
 def test_neighbours_matter(layer):
     """Sanity check that the graph layers actually pass messages between present aircraft."""
     net = make_net(layer)

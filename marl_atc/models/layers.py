@@ -94,7 +94,7 @@ def masked_softmax(scores: Tensor, allowed: Tensor, dim: int = -1) -> Tensor:
     # Rows with nothing allowed get a finite dummy bias; their probabilities are zeroed below.
     bias = bias.masked_fill(~any_allowed, 0.0)
     probs = torch.softmax(scores + bias, dim=dim)
-    return probs
+    return probs * any_allowed.to(scores.dtype)
 
 
 class DenseGCNLayer(nn.Module):

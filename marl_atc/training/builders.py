@@ -141,7 +141,8 @@ def build_collector(cfg: TrainConfig, env_maker, policy: ProbabilisticActor):
     training = cfg.training
     frames = training.n_airspaces * training.steps_per_batch
     kwargs = dict(frames_per_batch=frames, total_frames=-1, device=cfg.device,
-                  storing_device=cfg.device, exploration_type=InteractionType.RANDOM)
+                  storing_device=cfg.device, exploration_type=InteractionType.RANDOM,
+                  auto_register_policy_transforms=False)
     if training.collector_backend == "sync":
         return Collector(env_maker(), policy, **kwargs)
     return Collector([env_maker] * training.num_collectors, policy, backend="ray", sync=True,

@@ -1,0 +1,4 @@
+# TorchRL TensorboardLogger under <run_dir>/<exp_name>; needs `pip install -e .[tensorboard]`.
+backend: tensorboard
+exp_name: train
+progress_bar: true

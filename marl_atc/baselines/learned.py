@@ -1,0 +1,133 @@
+"""Trained actors as policies on the batched core.
+
+:class:`LearnedPolicy` wraps one actor ``GraphNet``: observations from
+:func:`marl_atc.sim.observation.observations` (K = the checkpoint's ``n_intruders``), adjacency
+from ``sim.adjacency()``, logits under ``torch.inference_mode()``, masked by
+``sim.action_mask()``; greedy (argmax) by default, or sampled (``sample=True``) with Gumbel noise
+from a ``torch.Generator`` per run (seeded from the run's evaluation seed and a per-policy tag,
+so a run's draws do not depend on the other runs in its batch).
+
+:class:`GroupedPolicy` flies several actors in one batch of airspaces — the evaluation protocol
+puts the 5 checkpoints × 5 seeds of a (method, density) cell into one ``BatchedAirspace`` of 25
+airspaces, rows ``[c·S, (c+1)·S)`` belonging to checkpoint c.  Observations and adjacency are
+computed once per step (per distinct K) for the whole batch; each net then runs on its own rows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from marl_atc.sim.core import BatchedAirspace
+from marl_atc.sim.observation import observations
+
+from .base import POLICY_STREAM, RngLike
+
+__all__ = ["GroupedPolicy", "LearnedPolicy", "policy_inputs"]
+
+
+def policy_inputs(sim: BatchedAirspace, n_intruders: int, device: str | torch.device = "cpu"
+                  ) -> dict[str, torch.Tensor]:
+    """Network inputs of every airspace: ``obs [B, M, F]``, ``mask [B, M]``, ``adj_all``,
+    ``adj_c1``, ``adj_c2`` ``[B, M, M]`` and ``action_mask [B, M, 7]``."""
+    obs = observations(sim, sim.config.airspace, n_intruders)
+    a_all, a_c1, a_c2 = sim.adjacency()
+    as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
+    return {"obs": as_t(obs), "mask": as_t(sim.present), "adj_all": as_t(a_all),
+            "adj_c1": as_t(a_c1), "adj_c2": as_t(a_c2), "action_mask": as_t(sim.action_mask())}
+
+
+def _generator(seed: int, tag: int) -> torch.Generator:
+    state = np.random.SeedSequence([int(seed), POLICY_STREAM, 2, int(tag)]).generate_state(2)
+    g = torch.Generator()
+    g.manual_seed(int(state[0]) << 32 | int(state[1]))
+    return g
+
+
+class LearnedPolicy:
+    """One trained actor (module docstring).
+
+    Args:
+        actor_net: ``GraphNet``-like module, ``forward(obs, mask, adj_all, adj_c1, adj_c2)``
+            → ``[..., M, 7]`` logits.
+        n_intruders: K of the observation the net was trained on.
+        sample: sample from the masked softmax instead of taking the argmax.
+        name: label in result tables.
+        tag: mixed into the per-run sampling seeds (distinct per checkpoint of a cell).
+    """
+
+    def __init__(self, actor_net: torch.nn.Module, n_intruders: int, sample: bool = False,
+                 name: str = "learned", device: str | torch.device = "cpu", tag: int = 0):
+        self.net = actor_net.to(device).eval()
+        self.n_intruders = int(n_intruders)
+        self.sample = bool(sample)
+        self.name = name
+        self.device = device
+        self.tag = tag
+        self._gens: list[torch.Generator] | None = None
+
+    def reset(self, sim: BatchedAirspace, seeds: Sequence[int]) -> None:
+        self._gens = [_generator(s, self.tag) for s in seeds]
+
+    def act_inputs(self, inputs: dict[str, torch.Tensor], rows: np.ndarray,
+                   gens: Sequence[torch.Generator] | None) -> np.ndarray:
+        """Actions ``[len(rows), M]`` for the airspaces ``rows`` of precomputed ``inputs``."""
+        idx = torch.as_tensor(rows, dtype=torch.long, device=inputs["obs"].device)
+        sel = {k: v.index_select(0, idx) for k, v in inputs.items()}
+        with torch.inference_mode():
+            logits = self.net(sel["obs"], sel["mask"], sel["adj_all"], sel["adj_c1"],
+                              sel["adj_c2"]).float()
+            logits = logits.masked_fill(~sel["action_mask"], float("-inf"))
+            if self.sample:
+                if gens is None or len(gens) != len(rows):
+                    gens = [_generator(int(r), self.tag) for r in rows]
+                noise = torch.stack([torch.rand(logits.shape[1:], generator=g, dtype=torch.float64)
+                                     for g in gens]).to(logits.device)
+                gumbel = -torch.log(-torch.log(noise.clamp_min(1e-300)))
+                logits = logits + gumbel.to(logits.dtype)
+            actions = logits.argmax(dim=-1)
+            actions = torch.where(sel["mask"], actions, torch.zeros_like(actions))
+        return actions.cpu().numpy().astype(np.int64)
+
+    def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
+        inputs = policy_inputs(sim, self.n_intruders, self.device)
+        return self.act_inputs(inputs, np.arange(sim.n_airspaces), self._gens)
+
+
+class GroupedPolicy:
+    """Several policies sharing one batch: ``groups[k]`` = the airspace rows of ``policies[k]``.
+
+    Learned members share the observation/adjacency computation; any other member (a baseline)
+    is asked for the whole batch and its rows are kept.
+    """
+
+    def __init__(self, policies: Sequence, groups: Sequence[Sequence[int]], name: str = "grouped"):
+        if len(policies) != len(groups):
+            raise ValueError("one row group per policy is needed")
+        self.policies = list(policies)
+        self.groups = [np.asarray(g, dtype=np.int64) for g in groups]
+        self.name = name
+        self._gens: list[list[torch.Generator] | None] = [None] * len(self.policies)
+
+    def reset(self, sim: BatchedAirspace, seeds: Sequence[int]) -> None:
+        seeds = list(seeds)
+        for k, (p, rows) in enumerate(zip(self.policies, self.groups)):
+            if isinstance(p, LearnedPolicy):
+                self._gens[k] = [_generator(seeds[r], p.tag) for r in rows]
+            else:
+                p.reset(sim, seeds)
+
+    def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
+        out = np.zeros((sim.n_airspaces, sim.n_slots), np.int64)
+        cache: dict[int, dict[str, torch.Tensor]] = {}
+        for k, (p, rows) in enumerate(zip(self.policies, self.groups)):
+            if isinstance(p, LearnedPolicy):
+                key = p.n_intruders
+                if key not in cache:
+                    cache[key] = policy_inputs(sim, key, p.device)
+                out[rows] = p.act_inputs(cache[key], rows, self._gens[k])
+            else:
+                out[rows] = p.act(sim, rng)[rows]
+        return out

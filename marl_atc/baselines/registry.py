@@ -1,0 +1,56 @@
+"""``make_policy``: a baseline by name, or a trained actor from a checkpoint path."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from .learned import LearnedPolicy
+from .mvp import MVPConfig, MVPPolicy
+from .simple import NominalPolicy, NoopPolicy, RandomPolicy
+
+__all__ = ["BASELINES", "load_learned_policy", "make_policy"]
+
+#: Baseline name → factory(**options).
+BASELINES = {
+    "noop": lambda **kw: NoopPolicy(),
+    "random": lambda **kw: RandomPolicy(),
+    "nominal": lambda **kw: NominalPolicy(),
+    "mvp": lambda mvp=None, **kw: MVPPolicy(mvp),
+}
+
+
+def load_learned_policy(path: str | os.PathLike, sample: bool = False, device: str = "cpu",
+                        tag: int = 0, name: str | None = None
+                        ) -> tuple[LearnedPolicy, dict[str, Any]]:
+    """Load a checkpoint's actor as a :class:`LearnedPolicy`; returns ``(policy, config)``.
+
+    The method name defaults to the upper-cased graph layer (``"GAT"``, ``"GCN"``).
+    Raises ``FileNotFoundError`` / ``ValueError`` (from ``load_actor``) for a missing or
+    corrupt checkpoint.
+    """
+    from marl_atc.training.checkpoint import load_actor
+
+    net, config = load_actor(path, device=device)
+    sim_cfg = config.get("sim") or {}
+    n_intruders = int(sim_cfg.get("n_intruders", 0) or 0)
+    layer = str((config.get("model") or {}).get("layer", "learned"))
+    return LearnedPolicy(net, n_intruders, sample=sample, name=name or layer.upper(),
+                         device=device, tag=tag), config
+
+
+def make_policy(name_or_checkpoint: str | os.PathLike, *, sample: bool = False,
+                device: str = "cpu", mvp: MVPConfig | None = None, tag: int = 0):
+    """A policy by baseline name (``BASELINES``) or from a checkpoint file.
+
+    Anything that is not a baseline name is treated as a checkpoint path when it ends in
+    ``.pt`` or names an existing file; otherwise ``ValueError`` lists the valid names.
+    """
+    key = str(name_or_checkpoint)
+    if key in BASELINES:
+        return BASELINES[key](mvp=mvp)
+    if key.endswith(".pt") or Path(key).is_file():
+        return load_learned_policy(key, sample=sample, device=device, tag=tag)[0]
+    raise ValueError(f"unknown policy {key!r}: valid baselines are {sorted(BASELINES)}, or give "
+                     "the path of a checkpoint (.pt)")

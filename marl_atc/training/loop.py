@@ -1,0 +1,223 @@
+"""The training loop: collect ``[B, T]`` batches, GAE, one A2C (or PPO) update, log, checkpoint.
+
+Run directory layout (``cfg.run_dir``)::
+
+    last.pt            every ``checkpoint_every`` updates (atomic), the resume point
+    final.pt           when the budget is reached
+    <exp_name>/scalars/<metric>.csv   TorchRL CSVLogger output, one "update,value" row per update
+
+Budget: ``training.episodes`` finished airspace episodes (root ``done``; paper: 5000), or
+``training.max_updates`` updates if that is set and comes first.
+
+Resume: ``resume=True`` loads ``<run_dir>/last.pt`` - networks, optimiser, counters and the
+torch/numpy/python RNG states - trims CSV rows logged after that checkpoint and appends.  The
+simulator cannot be restored mid-episode, so a resumed run starts fresh episodes from an env seeded
+with ``(seed, updates done)``: deterministic, but not bit-identical to an uninterrupted run.  The
+config passed on resume is the one used (e.g. a larger budget); the networks must match.
+"""
+
+from __future__ import annotations
+
+import functools
+import random
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from marl_atc.configs import TrainConfig, config_to_dict
+from marl_atc.models import N_ACTIONS
+from marl_atc.rl import keys as K
+from marl_atc.training.builders import (
+    build_collector,
+    build_env,
+    build_loss,
+    build_modules,
+    build_optimizer,
+)
+from marl_atc.training.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
+from marl_atc.training.loggers import EpisodeTracker, log_scalars, make_logger, trim_csv_scalars
+from marl_atc.training.losses import compute_advantage, update
+
+__all__ = ["resolve_device", "train"]
+
+LAST, FINAL = "last.pt", "final.pt"
+
+
+def resolve_device(name: str) -> torch.device:
+    """``"auto"``: CUDA if available else CPU; ``"cuda[:N]"`` must be available."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(name)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError(f"device={name!r} requested but CUDA is not available "
+                           "(use device=cpu or device=auto)")
+    return dev
+
+
+def _rng_state() -> dict[str, Any]:
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    state = {"torch": torch.get_rng_state(),
+             "numpy": [kind, torch.from_numpy(keys.astype(np.int64)), int(pos), int(has_gauss),
+                       float(gauss)],
+             "python": list(random.getstate())}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def _set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    kind, keys, pos, has_gauss, gauss = state["numpy"]
+    np.random.set_state((kind, keys.numpy().astype(np.uint32), pos, has_gauss, gauss))
+    version, internal, gauss_next = state["python"]
+    random.setstate((version, tuple(internal), gauss_next))
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def _seed_everything(seed: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    random.seed(seed)
+
+
+def _budget_reached(cfg: TrainConfig, counters: dict[str, Any]) -> bool:
+    t = cfg.training
+    return (counters["episodes"] >= t.episodes
+            or (t.max_updates is not None and counters["updates"] >= t.max_updates))
+
+
+def _obs_and_action_dims(env) -> tuple[int, int]:
+    obs_dim = int(env.observation_spec[K.OBS_KEY].shape[-1])
+    spec = env.full_action_spec[K.ACTION_KEY]
+    n = getattr(spec, "n", None) or getattr(getattr(spec, "space", None), "n", None)
+    return obs_dim, int(n or N_ACTIONS)
+
+
+def train(cfg: TrainConfig) -> dict[str, Any]:
+    """Train actor and critic as configured; return a summary dict.
+
+    Summary keys: ``run_dir``, ``final_checkpoint``, ``counters`` and ``last_metrics`` (the last
+    update's logged scalars).
+    """
+    cfg.validate()
+    torch.set_num_threads(cfg.num_threads)
+    device = resolve_device(cfg.device)
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_dict = config_to_dict(cfg)
+
+    state = None
+    if (run_dir / LAST).exists():
+        if not cfg.resume:
+            raise FileExistsError(f"{run_dir / LAST} exists: pass resume=true to continue that "
+                                  "run, or choose another run_dir")
+        state = load_checkpoint(run_dir / LAST, map_location=device)
+    elif cfg.resume:
+        warnings.warn(f"resume=true but {run_dir / LAST} does not exist: starting a new run",
+                      stacklevel=2)
+    counters = dict(state["counters"]) if state else {
+        "episodes": 0, "frames": 0, "aircraft_steps": 0, "updates": 0, "wall_time_s": 0.0}
+
+    _seed_everything(cfg.seed)
+    env_seed = int(np.random.SeedSequence([cfg.seed, counters["updates"]]).generate_state(1)[0])
+    env_maker = functools.partial(build_env, cfg, env_seed)
+    probe = env_maker()
+    obs_dim, n_actions = _obs_and_action_dims(probe)
+    modules = build_modules(cfg.model, obs_dim, n_actions, device)
+    loss = build_loss(cfg.training, modules)
+    optimizer = build_optimizer(cfg.training, modules)
+    if state:
+        modules.actor_net.load_state_dict(state["actor"])
+        modules.critic_net.load_state_dict(state["critic"])
+        optimizer.load_state_dict(state["optimizer"])
+        _set_rng_state(state["rng"])
+        if cfg.logger.backend == "csv":
+            trim_csv_scalars(run_dir, cfg.logger.exp_name, counters["updates"])
+
+    def checkpoint(name: str) -> Path:
+        return save_checkpoint(run_dir / name, {
+            "format_version": FORMAT_VERSION,
+            "actor": modules.actor_net.state_dict(),
+            "critic": modules.critic_net.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "rng": _rng_state(),
+            "config": config_dict,
+            "counters": dict(counters),
+            "actor_spec": {"obs_dim": obs_dim, "n_actions": n_actions},
+        })
+
+    logger = make_logger(cfg.logger, run_dir, config_dict)
+    metrics: dict[str, float] = {}
+    if not _budget_reached(cfg, counters):
+        metrics = _run(cfg, probe, env_maker, modules, loss, optimizer, counters, logger,
+                       checkpoint)
+    else:
+        probe.close()
+    checkpoint(LAST)
+    final = checkpoint(FINAL)
+    return {"run_dir": str(run_dir), "final_checkpoint": str(final), "counters": counters,
+            "last_metrics": metrics}
+
+
+def _run(cfg, env, env_maker, modules, loss, optimizer, counters, logger, checkpoint
+         ) -> dict[str, float]:
+    from tqdm.auto import tqdm
+
+    t = cfg.training
+    if t.collector_backend == "sync":
+        collector = build_collector(cfg, lambda: env, modules.policy)
+    else:
+        env.close()
+        collector = build_collector(cfg, env_maker, modules.policy)
+    n_envs = t.n_airspaces * (t.num_collectors if t.collector_backend == "ray" else 1)
+    tracker = EpisodeTracker(n_envs, cfg.sim.reward.crash_penalty)
+    bar = tqdm(total=t.episodes, initial=min(counters["episodes"], t.episodes), unit="ep",
+               disable=not cfg.logger.progress_bar, dynamic_ncols=True)
+    metrics: dict[str, float] = {}
+    episode_means: dict[str, float] = {}
+    tic = time.perf_counter()
+    try:
+        for batch in collector:
+            batch = batch.to(modules.actor_net.head[0].weight.device)
+            n_eps = tracker.update(batch)
+            airspace_steps = batch.numel()
+            aircraft_steps = int(batch.get(K.MASK_KEY).sum())
+            if t.reward_scale != 1.0:
+                key = ("next", *K.REWARD_KEY)
+                batch.set(key, batch.get(key) * t.reward_scale)
+            compute_advantage(loss, batch, t)
+            stats = update(loss, optimizer, modules, batch, t)
+            collector.update_policy_weights_()
+
+            toc = time.perf_counter()
+            elapsed, tic = toc - tic, toc
+            counters["updates"] += 1
+            counters["episodes"] += n_eps
+            counters["frames"] += airspace_steps
+            counters["aircraft_steps"] += aircraft_steps
+            counters["wall_time_s"] += elapsed
+            # Last finished episodes' means stay logged until newer episodes finish.
+            episode_means = tracker.pop_means() or episode_means
+            metrics = {**stats, **episode_means,
+                       "episodes": counters["episodes"],
+                       "aircraft_steps_per_s": aircraft_steps / elapsed,
+                       "airspace_steps_per_s": airspace_steps / elapsed,
+                       "mean_aircraft_present": aircraft_steps / airspace_steps}
+            log_scalars(logger, metrics, counters["updates"])
+            bar.update(min(counters["episodes"], t.episodes) - bar.n)
+            bar.set_postfix(ret=f"{episode_means.get('episode_return_per_aircraft', 0.0):.2f}",
+                            crashes=f"{episode_means.get('crashed_aircraft_per_episode', 0.0):.1f}",
+                            refresh=False)
+            if counters["updates"] % cfg.checkpoint_every == 0:
+                checkpoint(LAST)
+            if _budget_reached(cfg, counters):
+                break
+    finally:
+        bar.close()
+        collector.shutdown()
+    return metrics

@@ -1,0 +1,29 @@
+"""Command-line entry point: ``python train/train.py [overrides]`` (Hydra, config ``conf/train.yaml``).
+
+Hydra composes and type-checks the config against the ``marl_atc.configs`` schemas; the result is
+converted to a plain ``TrainConfig`` dataclass and handed to :func:`marl_atc.training.train`, so
+the library never depends on Hydra.  The job's output directory is the run directory.
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from marl_atc.configs import TrainConfig, register_configs
+
+register_configs()
+
+
+@hydra.main(config_path="../conf", config_name="train", version_base="1.3")
+def main(cfg: DictConfig) -> float | None:
+    """Train one configuration; returns the last mean episode return (for sweepers)."""
+    from marl_atc.training import train
+
+    config: TrainConfig = OmegaConf.to_object(cfg)
+    summary = train(config)
+    return summary["last_metrics"].get("episode_return_per_aircraft")
+
+
+if __name__ == "__main__":
+    main()
