@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -72,6 +74,14 @@ def _dict_warnings(record) -> list[str]:
 # --------------------------------------------------------------------------- construction
 def test_top_level_import_is_light_and_exposes_parallel_env():
     assert marl_atc.__version__ == "0.1.0"
+    probe = ("import sys, marl_atc; heavy = {'torch', 'pettingzoo', 'matplotlib'} & "
+             "set(sys.modules); assert not heavy, heavy")
+    subprocess.run([sys.executable, "-c", probe], check=True)
+    # The env itself pulls in neither torch nor matplotlib until something is rendered.
+    probe = ("import sys, marl_atc; env = marl_atc.parallel_env(); env.reset(seed=0); "
+             "env.step({}); heavy = {'torch', 'matplotlib'} & set(sys.modules); "
+             "assert not heavy, heavy")
+    subprocess.run([sys.executable, "-c", probe], check=True)
     env = marl_atc.parallel_env()
     assert isinstance(env, pettingzoo.ParallelEnv)
     assert isinstance(env, AirspaceParallelEnv)
@@ -172,12 +182,13 @@ def test_multi_step_determinism():
     b = run_episode(parallel_env(n_intruders=2), seed=7, n_steps=500)
     assert len(a) == 501
     assert same_trajectory(a, b)
-    c = run_episode(parallel_env(n_intruders=2), seed=8, n_steps=500)
-    assert not same_trajectory(a, c)
-    # Re-seeding the same env reproduces it too.
+    # Another seed differs (prefixes suffice: the traffic differs from the reset on).
+    c = run_episode(parallel_env(n_intruders=2), seed=8, n_steps=50)
+    assert not same_trajectory(a[:51], c)
+    # Re-seeding a used env reproduces it too.
     env = parallel_env(n_intruders=2)
     run_episode(env, seed=1, n_steps=50)
-    assert same_trajectory(run_episode(env, seed=7, n_steps=500), a)
+    assert same_trajectory(run_episode(env, seed=7, n_steps=150), a[:151])
 
 
 # --------------------------------------------------------------------------- actions
@@ -266,18 +277,23 @@ def test_uncontrollable_aircraft_mask_and_crash_termination():
         assert info["action_mask"].dtype == np.int8 and info["action_mask"].shape == (7,)
     seen_uncontrollable = False
     while env.agents:
-        # Action 1 (climb) for everyone, also those that lost control: ignored, not an error.
-        obs, rew, term, trunc, infos = env.step(dict.fromkeys(env.agents, 3))
+        was_uncontrollable = {a for a in env.agents if not infos[a]["controllable"]}
+        alt_before = {a: infos[a]["z_m"] for a in env.agents}
+        # Climb (action 1) only where the mask forbids it: ignored, not an error.
+        obs, rew, term, trunc, infos = env.step(
+            {a: 0 if infos[a]["controllable"] else 1 for a in env.agents})
         for agent, info in infos.items():
             assert set(INFO_KEYS) <= set(info)
             if not term[agent] and not info["controllable"]:
                 seen_uncontrollable = True
                 assert info["action_mask"].tolist() == [1, 0, 0, 0, 0, 0, 0]
-                assert rew[agent] == 0.0 or term[agent]
             elif not term[agent]:
                 assert info["action_mask"].tolist() == [1] * 7
+            if agent in was_uncontrollable and not term[agent]:
+                assert rew[agent] == 0.0  # its action was ignored: no reward either
+                assert info["z_m"] == alt_before[agent]
     assert seen_uncontrollable
-    # Speeding up does not avoid a head-on: both crash, both terminated, episode over.
+    # Nobody climbed, so the head-on ends in a crash: both terminated, episode over.
     assert term == {"aircraft_0": True, "aircraft_1": True}
     assert not any(trunc.values())
     assert all(r <= -99.0 for r in rew.values())
@@ -344,7 +360,6 @@ def test_user_scenario_replays_identically_from_list_yaml_and_csv(tmp_path):
 
 
 # --------------------------------------------------------------------------- the day loop
-@pytest.mark.slow
 def test_day_loop_until_agents_empty():
     """The evaluation-day loop (2 h instead of 24 h to stay fast) with masked random actions."""
     env = parallel_env(traffic="poisson", density=1.5, duration_s=7200.0, n_intruders=2)

@@ -1,21 +1,20 @@
-# ruff: noqa: E501
 """
 # Airspace
 
-| Import               | `from marl_atc.env import parallel_env` (also `marl_atc.parallel_env`)      |
-|----------------------|------------------------------------------------------------------------------|
-| Registered id        | `marl_atc/Airspace-v0` (`pettingzoo.make("parallel", ...)` or `"aec"`)       |
-| Actions              | Discrete                                                                     |
-| Parallel API         | Yes (AEC through `parallel_to_aec`, or `marl_atc.env.aec_env`)               |
-| Manual Control       | No                                                                           |
-| Agents               | `agents = ['aircraft_0', 'aircraft_1', ...]`, appearing and leaving in-episode |
-| Agents (possible)    | training: `2·(max_total // 2)` = 30; poisson: a bound from the density (below); scenario: scenario aircraft |
-| Action Shape         | `Discrete(7)`                                                                |
-| Action Values        | 0 no action, 1 climb 100 m, 2 descend 100 m, 3 speed +5 m/s, 4 speed −5 m/s, 5 left 5°, 6 right 5° |
-| Observation Shape    | `(9 + 7·K,)`, K = `n_intruders` (default 0: `(9,)`)                          |
-| Observation Values   | `Box(-inf, inf)`, float32; normalised, mostly within [−1, 1]                 |
-| State Shape          | `(len(possible_agents) · 11,)`                                               |
-| State Values         | `Box(-inf, inf)`, float32                                                    |
+| Import             | `from marl_atc.env import parallel_env` (or `marl_atc.parallel_env`) |
+|--------------------|----------------------------------------------------------------------|
+| Registered id      | `marl_atc/Airspace-v0`, once `marl_atc.env` is imported              |
+| Actions            | Discrete                                                             |
+| Parallel API       | Yes (AEC: `parallel_to_aec(env)` or `marl_atc.env.aec_env()`)        |
+| Manual Control     | No                                                                   |
+| Agents             | `['aircraft_0', 'aircraft_1', ...]`, entering and leaving in-episode |
+| Agents (possible)  | training 30 (`max_total`); poisson: bound (below); scenario: its size |
+| Action Shape       | `Discrete(7)`                                                        |
+| Action Values      | 0 none, 1/2 climb/descend 100 m, 3/4 speed ±5 m/s, 5/6 turn left/right 5° |
+| Observation Shape  | `(9 + 7·K,)`, K = `n_intruders` (default 0, i.e. `(9,)`)             |
+| Observation Values | `Box(-inf, inf)`, float32; normalised, mostly within [−1, 1]         |
+| State Shape        | `(len(possible_agents) · 11,)`                                       |
+| State Values       | `Box(-inf, inf)`, float32                                            |
 
 ## Description
 
@@ -79,10 +78,10 @@ and every action completes within its 5 s step.
 * An action for a name that is not in ``env.agents`` (a typo, an aircraft that already left or has
   not entered yet), or a value that is not an integer in 0–6 (``7``, ``-1``, ``2.5``, NaN, a
   string), raises ``ValueError`` naming the agent and the value; nothing is stepped.
-* An aircraft that lost control (it entered another's C2 and the seeded RNG picked it) ignores its
-  actions: a nonzero action is silently replaced by 0, not an error.  ``infos[agent]["action_mask"]``
-  then allows only action 0.  It regains control when that pair leaves C2 (unless
-  ``uncontrollable_permanent=True``).
+* An aircraft that lost control (it entered another's C2 and the seeded RNG picked it) ignores
+  its actions: a nonzero action is silently replaced by 0, not an error.  Its
+  ``infos[agent]["action_mask"]`` then allows only action 0.  It regains control when that pair
+  leaves C2 (unless ``uncontrollable_permanent=True``).
 
 ## Rewards
 
@@ -94,6 +93,7 @@ Per aircraft per step (SPEC §5; paper eq. 6–9): ``r = R(s, a, s') + γ·Φ(s'
   k = 0.1) when no aircraft is within its C1; ``b·(max(d_h/R_C2, d_z/H_C2) − 1)`` toward its
   nearest C2 intruder (eq. 9 with c1 = b/2R_C2, c2 = b/2H_C2, b = 1) when one is in its C2;
   0 otherwise, while uncontrollable, and after exit or crash.  ``shaping=False`` drops ``F``.
+* A crash gives ``−100 − Φ(s)`` (Φ after it is 0); an exit ``R − Φ(s)``.
 * An aircraft that was uncontrollable at the start of the step gets 0, unless it crashed.
   A newly entered aircraft gets 0 in its first dicts.
 
@@ -305,8 +305,8 @@ class AirspaceParallelEnv(ParallelEnv):
             return 0
         try:
             arr = np.asarray(value)
-        except Exception:  # noqa: BLE001 - anything unconvertible is a bad action
-            arr = np.asarray(object())
+        except (TypeError, ValueError):  # ragged lists and the like
+            arr = np.asarray(None)
         scalar = arr.reshape(()).item() if arr.size == 1 else None
         problem = None
         if isinstance(scalar, bool) or not isinstance(scalar, (int, float)):

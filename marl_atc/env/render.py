@@ -1,7 +1,7 @@
 """Radar-style rendering of one airspace with matplotlib (imported lazily, on first draw).
 
 Left: top view (east/north, km) with the sector circle, each aircraft as a marker with a heading
-vector (one minute of flight), a dashed desired-heading hint, its C1 (dotted) and C2 (solid)
+vector (one minute of flight), a thinner green desired-heading hint, its C1 (dotted) and C2 (solid)
 rings, a label ``aircraft_<k>`` + flight level and speed, and crash marks.  Right: side view
 (east vs altitude) with each aircraft's C2 half-height and a hint toward its desired altitude.
 Uncontrollable aircraft are drawn in orange, controllable ones in blue.
@@ -91,61 +91,37 @@ class AirspaceRenderer:
                                      right=0.98, bottom=0.09, top=0.88)
         self.ax_top = self.fig.add_subplot(grid[0])
         self.ax_side = self.fig.add_subplot(grid[1])
+        self._setup_axes()
+        self._dynamic: list = []
+        self._background = None
 
     # ------------------------------------------------------------------ drawing
-    def _draw_top(self, f: RenderFrame) -> None:
+    def _setup_axes(self) -> None:
+        """Static parts, drawn once: redrawing axes and ticks every frame costs more than the
+        aircraft themselves."""
+        from matplotlib.lines import Line2D
         from matplotlib.patches import Circle
 
-        ax, air = self.ax_top, self.air
+        air = self.air
         r_km = air.radius_m / 1000.0
-        ax.clear()
+        ax = self.ax_top
         ax.add_patch(Circle((0, 0), r_km, fill=False, color="black", lw=1.5))
         ax.set_xlim(-1.08 * r_km, 1.08 * r_km)
         ax.set_ylim(-1.08 * r_km, 1.08 * r_km)
         ax.set_aspect("equal")
         ax.set_xlabel("east (km)")
         ax.set_ylabel("north (km)")
-        ax.set_title("top view")
+        ax.set_title("top view (rings: C2 solid, C1 dotted)", fontsize=10)
         ax.grid(True, alpha=0.25)
-        x, y = f.x_m / 1000.0, f.y_m / 1000.0
-        colours = np.where(f.controllable, _CONTROLLABLE, _UNCONTROLLABLE)
-        for k in range(len(f.names)):
-            ax.add_patch(Circle((x[k], y[k]), air.c2_radius_m / 1000.0, fill=False,
-                                color=colours[k], lw=0.9, alpha=0.8))
-            ax.add_patch(Circle((x[k], y[k]), air.c1_radius_m / 1000.0, fill=False,
-                                color=colours[k], lw=0.6, ls=":", alpha=0.6))
-        if f.names:
-            h = np.deg2rad(f.heading_deg)
-            lead_km = f.speed_mps * _LEAD_TIME_S / 1000.0
-            ax.quiver(x, y, lead_km * np.sin(h), lead_km * np.cos(h), color=colours,
-                      angles="xy", scale_units="xy", scale=1.0, width=0.004)
-            hd = np.deg2rad(f.desired_heading_deg)
-            hint_km = 0.6 * lead_km
-            for k in range(len(f.names)):
-                ax.annotate("", xy=(x[k] + hint_km[k] * np.sin(hd[k]),
-                                    y[k] + hint_km[k] * np.cos(hd[k])),
-                            xytext=(x[k], y[k]),
-                            arrowprops={"arrowstyle": "->", "color": _DESIRED, "ls": "--",
-                                        "lw": 1.0})
-            ax.scatter(x, y, c=colours, s=28, zorder=3, edgecolors="black", linewidths=0.4)
-            for k, name in enumerate(f.names):
-                fl = f.z_m[k] * _FEET_PER_M / 100.0
-                # Alternate sides so that the two labels of a close pair do not overprint.
-                dy = 6 if k % 2 == 0 else -18
-                ax.annotate(f"{name}\nFL{fl:03.0f} {f.speed_mps[k]:.0f} m/s", (x[k], y[k]),
-                            xytext=(6, dy), textcoords="offset points", fontsize=6.5,
-                            color=colours[k])
-        if f.crashes:
-            cx = [c[1] / 1000.0 for c in f.crashes]
-            cy = [c[2] / 1000.0 for c in f.crashes]
-            ax.scatter(cx, cy, marker="x", s=90, c=_CRASH, linewidths=2.0, zorder=4,
-                       label="crash")
-            ax.legend(loc="upper right", fontsize=7)
+        handles = [
+            Line2D([], [], color=_CONTROLLABLE, marker="o", ls="", label="controllable"),
+            Line2D([], [], color=_UNCONTROLLABLE, marker="o", ls="", label="uncontrollable"),
+            Line2D([], [], color=_DESIRED, label="desired heading / altitude"),
+            Line2D([], [], color=_CRASH, marker="x", ls="", mew=2, label="crash"),
+        ]
+        ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.8)
 
-    def _draw_side(self, f: RenderFrame) -> None:
-        ax, air = self.ax_side, self.air
-        r_km = air.radius_m / 1000.0
-        ax.clear()
+        ax = self.ax_side
         ax.set_xlim(-1.05 * r_km, 1.05 * r_km)
         margin = 0.15 * (air.alt_max_m - air.alt_min_m)
         ax.set_ylim(air.alt_min_m - margin, air.alt_max_m + margin)
@@ -153,52 +129,122 @@ class AirspaceRenderer:
             ax.axhline(alt, color="black", lw=0.8, ls="--", alpha=0.6)
         ax.set_xlabel("east (km)")
         ax.set_ylabel("altitude (m)")
-        ax.set_title("side view (dashes: envelope; green: desired altitude)")
+        ax.set_title("side view (dashes: envelope; bars: C2 half-height)", fontsize=10)
         ax.grid(True, alpha=0.25)
+
+    def _draw_top(self, f: RenderFrame) -> list:
+        from matplotlib.collections import PatchCollection
+        from matplotlib.patches import Circle
+
+        ax, air = self.ax_top, self.air
+        artists: list = []
+        x, y = f.x_m / 1000.0, f.y_m / 1000.0
+        colours = np.where(f.controllable, _CONTROLLABLE, _UNCONTROLLABLE)
+        if f.names:
+            for radius_m, style in ((air.c2_radius_m, {"lw": 0.9, "alpha": 0.8}),
+                                    (air.c1_radius_m, {"lw": 0.6, "ls": ":", "alpha": 0.6})):
+                rings = PatchCollection([Circle((xk, yk), radius_m / 1000.0)
+                                         for xk, yk in zip(x, y, strict=True)],
+                                        facecolors="none", edgecolors=colours, **style)
+                artists.append(ax.add_collection(rings))
+            h = np.deg2rad(f.heading_deg)
+            lead_km = f.speed_mps * _LEAD_TIME_S / 1000.0
+            artists.append(ax.quiver(x, y, lead_km * np.sin(h), lead_km * np.cos(h),
+                                     color=colours, angles="xy", scale_units="xy", scale=1.0,
+                                     width=0.004, zorder=3))
+            hd = np.deg2rad(f.desired_heading_deg)
+            # Longer and thinner than the heading vector, on top, so it shows even when the
+            # two directions nearly agree.
+            hint_km = 1.5 * lead_km
+            artists.append(ax.quiver(x, y, hint_km * np.sin(hd), hint_km * np.cos(hd),
+                                     color=_DESIRED, angles="xy", scale_units="xy", scale=1.0,
+                                     width=0.002, alpha=0.9, zorder=3.5))
+            artists.append(ax.scatter(x, y, c=colours, s=28, zorder=4, edgecolors="black",
+                                      linewidths=0.4))
+            for k, name in enumerate(f.names):
+                fl = f.z_m[k] * _FEET_PER_M / 100.0
+                # Alternate sides so that the two labels of a close pair do not overprint.
+                dy = 6 if k % 2 == 0 else -18
+                artists.append(ax.annotate(
+                    f"{name}\nFL{fl:03.0f} {f.speed_mps[k]:.0f} m/s", (x[k], y[k]),
+                    xytext=(6, dy), textcoords="offset points", fontsize=6.5,
+                    color=colours[k]))
+        if f.crashes:
+            artists.append(ax.scatter([c[1] / 1000.0 for c in f.crashes],
+                                      [c[2] / 1000.0 for c in f.crashes], marker="x", s=90,
+                                      c=_CRASH, linewidths=2.0, zorder=5))
+        return artists
+
+    def _draw_side(self, f: RenderFrame) -> list:
+        ax, air = self.ax_side, self.air
+        artists: list = []
         if f.names:
             x = f.x_m / 1000.0
             colours = np.where(f.controllable, _CONTROLLABLE, _UNCONTROLLABLE)
             h_c2 = air.c2_half_height_m
-            ax.vlines(x, f.z_m - h_c2, f.z_m + h_c2, colors=colours, lw=0.8, alpha=0.6)
-            ax.scatter(np.r_[x, x], np.r_[f.z_m - h_c2, f.z_m + h_c2], marker="_", s=20,
-                       c=np.r_[colours, colours], alpha=0.6)
-            ax.vlines(x, f.z_m, f.desired_alt_m, colors=_DESIRED, linestyles=":", lw=1.0)
-            ax.scatter(x, f.desired_alt_m, marker="_", s=60, c=_DESIRED, zorder=2)
-            ax.scatter(x, f.z_m, c=colours, s=28, zorder=3, edgecolors="black",
-                       linewidths=0.4)
+            artists.append(ax.vlines(x, f.z_m - h_c2, f.z_m + h_c2, colors=colours, lw=0.8,
+                                     alpha=0.6))
+            artists.append(ax.vlines(x, f.z_m, f.desired_alt_m, colors=_DESIRED,
+                                     linestyles=":", lw=1.0))
+            artists.append(ax.scatter(x, f.desired_alt_m, marker="_", s=60, c=_DESIRED,
+                                      zorder=2))
+            artists.append(ax.scatter(x, f.z_m, c=colours, s=28, zorder=3, edgecolors="black",
+                                      linewidths=0.4))
             for k, name in enumerate(f.names):
-                ax.annotate(name.removeprefix("aircraft_"), (x[k], f.z_m[k]),
-                            xytext=(4, 4 if k % 2 == 0 else -10), textcoords="offset points",
-                            fontsize=7, color=colours[k])
+                artists.append(ax.annotate(
+                    name.removeprefix("aircraft_"), (x[k], f.z_m[k]),
+                    xytext=(4, 4 if k % 2 == 0 else -10), textcoords="offset points",
+                    fontsize=7, color=colours[k]))
         if f.crashes:
-            ax.scatter([c[1] / 1000.0 for c in f.crashes], [c[3] for c in f.crashes],
-                       marker="x", s=90, c=_CRASH, linewidths=2.0, zorder=4)
+            artists.append(ax.scatter([c[1] / 1000.0 for c in f.crashes],
+                                      [c[3] for c in f.crashes], marker="x", s=90, c=_CRASH,
+                                      linewidths=2.0, zorder=4))
+        return artists
+
+    def _blit(self) -> None:
+        """Render the static background once, then only the dynamic artists on top of it:
+        re-rendering ticks and labels would otherwise dominate the cost of a frame."""
+        canvas = self.fig.canvas
+        if self._background is None:
+            for artist in self._dynamic:
+                artist.set_visible(False)
+            canvas.draw()
+            self._background = canvas.copy_from_bbox(self.fig.bbox)
+            for artist in self._dynamic:
+                artist.set_visible(True)
+        else:
+            canvas.restore_region(self._background)
+        renderer = canvas.get_renderer()
+        for artist in self._dynamic:
+            artist.draw(renderer)
 
     def draw(self, frame: RenderFrame) -> np.ndarray | None:
         """Draw one frame; ``rgb_array`` returns it as ``[H, W, 3]`` uint8, ``human`` None."""
-        self._draw_top(frame)
-        self._draw_side(frame)
+        for artist in self._dynamic:
+            artist.remove()
         hours, rem = divmod(int(round(frame.time_s)), 3600)
         minutes, seconds = divmod(rem, 60)
         n_unc = int(np.count_nonzero(~frame.controllable))
-        self.fig.suptitle(
+        title = self.fig.text(
+            0.5, 0.965,
             f"t = {hours:02d}:{minutes:02d}:{seconds:02d} (step {frame.step})   aircraft "
             f"{len(frame.names)} ({n_unc} uncontrollable)   entered {frame.n_spawned}   "
             f"exited {frame.n_exited}   crashed {frame.n_crashed}   C2 conflicts "
-            f"{frame.n_conflicts}", fontsize=10)
+            f"{frame.n_conflicts}", ha="center", va="top", fontsize=10)
+        self._dynamic = [title, *self._draw_top(frame), *self._draw_side(frame)]
         if self.mode == "rgb_array":
-            canvas = self.fig.canvas
-            canvas.draw()
-            return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+            self._blit()
+            return np.asarray(self.fig.canvas.buffer_rgba())[..., :3].copy()
         if _is_interactive_backend():
             import matplotlib.pyplot as plt
 
-            # pause() refreshes the *active* figure, which need not be ours.
+            # A window may be resized at any time, so no cached background here; pause()
+            # refreshes the *active* figure, which need not be ours.
             plt.figure(self.fig.number)
             self.fig.canvas.draw_idle()
             plt.pause(1.0 / self.fps)
         else:
-            self.fig.canvas.draw()
+            self._blit()
         return None
 
     def close(self) -> None:

@@ -1,0 +1,74 @@
+"""Rendering of the PettingZoo face: PettingZoo's render_test and a two-aircraft frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pettingzoo.test import render_test
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from marl_atc.env import parallel_env
+
+# Converging at the same level, one of them well off its desired state, so every element of
+# the drawing (rings, hints, labels, side view) has something to show.
+TWO_AIRCRAFT = [
+    {"x_m": -40_000.0, "y_m": 0.0, "z_m": 8000.0, "heading_deg": 90.0, "speed_mps": 230.0,
+     "desired_alt_m": 9000.0, "desired_speed_mps": 240.0, "desired_heading_deg": 60.0},
+    {"x_m": 40_000.0, "y_m": 0.0, "z_m": 8000.0, "heading_deg": 270.0, "speed_mps": 230.0,
+     "desired_alt_m": 8000.0, "desired_speed_mps": 230.0, "desired_heading_deg": 270.0},
+]
+
+
+def test_pettingzoo_render_test():
+    # render_test wants an AEC env factory that takes render_mode (SPEC §11).
+    render_test(lambda render_mode=None: parallel_to_aec(
+        parallel_env(render_mode=render_mode, max_total=6)))
+
+
+def test_rgb_array_frame_of_two_aircraft(tmp_path):
+    env = parallel_env(render_mode="rgb_array", scenario=TWO_AIRCRAFT)
+    env.reset(seed=0)
+    frame = env.render()
+    assert isinstance(frame, np.ndarray) and frame.dtype == np.uint8
+    assert frame.ndim == 3 and frame.shape[2] == 3 and min(frame.shape[:2]) >= 200
+    # Not blank: many distinct colours, including the controllable-aircraft blue.
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 50
+    blue = (frame[..., 2] > 150) & (frame[..., 0] < 80)
+    assert blue.sum() > 100
+    for _ in range(33):  # into C2: one aircraft turns uncontrollable (drawn orange)
+        infos = env.step({})[4]
+    assert sorted(info["controllable"] for info in infos.values()) == [False, True]
+    later = env.render()
+    assert later.shape == frame.shape and not np.array_equal(later, frame)
+    orange = (later[..., 0] > 200) & (later[..., 1] > 100) & (later[..., 1] < 160) \
+        & (later[..., 2] < 60)
+    assert orange.sum() > 30
+
+    import matplotlib.image
+
+    path = tmp_path / "frame.png"
+    matplotlib.image.imsave(path, later)
+    assert path.stat().st_size > 1000
+    assert matplotlib.image.imread(path).shape[:2] == later.shape[:2]
+    env.close()
+    assert env._renderer is None
+
+
+def test_human_mode_returns_none_and_close_releases_the_figure():
+    import matplotlib.pyplot as plt
+
+    n_before = len(plt.get_fignums())
+    env = parallel_env(render_mode="human", scenario=TWO_AIRCRAFT)
+    env.reset(seed=0)  # human mode draws on reset and every step
+    env.step({})
+    assert env.render() is None
+    assert len(plt.get_fignums()) == n_before + 1
+    env.close()
+    assert len(plt.get_fignums()) == n_before
+
+
+def test_render_without_mode_warns_and_returns_none():
+    env = parallel_env()
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
