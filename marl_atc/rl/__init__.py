@@ -5,7 +5,7 @@
   agents come and go (``batch_size=[1]``).
 """
 
-from .adapter import PettingZooGraphAdapter, fully_connected_adjacency
+from .adapter import PettingZooGraphAdapter, default_episode_end
 from .env import AirspaceGraphEnv, default_max_slots
 from .keys import (
     ACTION_KEY,
@@ -33,5 +33,5 @@ __all__ = [
     "CRASH_EVENTS_KEY", "DONE_KEY", "EPISODE_DONE_KEY", "EPISODE_TERMINATED_KEY",
     "EPISODE_TRUNCATED_KEY", "GROUP", "MASK_KEY", "N_AIRCRAFT_KEY", "OBS_KEY", "REWARD_KEY",
     "TERMINATED_KEY", "TRUNCATED_KEY", "AirspaceGraphEnv", "PettingZooGraphAdapter",
-    "default_max_slots", "fully_connected_adjacency",
+    "default_episode_end", "default_max_slots",
 ]
