@@ -4,8 +4,9 @@ Run: ``.venv/bin/python benchmarks/bench_layers.py [--batch 64 --nodes 20 --dim 
 
 For each layer kind it copies the own layer's weights into PyG's, checks that both give the same
 output on the same masked graph (PyG gets the adjacency pre-masked, since it does not mask
-columns itself), checks that both run under ``torch.vmap``, and prints the median time of one
-forward + backward call.  Also times the full ``GraphNet`` actor for scale.
+columns itself), checks that both run under ``torch.vmap``, and prints the time of one
+forward + backward call (candidates interleaved, median over rounds).  Also times the full
+``GraphNet`` actor for scale.  Exits non-zero if own and PyG disagree or own fails under vmap.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -31,22 +33,30 @@ except ImportError:  # pragma: no cover - PyG is an optional comparison only
 
 
 def _time(fns: dict[str, Callable[[], torch.Tensor]], calls: int, rounds: int = 7,
-          warmup: int = 10) -> dict[str, float]:
-    """Median over ``rounds`` of the mean seconds of ``fn().sum().backward()``.
+          warmup: int = 10) -> dict[str, tuple[float, float]]:
+    """Per-call (wall, CPU) seconds of ``fn().sum().backward()``, medians over ``rounds``.
 
-    The candidates are interleaved round by round so that machine noise hits them alike.
+    Candidates are interleaved round by round so that machine noise hits them alike.  CPU time
+    (all threads of this process) is the steadier number on a shared machine; wall time is what
+    a lone run would see.
     """
     for fn in fns.values():
         for _ in range(warmup):
             fn().sum().backward()
-    samples: dict[str, list[float]] = {name: [] for name in fns}
+    wall: dict[str, list[float]] = {name: [] for name in fns}
+    cpu: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(rounds):
         for name, fn in fns.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for _ in range(calls):
                 fn().sum().backward()
-            samples[name].append((time.perf_counter() - t0) / calls)
-    return {name: statistics.median(v) for name, v in samples.items()}
+            wall[name].append((time.perf_counter() - t0) / calls)
+            cpu[name].append((time.process_time() - c0) / calls)
+    return {name: (statistics.median(wall[name]), statistics.median(cpu[name])) for name in fns}
+
+
+def _ms(t: tuple[float, float]) -> str:
+    return f"{t[0] * 1e3:7.3f} ms wall / {t[1] * 1e3:7.3f} ms CPU"
 
 
 def _pyg_pair(kind: str, dim: int, heads: int):
@@ -101,11 +111,12 @@ def main() -> None:
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, "
           f"x [{b}, {n}, {d}], {mask.float().mean():.2f} present, forward+backward per call")
 
+    failures: list[str] = []
     for kind in ("gcn", "gat"):
         if DenseGCNConv is None:
             own = DenseGCNLayer(d, d) if kind == "gcn" else DenseGATLayer(d, d, heads=args.heads)
-            t_own = _time({"own": lambda: own(x, adj, mask)}, args.calls)["own"]
-            print(f"{kind}: own {t_own * 1e3:7.3f} ms   (torch_geometric not installed)")
+            t_own = _time({"own": partial(own, x, adj, mask)}, args.calls)["own"]
+            print(f"{kind}: own {_ms(t_own)}   (torch_geometric not installed)")
             continue
         own, pyg = _pyg_pair(kind, d, args.heads)
         with torch.no_grad():
@@ -113,8 +124,7 @@ def main() -> None:
             got = _pyg_call(pyg, x, adj, mask)
             err = (ref - got).abs().max().item()
         vmap_ok = {}
-        for name, f in (("own", lambda xx, aa, mm: own(xx, aa, mm)),
-                        ("pyg", lambda xx, aa, mm: _pyg_call(pyg, xx, aa, mm))):
+        for name, f in (("own", own), ("pyg", partial(_pyg_call, pyg))):
             try:
                 with torch.no_grad():
                     v = torch.vmap(f)(x.view(4, -1, n, d), adj.view(4, -1, n, n),
@@ -122,17 +132,23 @@ def main() -> None:
                 vmap_ok[name] = torch.allclose(v.reshape(b, n, d), ref, atol=1e-5)
             except Exception as exc:  # report, do not crash the benchmark
                 vmap_ok[name] = f"fails ({type(exc).__name__})"
-        t = _time({"own": lambda: own(x, adj, mask),
-                   "pyg": lambda: _pyg_call(pyg, x, adj, mask)}, args.calls)
+        t = _time({"own": partial(own, x, adj, mask),
+                   "pyg": partial(_pyg_call, pyg, x, adj, mask)}, args.calls)
         t_own, t_pyg = t["own"], t["pyg"]
-        print(f"{kind}: own {t_own * 1e3:7.3f} ms | PyG dense {t_pyg * 1e3:7.3f} ms | "
-              f"max |own - PyG| {err:.1e} | vmap own={vmap_ok['own']} pyg={vmap_ok['pyg']}")
+        print(f"{kind}: own {_ms(t_own)} | PyG dense {_ms(t_pyg)}\n"
+              f"     max |own - PyG| {err:.1e} | vmap own={vmap_ok['own']} pyg={vmap_ok['pyg']}")
+        if err > 1e-4:
+            failures.append(f"{kind}: own and PyG outputs differ by {err:.1e}")
+        if vmap_ok["own"] is not True:
+            failures.append(f"{kind}: own layer under vmap: {vmap_ok['own']}")
 
     obs = torch.randn(b, n, 9)
     for kind in ("gcn", "gat"):
         net = make_actor_net(9, layer=kind)
-        t_net = _time({"net": lambda: net(obs, mask, adj, adj, adj)}, args.calls)["net"]
-        print(f"GraphNet actor ({kind}), obs [{b}, {n}, 9]: {t_net * 1e3:7.3f} ms")
+        t_net = _time({"net": partial(net, obs, mask, adj, adj, adj)}, args.calls)["net"]
+        print(f"GraphNet actor ({kind}), obs [{b}, {n}, 9]: {_ms(t_net)}")
+    if failures:
+        raise SystemExit("correctness check failed: " + "; ".join(failures))
 
 
 if __name__ == "__main__":

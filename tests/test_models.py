@@ -26,6 +26,15 @@ LAYERS = ("gat", "gcn")
 OBS_DIM = 9
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    # Tiny tensors: a second intra-op thread only adds spin-wait contention on a busy machine.
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
 def make_inputs(lead=(), m=6, obs_dim=OBS_DIM, p_present=0.7, seed=0, dtype=torch.float32):
     """Random airspace(s) honouring the data contract: symmetric, no self-loops, masked."""
     g = torch.Generator().manual_seed(seed)
@@ -214,7 +223,7 @@ def test_forward_is_fig4_composition(layer):
     net = make_net(layer)
     obs, mask, a_all, a_c1, a_c2 = make_inputs(lead=(2,), m=7, seed=2)
     e = net.embed(torch.where(mask.unsqueeze(-1), obs, 0.0))
-    g = [mod(e, a, mask) for mod, a in zip(net.graph_layers, (a_all, a_c1, a_c2))]
+    g = [mod(e, a, mask) for mod, a in zip(net.graph_layers, (a_all, a_c1, a_c2), strict=True)]
     expected = net.head(torch.relu(e + g[0] + g[1] + g[2])) * mask.unsqueeze(-1)
     torch.testing.assert_close(net(obs, mask, a_all, a_c1, a_c2), expected)
     # Each adjacency feeds its own layer: swapping two of them changes the result.
@@ -328,7 +337,7 @@ def test_vmap_with_functional_params(layer):
 
 
 def hand_graph():
-    """6 slots, slot 4 absent; edges (undirected) 0-1, 0-2, 1-2, 2-3, 3-4 (to absent), 5 isolated."""
+    """6 slots, slot 4 absent; undirected edges 0-1, 0-2, 1-2, 2-3, 3-4 (absent); 5 isolated."""
     m = 6
     mask = torch.tensor([True, True, True, True, False, True])
     adj = torch.zeros(m, m, dtype=torch.bool)
@@ -371,10 +380,10 @@ def test_gat_matches_loop_reference(heads):
     layer = DenseGATLayer(8, 4 * heads, heads=heads, negative_slope=0.2).double()
     with torch.no_grad():
         layer.bias.normal_()
-    out = layer(x, adj, mask)
+    out = layer(x, adj, mask).detach()
+    layer.requires_grad_(False)
     c = layer.head_width
-    with torch.no_grad():
-        wx = [(layer.lin.weight @ x[j]).view(heads, c) for j in range(x.shape[0])]
+    wx = [(layer.lin.weight @ x[j]).view(heads, c) for j in range(x.shape[0])]
     for i in range(x.shape[0]):
         if not mask[i]:
             assert (out[i] == 0).all()
@@ -389,32 +398,8 @@ def test_gat_matches_loop_reference(heads):
             z = max(logits)
             weights = [math.exp(e - z) for e in logits]
             total = sum(weights)
-            parts.append(sum(wt / total * wx[j][h] for wt, j in zip(weights, nbrs)))
+            parts.append(sum(wt / total * wx[j][h] for wt, j in zip(weights, nbrs, strict=True)))
         torch.testing.assert_close(out[i], torch.cat(parts) + layer.bias)
-
-
-@pytest.mark.parametrize("kind", ["gat", "gcn"])
-def test_layers_match_pyg_dense(kind):
-    """Same weights as torch_geometric's DenseGATConv / DenseGCNConv on pre-masked graphs."""
-    dense = pytest.importorskip("torch_geometric.nn.dense")
-    obs, mask, adj, _, _ = make_inputs(lead=(3,), m=7, obs_dim=16)
-    torch.manual_seed(0)
-    if kind == "gcn":
-        own, pyg = DenseGCNLayer(16, 16), dense.DenseGCNConv(16, 16)
-        with torch.no_grad():
-            pyg.lin.weight.copy_(own.lin.weight)
-    else:
-        own, pyg = DenseGATLayer(16, 16, heads=4), dense.DenseGATConv(16, 4, heads=4)
-        with torch.no_grad():
-            pyg.lin.weight.copy_(own.lin.weight)
-            pyg.att_src.copy_(own.att_src.view(1, 1, 4, 4))
-            pyg.att_dst.copy_(own.att_dst.view(1, 1, 4, 4))
-    with torch.no_grad():
-        own.bias.normal_()
-        pyg.bias.copy_(own.bias)
-    keep = mask.unsqueeze(-1) & mask.unsqueeze(-2)
-    expected = pyg(obs, (adj & keep).float(), mask)
-    torch.testing.assert_close(own(obs, adj, mask), expected, atol=1e-5, rtol=1e-5)
 
 
 @pytest.mark.parametrize("layer", LAYERS)

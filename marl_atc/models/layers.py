@@ -21,20 +21,26 @@ Documented choices:
   concatenated to ``out_dim`` (default 4 x 32 = 128), LeakyReLU slope 0.2, softmax over present
   neighbours plus self.
 
-Own implementation vs. ``torch_geometric.nn.dense`` (``benchmarks/bench_layers.py``, shapes
-``[64, 20, 128]`` with 3 of 4 slots present, forward + backward, CPU, 2 cores, torch 2.13,
-median per call; numbers vary about ±20 % between runs):
+Own implementation vs. ``torch_geometric.nn.dense`` (``benchmarks/bench_layers.py``): x
+``[64, 20, 128]`` (requires grad), 3 of 4 slots present, forward + backward per call, CPU, torch
+2.13, 1 intra-op thread, median CPU time of 3 runs on a shared 2-core machine (wall time was
+noisier; the two-thread numbers on an idle machine ranked the same way):
 
-========  ==============  ===============  ============================================
-layer     own (ms)        PyG dense (ms)   notes
-========  ==============  ===============  ============================================
-GCN       0.55            0.64             both agree to 1e-6 when PyG gets a pre-masked
-GAT       1.7             2.0              adjacency; both run under ``torch.vmap``
-========  ==============  ===============  ============================================
+=====  ========  ==============  ======================================================
+layer  own (ms)  PyG dense (ms)  notes
+=====  ========  ==============  ======================================================
+GCN    2.8       2.9             equal within noise; outputs identical (max diff 0)
+GAT    6.4       9.6             own ~1/3 cheaper; max diff 2e-6 (float32)
+=====  ========  ==============  ======================================================
 
-The own layers are used: slightly faster, they take any number of leading dims without the
-flatten/unflatten dance PyG's ``[B, N, F]`` contract needs, they mask columns themselves (PyG only
-multiplies the output rows by ``mask``), and the GAT softmax is NaN-safe by construction.
+PyG gets a pre-masked float adjacency and flattened ``[B, N, F]`` input in the comparison; both
+run under ``torch.vmap``.  The own layers are used: as fast or faster, any number of leading dims
+without the flatten/unflatten PyG's ``[B, N, F]`` contract needs, they mask columns themselves
+(PyG only multiplies output rows by ``mask``), and their softmax is NaN-safe by construction.
+The GAT speed comes from folding the attention vectors into the projection matmul and from
+keeping the ``[..., H, M, M]`` score tensor in standard layout (a head-last layout made the
+LeakyReLU backward ~8x slower).  For scale, the whole actor ``GraphNet`` on obs ``[64, 20, 9]``:
+GCN ~13 ms, GAT ~24 ms forward + backward under the same conditions.
 """
 
 from __future__ import annotations
@@ -134,7 +140,9 @@ class DenseGCNLayer(nn.Module):
         out = torch.matmul(a, self.lin(x))
         if self.bias is not None:
             out = out + self.bias
-        return out.masked_fill(~mask.unsqueeze(-1), 0.0)
+        # A multiply is markedly cheaper than masked_fill (forward and backward) on CPU; it is
+        # exact here because absent rows are finite (see the module notes).
+        return out * mask.unsqueeze(-1).to(out.dtype)
 
     def extra_repr(self) -> str:
         return f"{self.in_dim}, {self.out_dim}, bias={self.bias is not None}"
@@ -196,8 +204,10 @@ class DenseGATLayer(nn.Module):
         z = F.linear(x, torch.cat([self.lin.weight, w_src, w_dst], dim=0))
         h, score_src, score_dst = z.split([self.out_dim, heads, heads], dim=-1)
         h = h.unflatten(-1, (heads, width)).transpose(-3, -2)  # [..., H, M, C]
-        score_src = score_src.transpose(-1, -2)  # [..., H, M]
-        score_dst = score_dst.transpose(-1, -2)  # [..., H, M]
+        # contiguous: otherwise the broadcast sum inherits a head-last memory layout, and the
+        # later elementwise backward passes (LeakyReLU above all) fall off the fast path.
+        score_src = score_src.transpose(-1, -2).contiguous()  # [..., H, M]
+        score_dst = score_dst.transpose(-1, -2).contiguous()  # [..., H, M]
         # [..., H, M_i, M_j]: target i's score + source j's score.
         scores = score_dst.unsqueeze(-1) + score_src.unsqueeze(-2)
         scores = F.leaky_relu(scores, self.negative_slope)
@@ -205,7 +215,9 @@ class DenseGATLayer(nn.Module):
         out = torch.matmul(alpha, h).transpose(-3, -2).flatten(-2)  # [..., M, H*C]
         if self.bias is not None:
             out = out + self.bias
-        return out.masked_fill(~mask.unsqueeze(-1), 0.0)
+        # A multiply is markedly cheaper than masked_fill (forward and backward) on CPU; it is
+        # exact here because absent rows are finite (see the module notes).
+        return out * mask.unsqueeze(-1).to(out.dtype)
 
     def extra_repr(self) -> str:
         return (f"{self.in_dim}, {self.out_dim}, heads={self.heads}, "

@@ -22,16 +22,12 @@ import torch
 from torch import Tensor, nn
 
 from marl_atc.models.config import ModelConfig
-from marl_atc.models.layers import build_graph_layer
+from marl_atc.models.layers import _as_bool, build_graph_layer
 
 __all__ = ["N_ACTIONS", "GraphNet", "make_actor_net", "make_critic_net"]
 
 #: Size of the discrete action set (SPEC §2).
 N_ACTIONS = 7
-
-
-def _as_bool(t: Tensor) -> Tensor:
-    return t if t.dtype == torch.bool else t != 0
 
 
 class GraphNet(nn.Module):
@@ -104,7 +100,7 @@ class GraphNet(nn.Module):
             raise ValueError(f"mask shape {tuple(mask.shape)} does not match observation "
                              f"{tuple(observation.shape)}")
         adjs = (adj_all, adj_c1, adj_c2)
-        for name, adj in zip(("adj_all", "adj_c1", "adj_c2"), adjs):
+        for name, adj in zip(("adj_all", "adj_c1", "adj_c2"), adjs, strict=True):
             if adj.shape != (*mask.shape, m):
                 raise ValueError(f"{name} shape {tuple(adj.shape)} != {(*mask.shape, m)}")
 
@@ -115,7 +111,7 @@ class GraphNet(nn.Module):
                                                       device=observation.device))
         e = self.embed(x)
         h = e
-        for layer, adj in zip(self.graph_layers, adjs):
+        for layer, adj in zip(self.graph_layers, adjs, strict=True):
             h = h + layer(e, adj, mask)
         out = self.head(torch.relu(h))
         return out.masked_fill(~keep, 0.0)
