@@ -17,7 +17,7 @@ Deterministic policies ignore it.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol, Union, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from marl_atc.sim.core import BatchedAirspace
 
 __all__ = ["Policy", "RngLike", "per_airspace_rngs", "split_rng"]
 
-RngLike = Union[np.random.Generator, Sequence[np.random.Generator], None]
+RngLike = np.random.Generator | Sequence[np.random.Generator] | None
 
 #: Stream tag mixed into policy seeds so policy randomness never shares a stream with traffic.
 POLICY_STREAM = 7_001

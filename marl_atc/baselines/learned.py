@@ -113,7 +113,7 @@ class GroupedPolicy:
 
     def reset(self, sim: BatchedAirspace, seeds: Sequence[int]) -> None:
         seeds = list(seeds)
-        for k, (p, rows) in enumerate(zip(self.policies, self.groups)):
+        for k, (p, rows) in enumerate(zip(self.policies, self.groups, strict=True)):
             if isinstance(p, LearnedPolicy):
                 self._gens[k] = [_generator(seeds[r], p.tag) for r in rows]
             else:
@@ -122,7 +122,7 @@ class GroupedPolicy:
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
         out = np.zeros((sim.n_airspaces, sim.n_slots), np.int64)
         cache: dict[int, dict[str, torch.Tensor]] = {}
-        for k, (p, rows) in enumerate(zip(self.policies, self.groups)):
+        for k, (p, rows) in enumerate(zip(self.policies, self.groups, strict=True)):
             if isinstance(p, LearnedPolicy):
                 key = p.n_intruders
                 if key not in cache:

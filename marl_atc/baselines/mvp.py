@@ -52,12 +52,12 @@ import numpy as np
 
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.dynamics import N_ACTIONS
-from marl_atc.sim.geometry import pairwise_delta
 
 from .base import RngLike
 from .simple import sim_nominal_actions
 
-__all__ = ["MVP_MODES", "MVPConfig", "MVPPolicy", "detect_conflicts", "mvp_velocity_change"]
+__all__ = ["MVP_MODES", "MVPConfig", "MVPPolicy", "conflict_matrix", "detect_conflicts",
+           "mvp_velocity_change", "nearest_action"]
 
 MVP_MODES = ("both", "horizontal", "vertical")
 _BIG = 1e9
@@ -85,9 +85,12 @@ class MVPConfig:
 
 @dataclass
 class PairGeometry:
-    """Relative state of every ordered pair ``[B, M, M]`` (``[b, i, j]`` = j relative to i)."""
+    """Relative state of the present pairs, as flat arrays over K unordered pairs (i < j)
+    listed by ``(b, i, j)``; relative quantities are j relative to i (d = p_j − p_i ...)."""
 
-    valid: np.ndarray
+    b: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
     dx: np.ndarray
     dy: np.ndarray
     dz: np.ndarray
@@ -98,6 +101,20 @@ class PairGeometry:
     tlos: np.ndarray
     conflict: np.ndarray
 
+    def select(self, mask: np.ndarray) -> PairGeometry:
+        return PairGeometry(**{k: getattr(self, k)[mask] for k in self.__dataclass_fields__})
+
+    def oriented(self) -> PairGeometry:
+        """Both orientations: the K pairs as (own i, intruder j) followed by (own j, intruder i)."""
+        cat = np.concatenate
+        return PairGeometry(b=cat([self.b, self.b]), i=cat([self.i, self.j]),
+                            j=cat([self.j, self.i]), dx=cat([self.dx, -self.dx]),
+                            dy=cat([self.dy, -self.dy]), dz=cat([self.dz, -self.dz]),
+                            dvx=cat([self.dvx, -self.dvx]), dvy=cat([self.dvy, -self.dvy]),
+                            dvz=cat([self.dvz, -self.dvz]), tcpa=cat([self.tcpa, self.tcpa]),
+                            tlos=cat([self.tlos, self.tlos]),
+                            conflict=cat([self.conflict, self.conflict]))
+
 
 def velocities(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """East, north, up velocity ``[B, M]`` (speed is the 3-D magnitude, SPEC §1)."""
@@ -107,16 +124,24 @@ def velocities(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return vh * np.sin(h), vh * np.cos(h), vz
 
 
+def present_pairs(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(b, i, j)`` of every unordered pair i < j of present aircraft."""
+    m = sim.n_slots
+    upper = np.triu(np.ones((m, m), bool), k=1)
+    return np.nonzero(sim.present[:, :, None] & sim.present[:, None, :] & upper)
+
+
 def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = 300.0) -> PairGeometry:
-    """BlueSky-style state-based conflict detection over all ordered pairs (module docstring)."""
+    """BlueSky-style state-based conflict detection over all present pairs (module docstring).
+
+    Vectorised over the K present pairs (not the M² slot pairs)."""
     air = sim.config.airspace
     r, hh = air.c2_radius_m, air.c2_half_height_m
     vx, vy, vz = velocities(sim)
-    m = sim.n_slots
-    valid = sim.present[:, :, None] & sim.present[:, None, :]
-    valid[:, np.arange(m), np.arange(m)] = False
-    dx, dy, dz = pairwise_delta(sim.x_m), pairwise_delta(sim.y_m), pairwise_delta(sim.z_m)
-    dvx, dvy, dvz = pairwise_delta(vx), pairwise_delta(vy), pairwise_delta(vz)
+    b, i, j = present_pairs(sim)
+    dx, dy, dz = (sim.x_m[b, j] - sim.x_m[b, i], sim.y_m[b, j] - sim.y_m[b, i],
+                  sim.z_m[b, j] - sim.z_m[b, i])
+    dvx, dvy, dvz = vx[b, j] - vx[b, i], vy[b, j] - vy[b, i], vz[b, j] - vz[b, i]
     # Horizontal interval.
     vr2 = dvx * dvx + dvy * dvy
     moving = vr2 > 1e-9
@@ -137,23 +162,32 @@ def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = 300.0) -> PairGe
     tout_v = np.where(vmove, np.maximum(t1, t2), _BIG)
     tin = np.maximum(tin_h, tin_v)
     tout = np.minimum(tout_h, tout_v)
-    conflict = valid & hor & ver & (tin <= tout) & (tout > 0.0) & (tin < lookahead_s)
-    return PairGeometry(valid=valid, dx=dx, dy=dy, dz=dz, dvx=dvx, dvy=dvy, dvz=dvz, tcpa=tcpa,
-                        tlos=tin, conflict=conflict)
+    conflict = hor & ver & (tin <= tout) & (tout > 0.0) & (tin < lookahead_s)
+    return PairGeometry(b=b, i=i, j=j, dx=dx, dy=dy, dz=dz, dvx=dvx, dvy=dvy, dvz=dvz,
+                        tcpa=tcpa, tlos=tin, conflict=conflict)
+
+
+def conflict_matrix(sim: BatchedAirspace, lookahead_s: float = 300.0) -> np.ndarray:
+    """Dense symmetric ``[B, M, M]`` bool of :func:`detect_conflicts` (for inspection/tests)."""
+    geo = detect_conflicts(sim, lookahead_s)
+    out = np.zeros((sim.n_airspaces, sim.n_slots, sim.n_slots), bool)
+    c = geo.conflict
+    out[geo.b[c], geo.i[c], geo.j[c]] = True
+    out[geo.b[c], geo.j[c], geo.i[c]] = True
+    return out
 
 
 def mvp_velocity_change(sim: BatchedAirspace, geo: PairGeometry, cfg: MVPConfig) -> np.ndarray:
     """Own velocity change ``[B, M, 3]`` (east, north, up), summed over each aircraft's
-    conflicts; only the conflicting pairs (a sparse set) are evaluated."""
+    conflicts; only the conflicting pairs (a sparse set) are evaluated, in both orientations."""
     air = sim.config.airspace
     dv = np.zeros((sim.n_airspaces, sim.n_slots, 3))
-    bs, is_, js = np.nonzero(geo.conflict)
-    if bs.size == 0:
+    pairs = geo.select(geo.conflict).oriented()
+    if pairs.b.size == 0:
         return dv
-    k = (bs, is_, js)
-    dx, dy, dz = geo.dx[k], geo.dy[k], geo.dz[k]
-    dvx, dvy, dvz = geo.dvx[k], geo.dvy[k], geo.dvz[k]
-    tcpa, tlos = geo.tcpa[k], geo.tlos[k]
+    dx, dy, dz = pairs.dx, pairs.dy, pairs.dz
+    dvx, dvy, dvz = pairs.dvx, pairs.dvy, pairs.dvz
+    tcpa, tlos = pairs.tcpa, pairs.tlos
     t_min = air.decision_dt_s
     r_p = cfg.margin * air.c2_radius_m
     h_p = cfg.margin * air.c2_half_height_m
@@ -179,7 +213,7 @@ def mvp_velocity_change(sim: BatchedAirspace, geo: PairGeometry, cfg: MVPConfig)
     t_v = np.where(long, tlos, t_v)
     i_v = np.where(long, h_p, i_v)
     t_v = np.maximum(t_v, t_min)
-    tie = np.where(dz != 0, np.sign(dz), np.where(is_ < js, 1.0, -1.0))
+    tie = np.where(dz != 0, np.sign(dz), np.where(pairs.i < pairs.j, 1.0, -1.0))
     direction = np.where(vmove, -np.sign(dvz), tie)
     dvz_mvp = i_v / t_v * direction
     if cfg.mode == "horizontal":
@@ -188,42 +222,46 @@ def mvp_velocity_change(sim: BatchedAirspace, geo: PairGeometry, cfg: MVPConfig)
         dvh_x = np.zeros_like(dvh_x)
         dvh_y = np.zeros_like(dvh_y)
     contrib = -np.stack([dvh_x, dvh_y, 0.5 * dvz_mvp], axis=-1)
-    np.add.at(dv, (bs, is_), contrib)
+    np.add.at(dv, (pairs.b, pairs.i), contrib)
     return dv
 
 
-def action_velocity_changes(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray]:
-    """Velocity change of each action over one step, ``[B, M, 7, 3]``, and which actions do
-    anything (not clamped by the envelope), ``[B, M, 7]`` bool."""
+def action_velocity_changes(sim: BatchedAirspace, b: np.ndarray, m: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity change of each action over one step for the aircraft ``(b, m)``, ``[N, 7, 3]``,
+    and which actions do anything (not clamped by the envelope), ``[N, 7]`` bool."""
     air = sim.config.airspace
-    b, m = sim.n_airspaces, sim.n_slots
-    vx, vy, _ = velocities(sim)
-    vh = np.hypot(vx, vy)
-    h = np.deg2rad(sim.heading_deg)
+    vz = sim.vz_mps[b, m]
+    s = sim.speed_mps[b, m]
+    vh = np.sqrt(np.maximum(s ** 2 - vz ** 2, 0.0))
+    h = np.deg2rad(sim.heading_deg[b, m])
     step = np.deg2rad(air.heading_step_deg)
     ux, uy = np.sin(h), np.cos(h)
-    out = np.zeros((b, m, N_ACTIONS, 3))
+    out = np.zeros((b.size, N_ACTIONS, 3))
     w = air.alt_step_m / air.decision_dt_s
-    out[..., 1, 2] = w
-    out[..., 2, 2] = -w
-    out[..., 3, 0], out[..., 3, 1] = air.speed_step_mps * ux, air.speed_step_mps * uy
-    out[..., 4, 0], out[..., 4, 1] = -air.speed_step_mps * ux, -air.speed_step_mps * uy
-    out[..., 5, 0], out[..., 5, 1] = vh * (np.sin(h - step) - ux), vh * (np.cos(h - step) - uy)
-    out[..., 6, 0], out[..., 6, 1] = vh * (np.sin(h + step) - ux), vh * (np.cos(h + step) - uy)
-    ok = np.ones((b, m, N_ACTIONS), bool)
+    out[:, 1, 2] = w
+    out[:, 2, 2] = -w
+    out[:, 3, 0], out[:, 3, 1] = air.speed_step_mps * ux, air.speed_step_mps * uy
+    out[:, 4, 0], out[:, 4, 1] = -air.speed_step_mps * ux, -air.speed_step_mps * uy
+    out[:, 5, 0], out[:, 5, 1] = vh * (np.sin(h - step) - ux), vh * (np.cos(h - step) - uy)
+    out[:, 6, 0], out[:, 6, 1] = vh * (np.sin(h + step) - ux), vh * (np.cos(h + step) - uy)
+    ok = np.ones((b.size, N_ACTIONS), bool)
     eps = 1e-6
-    ok[..., 1] = sim.alt_cmd_m + air.alt_step_m <= air.alt_max_m + eps
-    ok[..., 2] = sim.alt_cmd_m - air.alt_step_m >= air.alt_min_m - eps
-    ok[..., 3] = sim.speed_mps + air.speed_step_mps <= air.speed_max_mps + eps
-    ok[..., 4] = sim.speed_mps - air.speed_step_mps >= air.speed_min_mps - eps
+    alt = sim.alt_cmd_m[b, m]
+    ok[:, 1] = alt + air.alt_step_m <= air.alt_max_m + eps
+    ok[:, 2] = alt - air.alt_step_m >= air.alt_min_m - eps
+    ok[:, 3] = s + air.speed_step_mps <= air.speed_max_mps + eps
+    ok[:, 4] = s - air.speed_step_mps >= air.speed_min_mps - eps
     return out, ok
 
 
-def nearest_action(sim: BatchedAirspace, dv: np.ndarray) -> np.ndarray:
-    """Index ``[B, M]`` of the action whose velocity change is nearest to ``dv`` ``[B, M, 3]``."""
-    vecs, ok = action_velocity_changes(sim)
-    cost = ((vecs - dv[..., None, :]) ** 2).sum(axis=-1)
-    cost = np.where(ok & sim.action_mask(), cost, np.inf)
+def nearest_action(sim: BatchedAirspace, b: np.ndarray, m: np.ndarray, dv: np.ndarray
+                   ) -> np.ndarray:
+    """Index ``[N]`` of the action whose velocity change is nearest to ``dv`` ``[N, 3]`` for
+    the aircraft ``(b, m)`` (only actions the envelope and the action mask allow)."""
+    vecs, ok = action_velocity_changes(sim, b, m)
+    cost = ((vecs - dv[:, None, :]) ** 2).sum(axis=-1)
+    cost = np.where(ok & sim.action_mask()[b, m], cost, np.inf)
     return cost.argmin(axis=-1).astype(np.int64)
 
 
@@ -260,14 +298,21 @@ class MVPPolicy:
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
         reso = self._sync_state(sim)
         geo = detect_conflicts(sim, self.config.lookahead_s)
-        diverging = (geo.dx * geo.dvx + geo.dy * geo.dvy) > 0.0
-        reso |= geo.conflict
-        reso &= ~(diverging & ~sim.in_c2 & ~geo.conflict) & geo.valid
-        in_conflict = geo.conflict.any(axis=2)
+        c = geo.conflict
+        # Pairs leave resolution once past CPA (diverging) and out of C2.
+        release = ((geo.dx * geo.dvx + geo.dy * geo.dvy) > 0.0) & ~c \
+            & ~sim.in_c2[geo.b, geo.i, geo.j]
+        for mask, value in ((release, False), (c, True)):
+            reso[geo.b[mask], geo.i[mask], geo.j[mask]] = value
+            reso[geo.b[mask], geo.j[mask], geo.i[mask]] = value
+        in_conflict = np.zeros((sim.n_airspaces, sim.n_slots), bool)
+        in_conflict[geo.b[c], geo.i[c]] = True
+        in_conflict[geo.b[c], geo.j[c]] = True
         holding = reso.any(axis=2) & ~in_conflict
         actions = sim_nominal_actions(sim)
-        if in_conflict.any():
+        actions[holding] = 0
+        if c.any():
             dv = mvp_velocity_change(sim, geo, self.config)
-            actions = np.where(in_conflict, nearest_action(sim, dv), actions)
-        actions = np.where(holding, 0, actions)
+            bs, ms = np.nonzero(in_conflict)
+            actions[bs, ms] = nearest_action(sim, bs, ms, dv[bs, ms])
         return np.where(sim.controllable, actions, 0).astype(np.int64)

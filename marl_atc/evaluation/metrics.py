@@ -1,0 +1,246 @@
+"""Metrics of one evaluation run (SPEC §8; paper §IV.B.4, Table I), from its records.
+
+A run is summarised by a :class:`RunRecord`: the core's finished-aircraft records
+(``RECORD_DTYPE``: every aircraft that entered, ended by exit, crash or — at the end of the day —
+truncation), the core's per-airspace counters, the number of aircraft present after every
+decision step, and the nominal crossing time of every record (:mod:`.nominal`).
+
+Every metric is a plain function of a ``RunRecord`` whose docstring states its denominator and
+how aircraft still airborne at the end of the day ("truncated") are treated.  All are
+vectorised (no Python loop over aircraft); ``tests/test_metrics.py`` checks each against a slow
+per-aircraft reference loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from marl_atc.sim.config import AirspaceConfig
+from marl_atc.sim.core import OUTCOME_CRASH, OUTCOME_EXIT, OUTCOME_TRUNCATED, RECORD_DTYPE
+from marl_atc.sim.geometry import wrap_deg_180
+from marl_atc.sim.reward import goal_distance_steps
+
+__all__ = ["METRICS", "RunRecord", "all_metrics", "avg_delay_s", "avg_extra_maneuvers",
+           "avg_extra_maneuvers_exited", "conflicts_solved_pair_pct", "conflicts_solved_pct",
+           "correct_exit_pct", "crashes", "dep", "dep_los", "ipr", "los_per_hour",
+           "max_aircraft", "mean_aircraft", "minimum_maneuvers"]
+
+
+@dataclass
+class RunRecord:
+    """Everything the metrics need from one run (one airspace, one evaluation day).
+
+    Attributes:
+        records: ``RECORD_DTYPE`` array of every aircraft that entered.
+        duration_s: simulated time flown (decision steps × 5 s).
+        crash_events, los_events, los_pairs, predicted_pairs, n_spawned: the core's counters.
+        present_counts: aircraft present after each decision step, ``[n_steps]``.
+        nominal_time_s: nominal crossing time per record (NaN where not computed).
+        air: the airspace config (grid steps for the maneuver count).
+    """
+
+    records: np.ndarray
+    duration_s: float
+    crash_events: int = 0
+    los_events: int = 0
+    los_pairs: int = 0
+    predicted_pairs: int = 0
+    n_spawned: int = 0
+    present_counts: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    nominal_time_s: np.ndarray | None = None
+    air: AirspaceConfig = field(default_factory=AirspaceConfig)
+
+    def __post_init__(self) -> None:
+        if self.records.dtype != RECORD_DTYPE:
+            raise ValueError("records must be a RECORD_DTYPE array")
+
+
+def _outcome(run: RunRecord, code: int) -> np.ndarray:
+    return run.records["outcome"] == code
+
+
+def _pct(num: float, den: float) -> float:
+    return 100.0 * num / den if den > 0 else float("nan")
+
+
+def crashes(run: RunRecord) -> float:
+    """Number of collision events in the run (a crash removes both aircraft; one event per
+    colliding pair).  No denominator: a count over the simulated day (Table I's "# of
+    crashes").  Truncated aircraft: irrelevant (they did not collide)."""
+    return float(run.crash_events)
+
+
+def _pair_solved(run: RunRecord, bad: np.ndarray) -> float:
+    rec = run.records
+    if rec.size == 0:
+        return float("nan")
+    _, inv = np.unique(rec["pair_id"], return_inverse=True)
+    bad_pair = np.bincount(inv, weights=bad.astype(float)) > 0
+    return _pct(float((~bad_pair).sum()), float(bad_pair.size))
+
+
+def conflicts_solved_pct(run: RunRecord) -> float:
+    """% of potential conflicts solved.  Denominator: every spawned pair (the traffic spawns
+    aircraft in pairs on a collision course, each pair is one potential conflict).  A pair is
+    solved when neither member ever entered any other aircraft's C2 and neither crashed.
+    Truncated aircraft: their pair counts, judged on what happened before the day ended."""
+    rec = run.records
+    return _pair_solved(run, rec["ever_in_c2"] | (rec["outcome"] == OUTCOME_CRASH))
+
+
+def conflicts_solved_pair_pct(run: RunRecord) -> float:
+    """Pair-internal variant: % of spawned pairs whose two members never entered each other's
+    C2 (conflicts with third aircraft do not count).  Denominator: every spawned pair.
+    Truncated aircraft: as in :func:`conflicts_solved_pct`."""
+    return _pair_solved(run, run.records["ever_in_partner_c2"])
+
+
+def avg_delay_s(run: RunRecord) -> float:
+    """Average delay (s): crossing time (exit − entry) minus the nominal crossing time of the
+    same aircraft alone under the nominal controller.  Denominator: aircraft that exited.
+    Crashed and truncated aircraft are excluded (they have no crossing time)."""
+    rec = run.records
+    ex = _outcome(run, OUTCOME_EXIT)
+    if not ex.any():
+        return float("nan")
+    if run.nominal_time_s is None:
+        raise ValueError("avg_delay_s needs nominal_time_s")
+    delay = (rec["end_time_s"] - rec["entry_time_s"]) - run.nominal_time_s
+    return float(delay[ex].mean())
+
+
+def minimum_maneuvers(records: np.ndarray, air: AirspaceConfig) -> np.ndarray:
+    """Nominal minimum number of maneuvers per aircraft: |Δz|/100 m + |Δs|/5 m/s + |Δh|/5°
+    between its entry state and its desired state."""
+    return goal_distance_steps(records["desired_alt_m"] - records["entry_z_m"],
+                               records["desired_speed_mps"] - records["entry_speed_mps"],
+                               wrap_deg_180(records["desired_heading_deg"]
+                                            - records["entry_heading_deg"]), air)
+
+
+def _extra(run: RunRecord, sel: np.ndarray) -> float:
+    if not sel.any():
+        return float("nan")
+    rec = run.records[sel]
+    return float((rec["n_actions"] - minimum_maneuvers(rec, run.air)).mean())
+
+
+def avg_extra_maneuvers(run: RunRecord) -> float:
+    """Average maneuvers more than necessary: non-"no action" actions applied to the aircraft
+    while controllable (``n_actions``) minus its nominal minimum (:func:`minimum_maneuvers`).
+    Denominator: aircraft that exited or crashed (finished flights).  Truncated aircraft are
+    excluded (their flight is incomplete)."""
+    return _extra(run, _outcome(run, OUTCOME_EXIT) | _outcome(run, OUTCOME_CRASH))
+
+
+def avg_extra_maneuvers_exited(run: RunRecord) -> float:
+    """As :func:`avg_extra_maneuvers`, over aircraft that exited only."""
+    return _extra(run, _outcome(run, OUTCOME_EXIT))
+
+
+def correct_exit_pct(run: RunRecord) -> float:
+    """% correct exits: aircraft that left at their desired altitude, speed and heading (SPEC §2
+    tolerances).  Denominator: aircraft that exited or crashed.  Truncated aircraft are excluded
+    from both numerator and denominator."""
+    ex, cr = _outcome(run, OUTCOME_EXIT), _outcome(run, OUTCOME_CRASH)
+    num = (run.records["correct_exit"] & ex).sum()
+    return _pct(float(num), float(ex.sum() + cr.sum()))
+
+
+def los_per_hour(run: RunRecord) -> float:
+    """Loss-of-separation (C2) events per simulated hour: every new entry of a pair into C2
+    counts once.  Denominator: simulated time (h).  Truncated aircraft: their LoS events before
+    the day ended count."""
+    hours = run.duration_s / 3600.0
+    return run.los_events / hours if hours > 0 else float("nan")
+
+
+def ipr(run: RunRecord) -> float:
+    """Intrusion prevention rate (N_predicted − N_LoS) / N_predicted: N_predicted = distinct
+    aircraft pairs whose state-based CPA (lookahead 300 s) fell inside C2 at some decision
+    instant; N_LoS = distinct pairs that lost separation.  Denominator: N_predicted (NaN if 0).
+    May be negative when pairs lose separation without ever being predicted to.  Truncated:
+    events before the day ended count."""
+    if run.predicted_pairs <= 0:
+        return float("nan")
+    return (run.predicted_pairs - run.los_pairs) / run.predicted_pairs
+
+
+def dep(run: RunRecord, twin: RunRecord | None) -> float:
+    """Domino effect parameter N_conf(policy) / N_conf(no resolution) − 1 with N_conf = distinct
+    predicted-conflict pairs (as in :func:`ipr`), the no-resolution twin flying the identical
+    traffic (same seed) with no action (``dep_twin=noop``, the default; ``dep_twin=nominal``
+    uses the nominal controller instead).  Denominator: the twin's N_conf (NaN if 0)."""
+    if twin is None or twin.predicted_pairs <= 0:
+        return float("nan")
+    return run.predicted_pairs / twin.predicted_pairs - 1.0
+
+
+def dep_los(run: RunRecord, twin: RunRecord | None) -> float:
+    """DEP variant on distinct LoS pairs: N_LoS(policy) / N_LoS(no resolution) − 1.
+    Denominator: the twin's N_LoS pairs (NaN if 0)."""
+    if twin is None or twin.los_pairs <= 0:
+        return float("nan")
+    return run.los_pairs / twin.los_pairs - 1.0
+
+
+def mean_aircraft(run: RunRecord) -> float:
+    """Mean number of aircraft present, sampled after every decision step.  Denominator: the
+    number of decision steps.  Truncated aircraft count while present."""
+    return float(run.present_counts.mean()) if run.present_counts.size else float("nan")
+
+
+def max_aircraft(run: RunRecord) -> float:
+    """Maximum number of aircraft present at any decision step (no denominator)."""
+    return float(run.present_counts.max()) if run.present_counts.size else float("nan")
+
+
+def _counts(run: RunRecord) -> dict[str, float]:
+    out = run.records["outcome"]
+    return {"n_spawned": float(run.n_spawned), "n_exited": float((out == OUTCOME_EXIT).sum()),
+            "n_crashed": float((out == OUTCOME_CRASH).sum()),
+            "n_truncated": float((out == OUTCOME_TRUNCATED).sum()),
+            "los_events": float(run.los_events), "los_pairs": float(run.los_pairs),
+            "predicted_pairs": float(run.predicted_pairs)}
+
+
+#: Summary metrics in report order: name → function(run, twin).  The first five are Table I's.
+METRICS: dict[str, Callable[[RunRecord, RunRecord | None], float]] = {
+    "avg_delay_s": lambda r, t: avg_delay_s(r),
+    "avg_extra_maneuvers": lambda r, t: avg_extra_maneuvers(r),
+    "crashes": lambda r, t: crashes(r),
+    "conflicts_solved_pct": lambda r, t: conflicts_solved_pct(r),
+    "correct_exit_pct": lambda r, t: correct_exit_pct(r),
+    "conflicts_solved_pair_pct": lambda r, t: conflicts_solved_pair_pct(r),
+    "avg_extra_maneuvers_exited": lambda r, t: avg_extra_maneuvers_exited(r),
+    "los_per_hour": lambda r, t: los_per_hour(r),
+    "ipr": lambda r, t: ipr(r),
+    "dep": dep,
+    "dep_los": dep_los,
+    "mean_aircraft": lambda r, t: mean_aircraft(r),
+    "max_aircraft": lambda r, t: max_aircraft(r),
+}
+
+#: The function documenting each metric (for metrics.md).
+METRIC_DOCS: dict[str, Callable] = {
+    "avg_delay_s": avg_delay_s, "avg_extra_maneuvers": avg_extra_maneuvers, "crashes": crashes,
+    "conflicts_solved_pct": conflicts_solved_pct, "correct_exit_pct": correct_exit_pct,
+    "conflicts_solved_pair_pct": conflicts_solved_pair_pct,
+    "avg_extra_maneuvers_exited": avg_extra_maneuvers_exited, "los_per_hour": los_per_hour,
+    "ipr": ipr, "dep": dep, "dep_los": dep_los, "mean_aircraft": mean_aircraft,
+    "max_aircraft": max_aircraft,
+}
+
+#: Raw per-run counts written beside the metrics in runs.csv.
+COUNT_COLUMNS = ("n_spawned", "n_exited", "n_crashed", "n_truncated", "los_events", "los_pairs",
+                 "predicted_pairs")
+
+
+def all_metrics(run: RunRecord, twin: RunRecord | None = None) -> dict[str, float]:
+    """Every metric of ``METRICS`` plus the raw counts (``COUNT_COLUMNS``)."""
+    out = {name: float(fn(run, twin)) for name, fn in METRICS.items()}
+    out.update(_counts(run))
+    return out

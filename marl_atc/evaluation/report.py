@@ -1,0 +1,348 @@
+"""Result files of an evaluation: runs.csv, summary.csv, summary.md, metrics.md and plots.
+
+Every file is written atomically (a temporary file in the same directory, then ``os.replace``),
+so an interrupted job never leaves a half-written table.  Numbers are formatted with a fixed
+format (``%.10g``), so identical runs give byte-identical CSVs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import inspect
+import io
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import COUNT_COLUMNS, METRIC_DOCS, METRICS
+
+__all__ = ["PAPER_TABLE_I", "PAPER_TRAFFIC", "RUN_KEY_COLUMNS", "SUMMARY_KEY_COLUMNS",
+           "TABLE_I_METRICS", "atomic_write_bytes", "atomic_write_text", "metrics_markdown",
+           "runs_csv", "summarize", "summary_csv", "summary_markdown"]
+
+RUN_KEY_COLUMNS = ("method", "density", "checkpoint", "seed", "duration_s")
+SUMMARY_KEY_COLUMNS = ("method", "density", "n_runs")
+TABLE_I_METRICS = ("avg_delay_s", "avg_extra_maneuvers", "crashes", "conflicts_solved_pct",
+                   "correct_exit_pct")
+TABLE_I_HEADERS = ("Avg delay (s)", "Avg # mnvr. more than necessary", "# of crashes",
+                   "% of potential conflicts solved", "% correct exit")
+
+#: Paper Table I (SPEC §8): (method, density) → {metric: (median, IQR)}.
+PAPER_TABLE_I = {
+    ("GCN", 1.0): dict(zip(TABLE_I_METRICS, ((45.1, 91), (60.5, 27), (5, 5), (85.6, 4),
+                                              (68.8, 6)), strict=True)),
+    ("GCN", 1.5): dict(zip(TABLE_I_METRICS, ((58.6, 101), (64.1, 23), (8, 5), (82.9, 4),
+                                              (67.6, 6)), strict=True)),
+    ("GAT", 1.0): dict(zip(TABLE_I_METRICS, ((5.3, 2), (64.5, 5), (0, 1), (89.8, 2),
+                                              (75.5, 3)), strict=True)),
+    ("GAT", 1.5): dict(zip(TABLE_I_METRICS, ((5.6, 3), (67.7, 6), (1, 1), (88.1, 1),
+                                              (72.2, 2)), strict=True)),
+}
+#: Paper §VI: density → (mean, max) aircraft in the airspace.
+PAPER_TRAFFIC = {1.0: (11, 25), 1.5: (16, 35)}
+
+
+# ---------------------------------------------------------------------------- writing
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def fmt(value) -> str:
+    """Fixed CSV formatting: ints as ints, floats ``%.10g``, NaN as ``nan``."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (bool, np.bool_)):
+        return str(bool(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    v = float(value)
+    if math.isnan(v):
+        return "nan"
+    if v.is_integer() and abs(v) < 1e15:
+        return str(int(v))
+    return format(v, ".10g")
+
+
+def _csv(header: Sequence[str], rows: Iterable[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for row in rows:
+        w.writerow([fmt(row[h]) for h in header])
+    return buf.getvalue()
+
+
+def run_columns() -> list[str]:
+    return [*RUN_KEY_COLUMNS, *METRICS, *COUNT_COLUMNS]
+
+
+def summary_columns() -> list[str]:
+    cols = list(SUMMARY_KEY_COLUMNS)
+    for m in METRICS:
+        cols += [f"{m}_median", f"{m}_iqr"]
+    return cols
+
+
+def runs_csv(rows: Sequence[dict]) -> str:
+    """runs.csv: one row per run (``run_columns()``)."""
+    return _csv(run_columns(), rows)
+
+
+# ---------------------------------------------------------------------------- summary
+def median_iqr(values: Sequence[float]) -> tuple[float, float]:
+    """Median and interquartile range (q75 − q25, numpy's linear percentiles), NaN ignored."""
+    v = np.asarray(values, float)
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        return float("nan"), float("nan")
+    q25, q50, q75 = np.percentile(v, [25, 50, 75])
+    return float(q50), float(q75 - q25)
+
+
+def summarize(rows: Sequence[dict]) -> list[dict]:
+    """One summary row per (method, density), in first-appearance order."""
+    cells: dict[tuple[str, float], list[dict]] = {}
+    for r in rows:
+        cells.setdefault((r["method"], float(r["density"])), []).append(r)
+    out = []
+    for (method, density), rs in cells.items():
+        row = {"method": method, "density": density, "n_runs": len(rs)}
+        for m in METRICS:
+            row[f"{m}_median"], row[f"{m}_iqr"] = median_iqr([r[m] for r in rs])
+        out.append(row)
+    return out
+
+
+def summary_csv(summary: Sequence[dict]) -> str:
+    return _csv(summary_columns(), summary)
+
+
+def _cell(value: float, iqr: float, digits: int = 1) -> str:
+    if math.isnan(value):
+        return "–"
+    return f"{value:.{digits}f} ({iqr:.{digits}f})"
+
+
+def _density_label(d: float) -> str:
+    return f"{d:g} x"
+
+
+def summary_markdown(summary: Sequence[dict], meta: dict) -> str:
+    """The Table I layout, our cells beside the paper's, then the field's standard figures."""
+    lines = ["# 24-hour evaluation: summary", ""]
+    lines += [f"- {k}: {v}" for k, v in meta.items()]
+    lines += ["", "Median over the runs of each cell, interquartile range (q75 − q25) in brackets.",
+              "Rows marked *paper* are the paper's Table I (Mollinga & van Hoof); see metrics.md "
+              "for every definition and denominator.", "",
+              "## Table I", "",
+              "| Method | Traffic density | " + " | ".join(TABLE_I_HEADERS) + " |",
+              "|" + "---|" * (2 + len(TABLE_I_HEADERS))]
+    densities = sorted({float(s["density"]) for s in summary})
+    for d in densities:
+        for s in summary:
+            if float(s["density"]) != d:
+                continue
+            cells = [_cell(s[f"{m}_median"], s[f"{m}_iqr"]) for m in TABLE_I_METRICS]
+            lines.append(f"| {s['method']} | {_density_label(d)} | " + " | ".join(cells) + " |")
+        for method in ("GCN", "GAT"):
+            paper = PAPER_TABLE_I.get((method, d))
+            if paper:
+                cells = [f"{paper[m][0]:g} ({paper[m][1]:g})" for m in TABLE_I_METRICS]
+                lines.append(f"| *paper {method}* | {_density_label(d)} | " + " | ".join(cells)
+                             + " |")
+    lines += ["", "## Field metrics and traffic", "",
+              "| Method | Traffic density | LoS events / h | IPR | DEP | DEP (LoS pairs) | "
+              "% solved (pair-internal) | Mean aircraft | Max aircraft |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for d in densities:
+        for s in summary:
+            if float(s["density"]) != d:
+                continue
+            cells = [_cell(s["los_per_hour_median"], s["los_per_hour_iqr"]),
+                     _cell(s["ipr_median"], s["ipr_iqr"], 3),
+                     _cell(s["dep_median"], s["dep_iqr"], 3),
+                     _cell(s["dep_los_median"], s["dep_los_iqr"], 3),
+                     _cell(s["conflicts_solved_pair_pct_median"],
+                           s["conflicts_solved_pair_pct_iqr"]),
+                     _cell(s["mean_aircraft_median"], s["mean_aircraft_iqr"]),
+                     _cell(s["max_aircraft_median"], s["max_aircraft_iqr"], 0)]
+            lines.append(f"| {s['method']} | {_density_label(d)} | " + " | ".join(cells) + " |")
+        if d in PAPER_TRAFFIC:
+            mean, mx = PAPER_TRAFFIC[d]
+            lines.append(f"| *paper* | {_density_label(d)} | – | – | – | – | – | {mean} | {mx} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+_PREAMBLE = """# Metrics: definitions and denominators
+
+Each run is one airspace flying one evaluation day (`traffic.mode=poisson`, `duration_s`,
+17 280 decision steps for 24 h).  A (method, density) cell reports the median and the
+interquartile range (q75 − q25, linear percentiles, NaN runs ignored) over its runs: 5
+checkpoints × 5 evaluation seeds = 25 runs for a learned method, one run per seed for a baseline.
+Every method flies identical traffic at a given seed (the airspace is seeded with the evaluation
+seed only).
+
+**Aircraft still airborne when the day ends ("truncated")** enter the pair-based and
+event-based metrics with what happened to them before the end (conflicts solved, LoS, IPR, DEP,
+aircraft counts), and are excluded from the per-flight metrics that need a finished flight
+(delay, maneuvers, correct exits).  Aircraft scheduled to enter in the last step never enter.
+
+**Nominal time** (delay): the same aircraft (entry point, heading, speed, altitude, desired
+state) flown alone in the airspace by the nominal controller — greedy, one grid step per 5 s
+toward the desired heading, then altitude, then speed, no avoidance.  All aircraft of a batch are
+flown at once by a vectorised integrator that uses the core's own dynamics (one independent
+airspace per aircraft); its crossing times equal the core's, tested.
+
+**Minimum maneuvers**: |Δz|/100 m + |Δs|/5 m/s + |Δh|/5° between entry and desired state
+(the nominal controller needs exactly that many actions).  `n_actions` counts the non-zero
+actions applied to the aircraft while it was controllable (actions ignored because it was
+uncontrollable do not count).
+
+## runs.csv / summary.csv columns
+
+"""
+
+
+def metrics_markdown() -> str:
+    """metrics.md: the preamble plus each metric's docstring."""
+    parts = [_PREAMBLE]
+    for name in METRICS:
+        doc = inspect.cleandoc(METRIC_DOCS[name].__doc__ or "")
+        parts.append(f"- **`{name}`** — " + " ".join(doc.split()) + "\n")
+    parts.append("\nRaw counts per run in runs.csv: `n_spawned` (aircraft that entered), "
+                 "`n_exited`, `n_crashed` (aircraft), `n_truncated` (airborne at the end), "
+                 "`los_events`, `los_pairs` (distinct pairs that lost separation), "
+                 "`predicted_pairs` (distinct pairs predicted to, CPA lookahead 300 s).\n\n"
+                 "summary.csv: `n_runs`, and `<metric>_median`, `<metric>_iqr` for every metric "
+                 "above.  The five Table I metrics are `avg_delay_s`, `avg_extra_maneuvers`, "
+                 "`crashes`, `conflicts_solved_pct`, `correct_exit_pct`.\n")
+    return "".join(parts)
+
+
+# ---------------------------------------------------------------------------- plots
+def _savefig(fig, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def box_plots(rows: Sequence[dict], out_dir: Path) -> list[Path]:
+    """``plots/box_<metric>.png``: one box per (method, density), grouped by method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    densities = sorted({float(r["density"]) for r in rows})
+    width = 0.8 / max(len(densities), 1)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    paths = []
+    for metric in METRICS:
+        fig, ax = plt.subplots(figsize=(max(4.0, 1.4 * len(methods) + 1.5), 3.6))
+        for k, d in enumerate(densities):
+            data, pos = [], []
+            for i, m in enumerate(methods):
+                v = np.array([r[metric] for r in rows
+                              if r["method"] == m and float(r["density"]) == d], float)
+                v = v[~np.isnan(v)]
+                if v.size:
+                    data.append(v)
+                    pos.append(i + (k - (len(densities) - 1) / 2) * width)
+            if data:
+                bp = ax.boxplot(data, positions=pos, widths=width * 0.85, patch_artist=True,
+                                manage_ticks=False)
+                for patch in bp["boxes"]:
+                    patch.set_facecolor(colors[k % len(colors)])
+                    patch.set_alpha(0.6)
+                ax.plot([], [], "s", color=colors[k % len(colors)], label=f"{d:g}×")
+        ax.set_xticks(range(len(methods)))
+        ax.set_xticklabels(methods)
+        ax.set_ylabel(metric)
+        ax.set_title(metric)
+        ax.legend(title="density", fontsize=8)
+        ax.grid(axis="y", alpha=0.3)
+        fig.tight_layout()
+        path = out_dir / "plots" / f"box_{metric}.png"
+        _savefig(fig, path)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def traffic_plot(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], radius_m: float,
+                 title: str, path: Path) -> Path:
+    """``plots/traffic_hour.png``: tracks of all aircraft in a one-hour window, one panel per
+    method; segments where the aircraft is inside another's C2 in red, crashes as black ×.
+
+    ``panels``: ``(label, points [P, 5] (t, agent, x, y, in_c2), crash_xy [K, 2])``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    n = max(len(panels), 1)
+    cols = min(n, 3)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.4 * rows), squeeze=False)
+    for ax in axes.flat:
+        ax.set_visible(False)
+    for ax, (label, pts, crash_xy) in zip(axes.flat, panels, strict=False):
+        ax.set_visible(True)
+        circle = plt.Circle((0, 0), radius_m / 1000, fill=False, color="0.5", lw=0.8)
+        ax.add_patch(circle)
+        n_conf = 0
+        if pts.size:
+            order = np.lexsort((pts[:, 0], pts[:, 1]))
+            p = pts[order]
+            same = p[1:, 1] == p[:-1, 1]
+            seg = np.stack([p[:-1, 2:4], p[1:, 2:4]], axis=1)[same] / 1000.0
+            conf = ((p[1:, 4] > 0) | (p[:-1, 4] > 0))[same]
+            n_conf = int(np.unique(p[p[:, 4] > 0, 1]).size)
+            ax.add_collection(LineCollection(seg[~conf], colors="tab:blue", linewidths=0.6,
+                                             alpha=0.6))
+            ax.add_collection(LineCollection(seg[conf], colors="tab:red", linewidths=1.4))
+        if len(crash_xy):
+            ax.plot(crash_xy[:, 0] / 1000, crash_xy[:, 1] / 1000, "kx", ms=7, mew=1.5)
+        n_ac = int(np.unique(pts[:, 1]).size) if pts.size else 0
+        ax.set_title(f"{label}: {n_ac} aircraft, {n_conf} in C2, "
+                     f"{len(crash_xy)} aircraft crashed", fontsize=9)
+        lim = radius_m / 1000 * 1.05
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (km)")
+        ax.set_ylabel("y (km)")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    _savefig(fig, path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,157 @@
+"""The evaluation CLI (eval/evaluate.py, conf/evaluate.yaml) and its runner."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from marl_atc.evaluation.config import EvalConfig, register_configs
+from marl_atc.evaluation.report import TABLE_I_METRICS, run_columns, summary_columns
+from marl_atc.evaluation.runner import EvalError, run_evaluation
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "eval" / "evaluate.py"
+OUTPUTS = ("runs.csv", "summary.csv", "summary.md", "metrics.md", "timing.json")
+
+
+def run_cli(*overrides: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, str(SCRIPT), *overrides, "progress=false"],
+                          capture_output=True, text=True, cwd=ROOT, env=env, timeout=300)
+
+
+def read_csv(path: Path) -> list[dict]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def make_checkpoint(path: Path, layer: str = "gat", density: float = 1.0, seed: int = 0):
+    from marl_atc.models import GraphNet, ModelConfig
+    from marl_atc.sim import obs_dim
+    from marl_atc.training.checkpoint import save_checkpoint
+
+    torch.manual_seed(seed)
+    net = GraphNet(obs_dim(0), 7, layer)
+    cfg = {"model": dataclasses.asdict(ModelConfig(layer=layer)), "sim": {"n_intruders": 0},
+           "density": density}
+    return save_checkpoint(path, {"format_version": 1, "actor": net.state_dict(), "critic": {},
+                                  "optimizer": {}, "rng": {}, "config": cfg, "counters": {},
+                                  "actor_spec": {"obs_dim": obs_dim(0), "n_actions": 7}})
+
+
+def test_cli_baselines_writes_everything_and_refuses_second_run(tmp_path):
+    out = tmp_path / "res"
+    proc = run_cli("baselines=[noop,nominal,mvp]", "densities=[1.0,1.5]", "seeds=[0,1]",
+                   "duration_s=1800", f"out_dir={out}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in OUTPUTS:
+        assert (out / name).is_file(), name
+    runs = read_csv(out / "runs.csv")
+    assert list(runs[0]) == run_columns()
+    assert len(runs) == 3 * 2 * 2
+    assert {(r["method"], r["density"]) for r in runs} == {
+        (m, d) for m in ("noop", "nominal", "mvp") for d in ("1", "1.5")}
+    summary = read_csv(out / "summary.csv")
+    assert list(summary[0]) == summary_columns()
+    assert len(summary) == 6 and all(r["n_runs"] == "2" for r in summary)
+    for m in TABLE_I_METRICS:
+        assert f"{m}_median" in summary[0] and f"{m}_iqr" in summary[0]
+    noop = [r for r in runs if r["method"] == "noop"]
+    assert all(float(r["dep"]) == 0.0 for r in noop)           # its own twin
+    md = (out / "summary.md").read_text()
+    assert "paper GAT" in md and "Avg # mnvr. more than necessary" in md
+    assert "denominator" in (out / "metrics.md").read_text().lower()
+    plots = sorted(p.name for p in (out / "plots").iterdir())
+    assert "traffic_hour.png" in plots and "box_crashes.png" in plots
+    assert len([p for p in plots if p.startswith("box_")]) == len(summary_columns()[3::2])
+    assert not list(out.glob(".*.tmp"))                         # atomic writes left nothing
+
+    before = (out / "runs.csv").read_bytes()
+    again = run_cli("baselines=[noop]", "seeds=[0]", "duration_s=600", f"out_dir={out}")
+    assert again.returncode == 2
+    assert "already holds results" in again.stderr and "overwrite=true" in again.stderr
+    assert (out / "runs.csv").read_bytes() == before
+
+
+def test_typo_fails_at_compose_time():
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import ConfigCompositionException
+
+    register_configs()
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("evaluate", overrides=["seeds=[3]", "mvp.mode=horizontal"])
+        assert cfg.seeds == [3] and cfg.mvp.mode == "horizontal"
+        for bad in ("seedz=[1]", "duration_s=abc", "mvp.lookahed_s=10"):
+            with pytest.raises(ConfigCompositionException):
+                compose("evaluate", overrides=[bad])
+
+
+def quick(out: Path, **kw) -> EvalConfig:
+    base = dict(baselines=["noop", "mvp"], densities=[1.0], seeds=[0, 1], duration_s=900.0,
+                out_dir=str(out), progress=False, plots=False)
+    base.update(kw)
+    return EvalConfig(**base)
+
+
+def test_summary_is_deterministic(tmp_path):
+    a = run_evaluation(quick(tmp_path / "a", baselines=["noop", "random", "mvp"]), log=lambda s: 0)
+    b = run_evaluation(quick(tmp_path / "b", baselines=["noop", "random", "mvp"]), log=lambda s: 0)
+    for name in ("summary.csv", "runs.csv"):
+        assert (a / name).read_bytes() == (b / name).read_bytes()
+
+
+@pytest.mark.parametrize("kind", ["missing", "corrupt", "not_a_checkpoint"])
+def test_bad_checkpoint_is_reported_before_any_work(tmp_path, kind):
+    good = make_checkpoint(tmp_path / "good" / "final.pt")
+    bad = tmp_path / "bad" / "final.pt"
+    if kind != "missing":
+        bad.parent.mkdir()
+        if kind == "corrupt":
+            bad.write_bytes(good.read_bytes()[: 400])
+        else:
+            torch.save({"hello": 1}, bad)
+    out = tmp_path / "out"
+    with pytest.raises(EvalError, match=str(bad).replace("\\", "\\\\")):
+        run_evaluation(quick(out, checkpoints=[str(good), str(bad)]), log=lambda s: 0)
+    assert not out.exists()
+
+
+def test_cli_corrupt_checkpoint_exit_code(tmp_path):
+    bad = tmp_path / "final.pt"
+    bad.write_bytes(b"not a checkpoint")
+    out = tmp_path / "out"
+    proc = run_cli(f"checkpoints=[{bad}]", "baselines=[]", f"out_dir={out}")
+    assert proc.returncode == 2
+    assert "cannot load checkpoint" in proc.stderr and str(bad) in proc.stderr
+    assert not out.exists()
+
+
+def test_sweep_dir_groups_checkpoints_into_cells(tmp_path):
+    sweep = tmp_path / "sweep"
+    for k in range(2):
+        make_checkpoint(sweep / f"gat_s{k}" / "final.pt", "gat", 1.0, seed=k)
+    make_checkpoint(sweep / "gcn_s0" / "final.pt", "gcn", 1.0, seed=5)
+    make_checkpoint(sweep / "gat_d15" / "final.pt", "gat", 1.5, seed=7)
+    logs: list[str] = []
+    out = run_evaluation(quick(tmp_path / "out", sweep_dir=str(sweep), baselines=["noop"],
+                               duration_s=300.0), log=logs.append)
+    runs = read_csv(out / "runs.csv")
+    cells = {}
+    for r in runs:
+        cells.setdefault((r["method"], r["density"]), []).append(r)
+    # densities=[1.0]: the 1.5x checkpoint is skipped with a warning.
+    assert set(cells) == {("noop", "1"), ("GAT", "1"), ("GCN", "1")}
+    assert len(cells[("GAT", "1")]) == 2 * 2          # 2 checkpoints × 2 seeds, one batch
+    assert {r["checkpoint"] for r in cells[("GAT", "1")]} == {
+        str(sweep / "gat_s0" / "final.pt"), str(sweep / "gat_s1" / "final.pt")}
+    assert any("gat_d15" in line and "not evaluated" in line for line in logs)
+    summary = read_csv(out / "summary.csv")
+    assert [(r["method"], r["n_runs"]) for r in summary] == [("noop", "2"), ("GAT", "4"),
+                                                             ("GCN", "2")]
