@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any
 
 from marl_atc.models.config import ModelConfig
-from marl_atc.sim.config import AirspaceConfig, RewardConfig, SimConfig, TrafficConfig
+from marl_atc.sim.config import SimConfig
 
 __all__ = [
     "ALGORITHMS",
@@ -33,6 +33,7 @@ __all__ = [
     "config_to_dict",
     "register_configs",
     "train_config_from_dict",
+    "train_config_from_hydra",
 ]
 
 ALGORITHMS = ("a2c", "ppo")
@@ -56,7 +57,8 @@ class TrainingConfig:
 
     One update consumes ``n_airspaces × steps_per_batch`` airspace-steps (every present aircraft
     in them is a sample).  The budget is ``episodes`` finished airspace episodes (paper: 5000);
-    ``max_updates`` (when set) stops earlier, for tests and throughput measurements.
+    ``max_updates`` and ``max_wall_time_s`` (when set) stop earlier, e.g. for tests, throughput
+    measurements or a cluster's time limit (resume continues from there).
     """
 
     algorithm: str = "a2c"
@@ -66,6 +68,8 @@ class TrainingConfig:
     max_slots: int | None = None
     episodes: int = 5000
     max_updates: int | None = None
+    # Stop (and write final.pt) once this much training wall time has accumulated (None: no cap).
+    max_wall_time_s: float | None = None
     lr_actor: float = 3e-4
     lr_critic: float = 1e-3
     gamma: float = 0.99
@@ -108,6 +112,8 @@ class TrainingConfig:
             value = getattr(self, name)
             _require(value is None or _positive_int(value),
                      f"training.{name} must be a positive integer or null, got {value!r}")
+        _require(self.max_wall_time_s is None or self.max_wall_time_s > 0,
+                 f"training.max_wall_time_s must be positive or null, got {self.max_wall_time_s!r}")
         for name in ("lr_actor", "lr_critic", "max_grad_norm", "clip_epsilon", "reward_scale"):
             value = getattr(self, name)
             _require(math.isfinite(value) and value > 0,
@@ -217,6 +223,19 @@ def train_config_from_dict(data: dict[str, Any]) -> TrainConfig:
     """Rebuild a ``TrainConfig`` from :func:`config_to_dict` output (e.g. a checkpoint's
     ``config``); unknown keys raise ``ValueError``."""
     return _from_dict(TrainConfig, data, "")
+
+
+def train_config_from_hydra(cfg: Any) -> TrainConfig:
+    """Convert a composed Hydra ``DictConfig`` into a validated ``TrainConfig``.
+
+    ``OmegaConf.to_object`` would quietly keep keys appended with ``+key=...`` as stray
+    attributes; going through :func:`train_config_from_dict` rejects them by name instead.
+    """
+    from omegaconf import OmegaConf
+
+    config = train_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
+    config.validate()
+    return config
 
 
 def register_configs() -> None:

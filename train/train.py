@@ -1,16 +1,17 @@
-"""Command-line entry point: ``python train/train.py [overrides]`` (Hydra, config ``conf/train.yaml``).
+"""Command-line entry point: ``python train/train.py [overrides]`` (config ``conf/train.yaml``).
 
 Hydra composes and type-checks the config against the ``marl_atc.configs`` schemas; the result is
-converted to a plain ``TrainConfig`` dataclass and handed to :func:`marl_atc.training.train`, so
+converted to a plain, validated ``TrainConfig`` dataclass (keys appended with ``+key=`` that the
+schema lacks are rejected) and handed to :func:`marl_atc.training.train`, so
 the library never depends on Hydra.  The job's output directory is the run directory.
 """
 
 from __future__ import annotations
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from marl_atc.configs import TrainConfig, register_configs
+from marl_atc.configs import register_configs, train_config_from_hydra
 
 register_configs()
 
@@ -20,8 +21,7 @@ def main(cfg: DictConfig) -> float | None:
     """Train one configuration; returns the last mean episode return (for sweepers)."""
     from marl_atc.training import train
 
-    config: TrainConfig = OmegaConf.to_object(cfg)
-    summary = train(config)
+    summary = train(train_config_from_hydra(cfg))
     return summary["last_metrics"].get("episode_return_per_aircraft")
 
 

@@ -5,6 +5,7 @@ steps_per_batch: 32    # T steps per update: one update = B x T airspace-steps
 max_slots: null        # env default
 episodes: 5000         # paper budget, finished airspace episodes
 max_updates: null
+max_wall_time_s: null  # e.g. a cluster time limit; resume=true continues
 lr_actor: 3.0e-4
 lr_critic: 1.0e-3
 gamma: 0.99

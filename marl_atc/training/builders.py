@@ -145,5 +145,7 @@ def build_collector(cfg: TrainConfig, env_maker, policy: ProbabilisticActor):
                   auto_register_policy_transforms=False)
     if training.collector_backend == "sync":
         return Collector(env_maker(), policy, **kwargs)
+    # frames_per_batch is the total over workers; the Ray collector splits it evenly.
+    kwargs["frames_per_batch"] = frames * training.num_collectors
     return Collector([env_maker] * training.num_collectors, policy, backend="ray", sync=True,
-                     frames_per_batch=frames * training.num_collectors, total_frames=-1)
+                     **kwargs)

@@ -7,7 +7,8 @@ an episode spans many of them:
   number of aircraft that finished in it (exited, crashed or truncated) - the mean return of one
   aircraft, in the env's reward units (unscaled);
 * ``crashed_aircraft_per_episode``: aircraft removed by a crash (the no-action policy crashes all
-  30 of a training episode); ``crash_events_per_episode`` counts collisions (pairs);
+  30 of a training episode); ``crash_events_per_episode`` counts collisions (the env's
+  ``crash_events`` counter; half the crashed aircraft if the env has none);
 * ``conflict_aircraft_steps_per_episode``: aircraft-steps spent with another aircraft inside C2.
 """
 
@@ -24,7 +25,8 @@ from tensordict import TensorDictBase
 from marl_atc.configs import LoggerConfig
 from marl_atc.rl import keys as K
 
-__all__ = ["EpisodeTracker", "make_logger", "trim_csv_scalars"]
+__all__ = ["EpisodeTracker", "log_scalars", "make_logger", "read_csv_scalar",
+           "trim_csv_scalars"]
 
 _STATS = ("return", "aircraft", "crashed", "conflict_steps", "steps")
 
@@ -63,16 +65,20 @@ class EpisodeTracker:
             "steps": torch.ones(mask.shape[:2], dtype=torch.float64),
         }
         ep_done = nxt.get(K.EPISODE_DONE_KEY).reshape(mask.shape[:2]).cpu()  # [B, T]
+        # The env's own per-episode collision counter, when it reports one.
+        events = nxt.get(K.CRASH_EVENTS_KEY, None)
+        events = None if events is None else events.reshape(mask.shape[:2]).cpu()
         n_finished = 0
         for t in range(mask.shape[1]):
             for k in _STATS:
                 self.running[k] += per_step[k][:, t]
             for b in torch.nonzero(ep_done[:, t]).flatten().tolist():
-                self.finished.append(self._emit(b))
+                self.finished.append(self._emit(b, None if events is None
+                                                else float(events[b, t])))
                 n_finished += 1
         return n_finished
 
-    def _emit(self, b: int) -> dict[str, float]:
+    def _emit(self, b: int, crash_events: float | None) -> dict[str, float]:
         s = {k: float(v[b]) for k, v in self.running.items()}
         for v in self.running.values():
             v[b] = 0.0
@@ -81,7 +87,8 @@ class EpisodeTracker:
             "episode_return_total": s["return"],
             "aircraft_per_episode": s["aircraft"],
             "crashed_aircraft_per_episode": s["crashed"],
-            "crash_events_per_episode": s["crashed"] / 2.0,
+            "crash_events_per_episode": (s["crashed"] / 2.0 if crash_events is None
+                                         else crash_events),
             "conflict_aircraft_steps_per_episode": s["conflict_steps"],
             "episode_length_steps": s["steps"],
         }
@@ -116,6 +123,15 @@ def make_logger(cfg: LoggerConfig, run_dir: str | Path, run_config: dict[str, An
 
     return WandbLogger(exp_name=cfg.exp_name, save_dir=run_dir, project=cfg.project,
                        mode=cfg.wandb_mode, config=run_config)
+
+
+def read_csv_scalar(run_dir: str | Path, exp_name: str, name: str) -> list[tuple[int, float]]:
+    """``[(update, value), ...]`` of one scalar from a CSV log ([] if it was never logged)."""
+    path = Path(run_dir) / exp_name / "scalars" / f"{name}.csv"
+    if not path.is_file():
+        return []
+    with path.open(newline="") as f:
+        return [(int(float(r[0])), float(r[1])) for r in csv.reader(f) if r]
 
 
 def trim_csv_scalars(run_dir: str | Path, exp_name: str, max_step: int) -> None:

@@ -7,7 +7,7 @@ Run directory layout (``cfg.run_dir``)::
     <exp_name>/scalars/<metric>.csv   TorchRL CSVLogger output, one "update,value" row per update
 
 Budget: ``training.episodes`` finished airspace episodes (root ``done``; paper: 5000), or
-``training.max_updates`` updates if that is set and comes first.
+``training.max_updates`` updates / ``training.max_wall_time_s`` seconds if set and reached first.
 
 Resume: ``resume=True`` loads ``<run_dir>/last.pt`` - networks, optimiser, counters and the
 torch/numpy/python RNG states - trims CSV rows logged after that checkpoint and appends.  The
@@ -18,6 +18,7 @@ config passed on resume is the one used (e.g. a larger budget); the networks mus
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import random
 import time
@@ -88,7 +89,8 @@ def _seed_everything(seed: int) -> None:
 def _budget_reached(cfg: TrainConfig, counters: dict[str, Any]) -> bool:
     t = cfg.training
     return (counters["episodes"] >= t.episodes
-            or (t.max_updates is not None and counters["updates"] >= t.max_updates))
+            or (t.max_updates is not None and counters["updates"] >= t.max_updates)
+            or (t.max_wall_time_s is not None and counters["wall_time_s"] >= t.max_wall_time_s))
 
 
 def _obs_and_action_dims(env) -> tuple[int, int]:
@@ -107,6 +109,8 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     cfg.validate()
     torch.set_num_threads(cfg.num_threads)
     device = resolve_device(cfg.device)
+    # Env, collector and checkpoint config all see the concrete device ("auto" resolved).
+    cfg = dataclasses.replace(cfg, device=str(device))
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     config_dict = config_to_dict(cfg)
@@ -169,6 +173,7 @@ def _run(cfg, env, env_maker, modules, loss, optimizer, counters, logger, checkp
     from tqdm.auto import tqdm
 
     t = cfg.training
+    device = next(modules.actor_net.parameters()).device
     if t.collector_backend == "sync":
         collector = build_collector(cfg, lambda: env, modules.policy)
     else:
@@ -183,7 +188,9 @@ def _run(cfg, env, env_maker, modules, loss, optimizer, counters, logger, checkp
     tic = time.perf_counter()
     try:
         for batch in collector:
-            batch = batch.to(modules.actor_net.head[0].weight.device)
+            if batch.ndim > 2:  # Ray's sync collector may stack workers: [k, B, T]
+                batch = batch.flatten(0, -2)
+            batch = batch.to(device)
             n_eps = tracker.update(batch)
             airspace_steps = batch.numel()
             aircraft_steps = int(batch.get(K.MASK_KEY).sum())

@@ -1,0 +1,99 @@
+"""Hydra configs: composition, schema checks at compose time, and a joblib sweep of tiny jobs."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import ConfigCompositionException
+
+from marl_atc.configs import TrainConfig, register_configs, train_config_from_hydra
+from marl_atc.training import load_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "conf"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _schemas():
+    register_configs()
+
+
+def compose_train(*overrides: str) -> TrainConfig:
+    """Compose as train/train.py does and convert with the same helper."""
+    # run_dir interpolates ${hydra:runtime.output_dir}, which only a real Hydra run resolves.
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("train", overrides=["run_dir=/tmp/unused", *overrides])
+    return train_config_from_hydra(cfg)
+
+
+def test_defaults_compose_to_paper_settings():
+    cfg = compose_train()
+    assert isinstance(cfg, TrainConfig)
+    cfg.validate()
+    assert cfg.model.layer == "gat"
+    t = cfg.training
+    assert (t.algorithm, t.lr_actor, t.lr_critic, t.gamma, t.gae_lambda, t.entropy_coef,
+            t.max_grad_norm, t.episodes) == ("a2c", 3e-4, 1e-3, 0.99, 0.95, 0.01, 0.5, 5000)
+    assert cfg.sim.traffic.mode == "training"
+    assert cfg.logger.backend == "csv"
+
+
+def test_group_choices_and_density():
+    cfg = compose_train("model=gcn", "density=1.5", "training=ppo", "logger=tensorboard")
+    assert cfg.model.layer == "gcn"
+    assert cfg.density == 1.5 and cfg.sim.traffic.density == 1.5
+    assert cfg.training.algorithm == "ppo" and cfg.training.lr_actor == 3e-4
+    assert cfg.logger.backend == "tensorboard"
+
+
+@pytest.mark.parametrize("override, named", [
+    ("trainig.lr_actor=1", "trainig.lr_actor"),
+    ("model.layr=gat", "model.layr"),
+])
+def test_misspelt_key_fails_at_compose(override, named):
+    with pytest.raises(ConfigCompositionException) as err:
+        compose_train(override)
+    assert named in str(err.value) + str(err.value.__cause__)
+
+
+def test_appended_unknown_key_is_rejected():
+    # `+key=` bypasses Hydra's struct check; the conversion to TrainConfig still names it.
+    with pytest.raises(ValueError, match="lr_actr"):
+        compose_train("+training.lr_actr=1")
+
+
+def test_semantic_error_is_reported_before_training():
+    with pytest.raises(ValueError, match="training.algorithm"):
+        compose_train("training.algorithm=sac")
+
+
+@pytest.mark.parametrize("override", ["training.n_airspaces=abc", "seed=zero",
+                                      "model.hidden_dims=[64,x]", "resume=maybe"])
+def test_wrong_type_fails_at_compose(override):
+    with pytest.raises(ConfigCompositionException) as err:
+        compose_train(override)
+    assert override.split("=")[0] in str(err.value) + str(err.value.__cause__)
+
+
+def test_joblib_sweep_of_two_tiny_jobs(tmp_path):
+    sweep = tmp_path / "sweep"
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "HYDRA_FULL_ERROR": "1"}
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "train" / "train.py"), "-m", "training=tiny",
+         "training.max_updates=1", "model=gat,gcn", "hydra/launcher=parallel",
+         "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}", "logger.progress_bar=false"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    subdirs = sorted(p.name for p in sweep.iterdir() if p.is_dir())
+    assert subdirs == ["model=gat,training.max_updates=1,training=tiny",
+                       "model=gcn,training.max_updates=1,training=tiny"]
+    for name, layer in zip(subdirs, ("gat", "gcn"), strict=True):
+        state = load_checkpoint(sweep / name / "final.pt")
+        assert state["config"]["model"]["layer"] == layer
+        assert state["config"]["run_dir"] == str(sweep / name)
+        assert (sweep / name / "train" / "scalars" / "loss_objective.csv").is_file()

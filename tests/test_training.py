@@ -1,0 +1,330 @@
+"""Training: end-to-end smoke run, resume, checkpoints, and the masked GAE / loss semantics."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from marl_atc.configs import TrainConfig, TrainingConfig
+from marl_atc.models import ModelConfig
+from marl_atc.rl import keys as K
+from marl_atc.training import checkpoint as ckpt
+from marl_atc.training import load_actor, load_checkpoint, save_checkpoint, train
+from marl_atc.training.builders import (
+    ADVANTAGE_KEY,
+    NET_IN_KEYS,
+    VALUE_KEY,
+    VALUE_TARGET_KEY,
+    Modules,
+    build_env,
+    build_loss,
+    build_modules,
+    wrap_policy,
+)
+from marl_atc.training.loggers import read_csv_scalar
+from marl_atc.training.losses import compute_advantage, masked_normalize
+
+OBS_DIM = 9  # any width works for the hand-made batches
+GROUP = K.GROUP
+
+
+def tiny_config(run_dir: Path, **training) -> TrainConfig:
+    cfg = TrainConfig(run_dir=str(run_dir))
+    cfg.training = TrainingConfig(**{"n_airspaces": 2, "steps_per_batch": 16, "max_updates": 2,
+                                     **training})
+    cfg.logger.progress_bar = False
+    cfg.checkpoint_every = 1
+    return cfg
+
+
+def csv_rows(run_dir: Path, name: str) -> list[tuple[int, float]]:
+    return read_csv_scalar(run_dir, "train", name)
+
+
+# --------------------------------------------------------------------------- end to end
+
+def test_tiny_run_writes_checkpoints_and_log(tmp_path):
+    summary = train(tiny_config(tmp_path))
+    assert summary["counters"]["updates"] == 2
+    assert summary["counters"]["frames"] == 2 * 2 * 16
+    for name in ("loss_objective", "loss_critic", "loss_entropy", "entropy"):
+        rows = csv_rows(tmp_path, name)
+        assert [step for step, _ in rows] == [1, 2]
+        assert all(math.isfinite(v) for _, v in rows)
+    assert (tmp_path / "last.pt").is_file() and (tmp_path / "final.pt").is_file()
+    state = load_checkpoint(tmp_path / "final.pt")
+    assert state["format_version"] == 1
+    assert set(ckpt.REQUIRED_KEYS) <= set(state)
+    assert state["counters"]["updates"] == 2
+    assert state["config"]["sim"]["n_intruders"] == 0
+    assert state["config"]["density"] == state["config"]["sim"]["traffic"]["density"]
+    actor, config = load_actor(tmp_path / "final.pt")
+    assert not actor.training and config["model"]["layer"] == "gat"
+
+
+def test_ppo_tiny_run(tmp_path):
+    summary = train(tiny_config(tmp_path, algorithm="ppo", ppo_epochs=2, ppo_minibatches=2,
+                                max_updates=1))
+    assert math.isfinite(summary["last_metrics"]["loss_objective"])
+
+
+def test_resume_continues_counters_and_log(tmp_path):
+    train(tiny_config(tmp_path))
+    with pytest.raises(FileExistsError, match="resume=true"):
+        train(tiny_config(tmp_path))
+    cfg = tiny_config(tmp_path, max_updates=3)
+    cfg.resume = True
+    summary = train(cfg)
+    assert summary["counters"]["updates"] == 3
+    assert summary["counters"]["frames"] == 3 * 2 * 16
+    assert [s for s, _ in csv_rows(tmp_path, "loss_objective")] == [1, 2, 3]
+
+
+def test_resume_trims_rows_logged_after_last_checkpoint(tmp_path):
+    cfg = tiny_config(tmp_path, max_updates=3)
+    cfg.checkpoint_every = 2
+    train(cfg)
+    # Simulate a kill after update 3 was logged but before any later checkpoint: last.pt is
+    # the one written at update 2.
+    (tmp_path / "final.pt").unlink()
+    state = load_checkpoint(tmp_path / "last.pt")
+    state["counters"]["updates"] = 2
+    save_checkpoint(tmp_path / "last.pt", state)
+    cfg.resume = True
+    train(cfg)
+    assert [s for s, _ in csv_rows(tmp_path, "loss_objective")] == [1, 2, 3]
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+def test_failed_write_keeps_old_checkpoint(tmp_path, monkeypatch):
+    path = tmp_path / "last.pt"
+    save_checkpoint(path, {"format_version": 1, "value": torch.tensor([1.0])})
+
+    def dying_save(obj, f):
+        f.write(b"partial garbage")
+        raise KeyboardInterrupt("killed mid-write")
+
+    monkeypatch.setattr(ckpt.torch, "save", dying_save)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(path, {"format_version": 1, "value": torch.tensor([2.0])})
+    monkeypatch.undo()
+    assert torch.load(path, weights_only=True)["value"].item() == 1.0
+    assert [p.name for p in tmp_path.iterdir()] == ["last.pt"]  # no temp file left behind
+
+
+def test_load_actor_errors(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load_actor(tmp_path / "missing.pt")
+    garbage = tmp_path / "garbage.pt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(ValueError, match="garbage.pt.*(not a marl_atc checkpoint|corrupt)"):
+        load_actor(garbage)
+    train(tiny_config(tmp_path / "run", max_updates=1))
+    good = (tmp_path / "run" / "final.pt").read_bytes()
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good[: len(good) // 2])
+    with pytest.raises(ValueError, match="truncated.pt"):
+        load_actor(truncated)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(2)}, other)
+    with pytest.raises(ValueError, match="other.pt is not a marl_atc checkpoint"):
+        load_actor(other)
+    future = tmp_path / "future.pt"
+    torch.save({"format_version": 99}, future)
+    with pytest.raises(ValueError, match="format_version"):
+        load_actor(future)
+
+
+# --------------------------------------------------------------------------- GAE and masks
+
+class FirstFeatureValue(nn.Module):
+    """A critic stub: V = observation[..., 0], so the test controls every value."""
+
+    def forward(self, observation, mask, adj_all, adj_c1, adj_c2):
+        return observation[..., :1]
+
+
+def stub_modules() -> Modules:
+    real = build_modules(ModelConfig(), OBS_DIM, 7)
+    critic = TensorDictModule(FirstFeatureValue(), in_keys=NET_IN_KEYS, out_keys=[VALUE_KEY])
+    return Modules(real.actor_net, real.critic_net, real.policy, critic)
+
+
+def slot_td(shape, obs0, mask) -> TensorDict:
+    m = shape[-1]
+    obs = torch.zeros(*shape, OBS_DIM)
+    obs[..., 0] = torch.as_tensor(obs0, dtype=torch.float32)
+    return TensorDict({
+        "observation": obs, "mask": torch.as_tensor(mask),
+        "action_mask": torch.ones(*shape, 7, dtype=torch.bool),
+        "adj_all": torch.zeros(*shape, m, dtype=torch.bool),
+        "adj_c1": torch.zeros(*shape, m, dtype=torch.bool),
+        "adj_c2": torch.zeros(*shape, m, dtype=torch.bool)}, batch_size=shape)
+
+
+def handmade_batch(reward, terminated, truncated, value, next_value, mask, next_mask):
+    """One airspace, T steps, M slots: the inputs are [T, M] nested lists."""
+    t, m = len(reward), len(reward[0])
+    shape = (1, t, m)
+
+    def col(x, dtype=torch.float32):
+        return torch.as_tensor(x, dtype=dtype).view(*shape, 1)
+
+    nxt = slot_td(shape, [next_value], [next_mask])
+    term, trunc = col(terminated, torch.bool), col(truncated, torch.bool)
+    nxt.update({"reward": col(reward), "terminated": term, "truncated": trunc,
+                "done": term | trunc})
+    td = TensorDict({GROUP: slot_td(shape, [value], [mask]),
+                     "next": TensorDict({GROUP: nxt}, batch_size=(1, t))},
+                    batch_size=(1, t), names=[None, "time"])
+    td.set(K.ACTION_KEY, torch.zeros(shape, dtype=torch.long))
+    return td
+
+
+def test_gae_truncated_bootstraps_terminated_does_not():
+    training = TrainingConfig(gamma=0.9, gae_lambda=0.8, normalize_advantage=False)
+    loss = build_loss(training, stub_modules())
+    # slot 0 terminates, slot 1 is truncated, slot 2 is empty; V(s) = 2, V(s') = 10.
+    td = handmade_batch(reward=[[1.0, 1.0, 5.0]], terminated=[[True, False, False]],
+                        truncated=[[False, True, False]], value=[[2.0, 2.0, 7.0]],
+                        next_value=[[10.0, 10.0, 7.0]], mask=[[True, True, False]],
+                        next_mask=[[True, True, False]])
+    compute_advantage(loss, td, training)
+    adv = td.get(ADVANTAGE_KEY).flatten().tolist()
+    target = td.get(VALUE_TARGET_KEY).flatten().tolist()
+    assert adv == pytest.approx([1.0 - 2.0, 1.0 + 0.9 * 10.0 - 2.0, 0.0])
+    assert target == pytest.approx([1.0, 1.0 + 0.9 * 10.0, 0.0])
+
+
+def test_gae_recursion_stops_at_slot_reuse():
+    training = TrainingConfig(gamma=0.9, gae_lambda=0.8, normalize_advantage=False)
+    loss = build_loss(training, stub_modules())
+    # One slot over 4 steps: aircraft A (steps 0-1, exits at 1), empty (2), aircraft B (3).
+    td = handmade_batch(reward=[[1.0], [2.0], [50.0], [3.0]],
+                        terminated=[[False], [True], [False], [False]],
+                        truncated=[[False]] * 4, value=[[1.0], [1.0], [9.0], [1.0]],
+                        next_value=[[1.0], [0.0], [1.0], [4.0]],
+                        mask=[[True], [True], [False], [True]],
+                        next_mask=[[True], [False], [True], [True]])
+    compute_advantage(loss, td, training)
+    adv = td.get(ADVANTAGE_KEY).flatten().tolist()
+    d0, d1, d3 = 1.0 + 0.9 * 1.0 - 1.0, 2.0 - 1.0, 3.0 + 0.9 * 4.0 - 1.0
+    assert adv == pytest.approx([d0 + 0.9 * 0.8 * d1, d1, 0.0, d3])
+
+
+def test_masked_normalize_ignores_absent_slots():
+    x = torch.tensor([[1.0, 2.0, 3.0, 1e6], [4.0, 5.0, -1e6, 6.0]]).unsqueeze(-1)
+    mask = torch.tensor([[True, True, True, False], [True, True, False, True]])
+    y = masked_normalize(x, mask)
+    assert torch.all(y[~mask] == 0)
+    present = y[mask]
+    assert present.mean().item() == pytest.approx(0.0, abs=1e-6)
+    assert present.std().item() == pytest.approx(1.0, abs=1e-5)
+    x2 = x.clone()
+    x2[~mask] = 123.0
+    assert torch.equal(masked_normalize(x2, mask), y)
+
+
+@pytest.fixture(scope="module")
+def rollout_batch():
+    torch.manual_seed(0)
+    cfg = TrainConfig()
+    env = build_env(cfg, seed=0)  # one airspace, 20 slots, <= 10 aircraft
+    modules = build_modules(cfg.model, env.obs_dim, 7)
+    with torch.no_grad():
+        td = env.rollout(6, modules.policy, break_when_any_done=False)
+    td.names = [None, "time"]
+    return cfg, modules, td
+
+
+def test_advantage_zero_on_absent_slots(rollout_batch):
+    cfg, modules, td = rollout_batch
+    td = td.clone()
+    mask = td.get(K.MASK_KEY)
+    assert (~mask).any() and mask.any()
+    compute_advantage(build_loss(cfg.training, modules), td, cfg.training)
+    adv = td.get(ADVANTAGE_KEY).squeeze(-1)
+    assert torch.all(adv[~mask] == 0)
+    assert torch.all(td.get(VALUE_TARGET_KEY).squeeze(-1)[~mask] == 0)
+    assert adv[mask].abs().sum() > 0
+
+
+@pytest.mark.parametrize("algorithm", ["a2c", "ppo"])
+def test_loss_ignores_absent_slots(rollout_batch, algorithm):
+    cfg, modules, td = rollout_batch
+    training = TrainingConfig(algorithm=algorithm)
+    loss = build_loss(training, modules)
+    base = compute_advantage(loss, td.clone(), training)
+    out1 = loss(base.clone())
+    poked = base.clone()
+    absent = ~poked.get(K.MASK_KEY)
+    for key, value in ((ADVANTAGE_KEY, 1e3), (VALUE_TARGET_KEY, -1e3), (K.ACTION_KEY, 3),
+                       (("aircraft", "action_log_prob"), -20.0)):
+        tensor = poked.get(key).clone()
+        tensor[absent] = value
+        poked.set(key, tensor)
+    out2 = loss(poked)
+    for name in ("loss_objective", "loss_critic", "loss_entropy"):
+        assert torch.isfinite(out1[name])
+        assert out2[name].item() == pytest.approx(out1[name].item(), rel=1e-6, abs=1e-7)
+    # The same poke on present slots does change the loss (the check above is not vacuous).
+    adv = base.get(ADVANTAGE_KEY).clone()
+    adv[~absent] += 1e3
+    base.set(ADVANTAGE_KEY, adv)
+    assert loss(base)["loss_objective"].item() != pytest.approx(out1["loss_objective"].item())
+
+
+def test_wrap_policy_samples_only_allowed_actions():
+    modules = build_modules(ModelConfig(layer="gcn"), OBS_DIM, 7)
+    td = slot_td((1, 4), [[0.0] * 4], [[True, True, False, False]])
+    allowed = torch.zeros(1, 4, 7, dtype=torch.bool)
+    allowed[..., 0] = True
+    allowed[0, 1] = True
+    td.set("action_mask", allowed)
+    root = TensorDict({GROUP: td}, batch_size=[1])
+    policy = wrap_policy(modules.actor_net)
+    for _ in range(5):
+        out = policy(root.clone())
+        assert out.get(K.ACTION_KEY)[0, 0].item() == 0  # only action 0 allowed there
+        assert torch.isfinite(out.get(("aircraft", "action_log_prob"))).all()
+
+
+def test_ray_collector_tiny_run(tmp_path):
+    pytest.importorskip("ray")
+    summary = train(tiny_config(tmp_path, collector_backend="ray", num_collectors=2,
+                                max_updates=1))
+    assert summary["counters"]["frames"] == 2 * 2 * 16
+
+
+def test_episode_tracker_counts_noop_crashes():
+    # Under the no-action policy every training pair collides (SPEC §4): 30 crashed aircraft,
+    # 15 collisions per episode; the tracker must see exactly that across batch boundaries.
+    from marl_atc.training.loggers import EpisodeTracker
+
+    env = build_env(TrainConfig(training=TrainingConfig(n_airspaces=2)), seed=11)
+    tracker = EpisodeTracker(2, crash_reward=-100.0)
+    td = env.reset()
+    steps = []
+    while len(tracker.finished) < 2:
+        td.set(K.ACTION_KEY, torch.zeros(2, env.n_slots, dtype=torch.long))
+        td = env.step(td)
+        steps.append(td)
+        if len(steps) == 7:  # feed [B, 7] batches, as a collector would
+            tracker.update(torch.stack(steps, dim=1))
+            steps = []
+        td = env.step_mdp(td)
+        if td.get("done").any():
+            td.set("_reset", td.get("done").clone())
+            td = env.reset(td)
+    for episode in tracker.finished[:2]:
+        assert episode["aircraft_per_episode"] == 30
+        assert episode["crashed_aircraft_per_episode"] == 30
+        assert episode["crash_events_per_episode"] == 15
+        assert episode["episode_return_per_aircraft"] < -90
