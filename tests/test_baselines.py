@@ -233,3 +233,29 @@ def test_make_policy_from_checkpoint(tmp_path):
     np.testing.assert_array_equal(pol.act(sim), ref.act(sim))
     with pytest.raises(FileNotFoundError):
         make_policy(str(tmp_path / "missing.pt"))
+
+
+def test_learned_policy_compaction_matches_full_slots():
+    """Running the net on the present aircraft only (compacted) gives the actions of the
+    full, padded slot layout."""
+    import torch
+
+    from marl_atc.baselines import LearnedPolicy
+    from marl_atc.models import make_actor_net
+    from marl_atc.sim import BatchedAirspace, SimConfig, observations
+
+    torch.manual_seed(0)
+    cfg = SimConfig(initial_slots=40)
+    sim = BatchedAirspace(cfg, n_airspaces=3)
+    sim.reset(seed=2)
+    for layer in ("gat", "gcn"):
+        net = make_actor_net(9 + 7 * 2, layer=layer)
+        policy = LearnedPolicy(net, n_intruders=2)
+        acts = policy.act(sim)
+        obs = torch.from_numpy(observations(sim, cfg.airspace, 2))
+        adj = [torch.from_numpy(a.copy()) for a in sim.adjacency()]
+        with torch.no_grad():
+            logits = net(obs, torch.from_numpy(sim.present), *adj)
+        logits = logits.masked_fill(~torch.from_numpy(sim.action_mask()), float("-inf"))
+        full = np.where(sim.present, logits.argmax(-1).numpy(), 0)
+        assert np.array_equal(acts, full)

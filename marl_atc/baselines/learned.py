@@ -30,13 +30,25 @@ __all__ = ["GroupedPolicy", "LearnedPolicy", "policy_inputs"]
 
 def policy_inputs(sim: BatchedAirspace, n_intruders: int, device: str | torch.device = "cpu"
                   ) -> dict[str, torch.Tensor]:
-    """Network inputs of every airspace: ``obs [B, M, F]``, ``mask [B, M]``, ``adj_all``,
-    ``adj_c1``, ``adj_c2`` ``[B, M, M]`` and ``action_mask [B, M, 7]``."""
-    obs = observations(sim, sim.config.airspace, n_intruders)
-    a_all, a_c1, a_c2 = sim.adjacency()
+    """Network inputs of every airspace, compacted to the present aircraft.
+
+    The core's slot count only grows (it doubles when traffic needs it), so most slots are
+    empty most of the day; the nets are permutation-equivariant and padding-invariant
+    (``tests/test_models.py``), so they run on the present aircraft moved to the front, padded to
+    the batch's largest count ``P``: ``obs [B, P, F]``, ``mask [B, P]``, ``adj_all``,
+    ``adj_c1``, ``adj_c2`` ``[B, P, P]``, ``action_mask [B, P, 7]`` and ``slots [B, P]`` (the
+    core slot of each entry, for scattering actions back)."""
+    present = sim.present
+    n_keep = max(1, int(present.sum(axis=1).max()))
+    slots = np.argsort(~present, axis=1, kind="stable")[:, :n_keep]          # present first
+    rows = np.arange(sim.n_airspaces)[:, None]
+    obs = observations(sim, sim.config.airspace, n_intruders)[rows, slots]
+    pair = (rows[:, :, None], slots[:, :, None], slots[:, None, :])
+    a_all, a_c1, a_c2 = (a[pair] for a in sim.adjacency())
     as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
-    return {"obs": as_t(obs), "mask": as_t(sim.present), "adj_all": as_t(a_all),
-            "adj_c1": as_t(a_c1), "adj_c2": as_t(a_c2), "action_mask": as_t(sim.action_mask())}
+    return {"obs": as_t(obs), "mask": as_t(present[rows, slots]), "adj_all": as_t(a_all),
+            "adj_c1": as_t(a_c1), "adj_c2": as_t(a_c2),
+            "action_mask": as_t(sim.action_mask()[rows, slots]), "slots": as_t(slots)}
 
 
 def _generator(seed: int, tag: int) -> torch.Generator:
@@ -72,8 +84,9 @@ class LearnedPolicy:
         self._gens = [_generator(s, self.tag) for s in seeds]
 
     def act_inputs(self, inputs: dict[str, torch.Tensor], rows: np.ndarray,
-                   gens: Sequence[torch.Generator] | None) -> np.ndarray:
-        """Actions ``[len(rows), M]`` for the airspaces ``rows`` of precomputed ``inputs``."""
+                   gens: Sequence[torch.Generator] | None, n_slots: int) -> np.ndarray:
+        """Actions ``[len(rows), n_slots]`` for the airspaces ``rows`` of precomputed
+        :func:`policy_inputs`."""
         idx = torch.as_tensor(rows, dtype=torch.long, device=inputs["obs"].device)
         sel = {k: v.index_select(0, idx) for k, v in inputs.items()}
         with torch.inference_mode():
@@ -89,11 +102,13 @@ class LearnedPolicy:
                 logits = logits + gumbel.to(logits.dtype)
             actions = logits.argmax(dim=-1)
             actions = torch.where(sel["mask"], actions, torch.zeros_like(actions))
-        return actions.cpu().numpy().astype(np.int64)
+        out = np.zeros((len(rows), n_slots), np.int64)
+        np.put_along_axis(out, sel["slots"].cpu().numpy(), actions.cpu().numpy(), axis=1)
+        return out
 
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
         inputs = policy_inputs(sim, self.n_intruders, self.device)
-        return self.act_inputs(inputs, np.arange(sim.n_airspaces), self._gens)
+        return self.act_inputs(inputs, np.arange(sim.n_airspaces), self._gens, sim.n_slots)
 
 
 class GroupedPolicy:
@@ -127,7 +142,7 @@ class GroupedPolicy:
                 key = p.n_intruders
                 if key not in cache:
                     cache[key] = policy_inputs(sim, key, p.device)
-                out[rows] = p.act_inputs(cache[key], rows, self._gens[k])
+                out[rows] = p.act_inputs(cache[key], rows, self._gens[k], sim.n_slots)
             else:
                 out[rows] = p.act(sim, rng)[rows]
         return out
