@@ -5,5 +5,5 @@
 defaults:
   - quick
 lr_actor: 1.0e-3
-max_updates: 4000
+max_updates: 5000
 episodes: 5000

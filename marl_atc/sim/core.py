@@ -25,9 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import SimConfig
-from .dynamics import N_ACTIONS, apply_actions, plan_step, position_at, vertical_rate_at_end
-from .geometry import cpa_time_and_distance, pairwise_delta, segment_min_distance, wrap_deg_180
-from .reward import at_goal, goal_distance_steps, potential, step_reward
+from .dynamics import (N_ACTIONS, StepMotion, fly_step, mod360_inplace, position_at,
+                       wrap180_inplace)
+from .geometry import cpa_time_and_distance, pairwise_delta, segment_min_distance
+from .reward import potential
 from .scenario import load_scenario
 from .traffic import SPAWN_FIELDS, SpawnQueue, poisson_queue, training_queue
 
@@ -47,15 +48,137 @@ RECORD_DTYPE = np.dtype([
     ("ever_in_partner_c2", np.bool_), ("crash_with", np.int64),
 ])
 
-# Per-slot float state, and per-slot integer/bool bookkeeping, grown together with the slots.
-_FLOAT_SLOTS = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "vz_mps", "alt_cmd_m",
-                "heading_cmd_deg", "desired_alt_m", "desired_speed_mps", "desired_heading_deg",
-                "entry_time_s", "entry_x_m", "entry_y_m", "entry_z_m", "entry_heading_deg",
-                "entry_speed_mps", "phi", "nearest_c2_norm")
+# Per-slot state lives in a few stacked buffers; the public attributes (``x_m``, ``present``, …)
+# are views of their rows.  Row order matters: ``[x, y, z]`` are gathered together for the pair
+# geometry, ``[z, heading, speed]`` and the desired values are subtracted in one pass, rows
+# ``speed, alt_cmd, heading_cmd`` take the action deltas in one pass, ``[z, heading]`` take
+# ``[alt_cmd, heading_cmd]`` in one copy, and rows 0–7 (the dynamic state) are written back in
+# one ``copyto`` per step.
+_DYN_SLOTS = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "alt_cmd_m", "heading_cmd_deg",
+              "vz_mps")
+_FLOAT_SLOTS = _DYN_SLOTS + ("desired_alt_m", "desired_heading_deg", "desired_speed_mps",
+                             "entry_time_s", "entry_x_m", "entry_y_m", "entry_z_m",
+                             "entry_heading_deg", "entry_speed_mps")
+_F = {name: k for k, name in enumerate(_FLOAT_SLOTS)}
 _INT_SLOTS = ("agent_id", "pair_id", "entry_step", "n_actions", "n_conflicts", "crash_with")
-_NEG_INIT = ("agent_id", "pair_id", "crash_with")
-_BOOL_SLOTS = ("present", "controllable", "ever_in_c2", "ever_in_partner_c2", "any_c1")
-_PAIR_SLOTS = ("in_c1", "in_c2", "lock", "predicted_ever", "los_ever")
+_INT_INIT = np.array([-1, -1, 0, 0, 0, -1], np.int64)[:, None, None]
+_I = {name: k for k, name in enumerate(_INT_SLOTS)}
+_BOOL_SLOTS = ("present", "ever_in_c2", "ever_in_partner_c2")
+_B = {name: k for k, name in enumerate(_BOOL_SLOTS)}
+# Pair state kept from step to step (cleared for leavers); in_c1/in_c2 are recomputed each step.
+_PAIR_SLOTS = ("lock", "los_ever", "predicted_ever")
+
+# Float-buffer row of each spawn-table column written at entry (entry_time_s is the clock).
+_SPAWN_ROWS = [(_F[dst], SPAWN_FIELDS.index(src)) for dst, src in (
+    ("x_m", "x_m"), ("y_m", "y_m"), ("z_m", "z_m"), ("speed_mps", "speed_mps"),
+    ("heading_deg", "heading_deg"), ("alt_cmd_m", "z_m"), ("heading_cmd_deg", "heading_deg"),
+    ("desired_alt_m", "desired_alt_m"), ("desired_speed_mps", "desired_speed_mps"),
+    ("desired_heading_deg", "desired_heading_deg"), ("entry_x_m", "x_m"),
+    ("entry_y_m", "y_m"), ("entry_z_m", "z_m"), ("entry_heading_deg", "heading_deg"),
+    ("entry_speed_mps", "speed_mps"))]
+_SPAWN_DST = np.array([d for d, _ in _SPAWN_ROWS])
+_SPAWN_SRC = np.array([s for _, s in _SPAWN_ROWS])
+
+# Record fields gathered from the float / int / bool buffers.
+_REC_FLOAT = [("entry_time_s", "entry_time_s"), ("entry_x_m", "entry_x_m"),
+              ("entry_y_m", "entry_y_m"), ("entry_z_m", "entry_z_m"),
+              ("entry_heading_deg", "entry_heading_deg"),
+              ("entry_speed_mps", "entry_speed_mps"), ("desired_alt_m", "desired_alt_m"),
+              ("desired_speed_mps", "desired_speed_mps"),
+              ("desired_heading_deg", "desired_heading_deg"), ("x_m", "end_x_m"),
+              ("y_m", "end_y_m"), ("z_m", "end_z_m"), ("heading_deg", "end_heading_deg"),
+              ("speed_mps", "end_speed_mps")]
+_REC_FLOAT_ROWS = np.array([_F[s] for s, _ in _REC_FLOAT])
+_REC_INT = ("agent_id", "pair_id", "n_actions", "n_conflicts", "crash_with")
+_REC_INT_ROWS = np.array([_I[s] for s in _REC_INT])
+
+#: Extra horizontal margin of the neighbour list beyond the largest distance a step looks at
+#: (C1 or the crash reach).  Aircraft move at most ``speed_max·dt`` per step, so a list stays
+#: complete for ``(skin/2)/(speed_max·dt)`` steps (7 at 250 m/s); an airspace's list is also
+#: rebuilt when aircraft spawn there or it is reset.
+NEIGHBOUR_SKIN_M = 20_000.0
+
+_OFFDIAG: dict[int, np.ndarray] = {}
+_TRIU: dict[int, np.ndarray] = {}
+
+
+def _offdiag(m: int) -> np.ndarray:
+    t = _OFFDIAG.get(m)
+    if t is None:
+        t = _OFFDIAG[m] = ~np.eye(m, dtype=bool)
+    return t
+
+
+def _triu(m: int) -> np.ndarray:
+    t = _TRIU.get(m)
+    if t is None:
+        t = _TRIU[m] = np.triu(np.ones((m, m), bool), k=1)
+    return t
+
+
+@dataclass
+class _Neighbours:
+    """Candidate pairs of present aircraft, in both orientations (flat indices): every pair
+    whose horizontal distance was below ``radius_m`` when its airspace's list was built.  Pairs
+    in C1, in C2 or within crash reach are always in it, so the per-step geometry runs on these
+    few pairs instead of all ``M²`` slot pairs (with exactly the same arithmetic per pair)."""
+
+    key: tuple
+    max_steps: int
+    row: np.ndarray     # b·M + i   (own aircraft)
+    col: np.ndarray     # b·M + j   (the other)
+    f: np.ndarray       # (b·M + i)·M + j
+    upper: np.ndarray   # i < j: one entry per unordered pair
+    hd: np.ndarray | None = None   # geometry of the last update, aligned with the entries
+    dz: np.ndarray | None = None
+
+
+class _Consts:
+    """Per-config constants of the step as 0-d arrays (a NumPy call with a 0-d array operand
+    skips converting a Python float, ≈ 0.3 µs on small arrays) or as full ``[k, B, M]`` arrays
+    (no broadcasting).  Same values, hence the same results; rebuilt when the config changes
+    (it may be edited in place between steps) or the slots grow."""
+
+    def __init__(self, cfg: SimConfig, b: int, m: int, key: tuple):
+        air, rew = cfg.airspace, cfg.reward
+        self.key = key
+        a = np.array
+        self.zero, self.one, self.inf, self.c360 = a(0.0), a(1.0), a(np.inf), a(360.0)
+        self.c1_r, self.c1_h = a(air.c1_radius_m), a(air.c1_half_height_m)
+        self.c2_r, self.c2_h = a(air.c2_radius_m), a(air.c2_half_height_m)
+        self.radius = a(air.radius_m)
+        self.dt = air.decision_dt_s
+        self.n_actions = a(N_ACTIONS, np.uint64)
+        self.reach_h = 2.0 * air.speed_max_mps * air.decision_dt_s + air.crash_distance_m
+        self.reach_v = 2.0 * air.speed_max_mps * np.sin(np.deg2rad(
+            air.max_flight_path_angle_deg)) * air.decision_dt_s + air.crash_distance_m
+        self.reach_h0, self.reach_v0 = a(self.reach_h), a(self.reach_v)
+        self.list_radius = max(air.c1_radius_m, self.reach_h) + NEIGHBOUR_SKIN_M
+        self.list_steps = max(0, int((0.5 * NEIGHBOUR_SKIN_M - 1.0)
+                                     // (air.speed_max_mps * air.decision_dt_s)))
+
+        def rows(values):
+            out = np.empty((len(values), b, m))
+            out[:] = np.array(values)[:, None, None]
+            return out
+
+        # per-action deltas of rows speed, alt_cmd, heading_cmd (the products step·(±1 or 0)
+        # of dynamics.apply_actions) and their clamps
+        sign = np.array([[0, 0, 0, 1, -1, 0, 0], [0, 1, -1, 0, 0, 0, 0],
+                         [0, 0, 0, 0, 0, -1, 1]], float)
+        step = np.array([air.speed_step_mps, air.alt_step_m, air.heading_step_deg])
+        self.action_delta = step[:, None] * sign
+        self.cmd_lo = rows([air.speed_min_mps, air.alt_min_m, -np.inf])
+        self.cmd_hi = rows([air.speed_max_mps, air.alt_max_m, np.inf])
+        # rows (altitude, heading, speed), as the diff stack
+        self.goal_tol = rows([air.goal_alt_tol_m, air.goal_heading_tol_deg,
+                              air.goal_speed_tol_mps])
+        self.goal_step = rows([air.alt_step_m, air.heading_step_deg, air.speed_step_mps])
+        self.step_limit = cfg.step_limit
+        self.goal_reward, self.conflict_penalty = a(rew.goal_reward), a(rew.conflict_penalty)
+        self.crash_penalty, self.gamma = a(rew.crash_penalty), a(rew.gamma)
+        self.neg_k, self.b = a(-rew.goal_potential_k), a(rew.conflict_potential_b)
+        self.inf_bm = np.full(b * m, np.inf)
 
 
 @dataclass
@@ -84,7 +207,11 @@ class BatchedAirspace:
 
     Arrays are attributes named with units, shape ``[B, M]`` (per slot) or ``[B, M, M]`` (per
     ordered pair, ``[b, i, j]`` = aircraft i with respect to j).  ``M`` (``n_slots``) grows when
-    traffic needs more slots and ``config.grow_slots`` is on.
+    traffic needs more slots and ``config.grow_slots`` is on.  The state arrays are updated in
+    place by :meth:`step`; ``in_c1``, ``in_c2``, ``controllable``, ``any_c1``, ``phi`` and
+    ``freed`` are fresh arrays after every step.  ``hdist_m``, ``dz_abs_m`` and
+    ``nearest_c2_norm`` are computed on first access after a step (they describe the current
+    state, as of the last step or reset).
     """
 
     def __init__(self, config: SimConfig | None = None, n_airspaces: int = 1):
@@ -96,9 +223,10 @@ class BatchedAirspace:
         self.n_slots = self.config.initial_slots
         self.rngs: list[np.random.Generator] = [np.random.default_rng(
             np.random.SeedSequence()) for _ in range(n_airspaces)]
-        self._allocate(self.n_slots)
         b = n_airspaces
         self.step_count = np.zeros(b, np.int64)
+        self._nl_dirty = np.ones(b, bool)
+        self._allocate(self.n_slots)
         self.n_spawned = np.zeros(b, np.int64)
         self.n_exited = np.zeros(b, np.int64)
         self.n_crashed = np.zeros(b, np.int64)
@@ -110,6 +238,10 @@ class BatchedAirspace:
         # Per-airspace summary of the queues, so a step finds due spawns without a Python loop.
         self.queue_remaining = np.zeros(b, np.int64)
         self.queue_next_time_s = np.full(b, np.inf)
+        # first step count at which the next queued aircraft is due (Poisson / scenario)
+        self._spawn_step = np.full(b, np.iinfo(np.int64).max)
+        self._spawn_dt = self.config.airspace.decision_dt_s
+        self._consts_cache: _Consts | None = None
         self.queues: list[SpawnQueue] = [SpawnQueue(np.zeros((0, len(SPAWN_FIELDS))))] * b
         self._records: list[list[np.ndarray]] = [[] for _ in range(b)]
         self._scenario_queue: SpawnQueue | None = None
@@ -120,34 +252,48 @@ class BatchedAirspace:
     # ------------------------------------------------------------------ storage
     def _allocate(self, m: int) -> None:
         b = self.n_airspaces
-        for name in _FLOAT_SLOTS:
-            setattr(self, name, np.zeros((b, m)))
-        for name in _INT_SLOTS:
-            setattr(self, name, np.full((b, m), -1 if name in _NEG_INIT else 0,
-                                        np.int64))
-        for name in _BOOL_SLOTS:
-            setattr(self, name, np.zeros((b, m), bool))
-        for name in _PAIR_SLOTS:
-            setattr(self, name, np.zeros((b, m, m), bool))
-        self.nearest_c2_norm[:] = np.inf
+        self._fbuf = np.zeros((len(_FLOAT_SLOTS), b, m))
+        self._ibuf = np.empty((len(_INT_SLOTS), b, m), np.int64)
+        self._ibuf[:] = _INT_INIT
+        self._bbuf = np.zeros((len(_BOOL_SLOTS), b, m), bool)
+        self._pbuf = np.zeros((len(_PAIR_SLOTS), b, m, m), bool)
+        for buf, names in ((self._fbuf, _FLOAT_SLOTS), (self._ibuf, _INT_SLOTS),
+                           (self._bbuf, _BOOL_SLOTS), (self._pbuf, _PAIR_SLOTS)):
+            for k, name in enumerate(names):
+                setattr(self, name, buf[k])
+        self._next = np.empty((len(_DYN_SLOTS), b, m))   # the next dynamic state, per step
+        self.phi = np.zeros((b, m))
+        self.controllable = np.zeros((b, m), bool)
+        self.any_c1 = np.zeros((b, m), bool)
         self.freed = np.zeros((b, m), bool)
-        self.hdist_m = np.full((b, m, m), np.inf)
-        self.dz_abs_m = np.full((b, m, m), np.inf)
+        self.in_c1 = np.zeros((b, m, m), bool)
+        self.in_c2 = np.zeros((b, m, m), bool)
+        self._near = np.full((b, m), np.inf)
+        self._any_c2 = False
+        # hdist_m / dz_abs_m / nearest_c2_norm: computed on demand (see the properties).
+        self._hd_cache = np.full((b, m, m), np.inf)
+        self._dz_cache = np.full((b, m, m), np.inf)
+        self._near_cache = np.full((b, m), np.inf)
+        self._nl: _Neighbours | None = None
+        self._nl_dirty = np.ones(b, bool)
 
     def _grow(self, m_new: int) -> None:
         """Pad every per-slot array to ``m_new`` slots (new slots empty)."""
         old = {name: getattr(self, name) for name in
-               _FLOAT_SLOTS + _INT_SLOTS + _BOOL_SLOTS + _PAIR_SLOTS
-               + ("freed", "hdist_m", "dz_abs_m")}
+               ("_fbuf", "_ibuf", "_bbuf", "_pbuf", "phi", "controllable", "any_c1", "freed",
+                "in_c1", "in_c2", "_near")}
         m_old = self.n_slots
         self._allocate(m_new)
         for name, arr in old.items():
             target = getattr(self, name)
-            if arr.ndim == 3:
+            if name == "_pbuf":
+                target[..., :m_old, :m_old] = arr
+            elif arr.ndim == 3 and name in ("in_c1", "in_c2"):
                 target[:, :m_old, :m_old] = arr
             else:
-                target[:, :m_old] = arr
+                target[..., :m_old] = arr
         self.n_slots = m_new
+        self._c = self._consts()
 
     # ------------------------------------------------------------------ reset
     def seed(self, seed: int | None = None, seeds: list[int] | None = None,
@@ -183,18 +329,18 @@ class BatchedAirspace:
         mask = self._mask(mask)
         if seed is not None or seeds is not None:
             self.seed(seed=seed, seeds=seeds, mask=mask)
-        for name in _FLOAT_SLOTS:
-            getattr(self, name)[mask] = 0.0
-        self.nearest_c2_norm[mask] = np.inf
-        for name in _INT_SLOTS:
-            getattr(self, name)[mask] = -1 if name in _NEG_INIT else 0
-        for name in _BOOL_SLOTS + _PAIR_SLOTS + ("freed",):
-            getattr(self, name)[mask] = False
-        self.hdist_m[mask] = np.inf
-        self.dz_abs_m[mask] = np.inf
+        self._c = self._consts()
+        self._fbuf[:, mask] = 0.0
+        self._ibuf[:, mask] = _INT_INIT
+        self._bbuf[:, mask] = False
+        self._pbuf[:, mask] = False
+        for arr in (self.phi, self.controllable, self.any_c1, self.freed, self.in_c1,
+                    self.in_c2):
+            arr[mask] = 0
         for arr in (self.step_count, self.n_spawned, self.n_exited, self.n_crashed,
                     self.crash_events, self.los_events, self.los_pairs, self.predicted_pairs):
             arr[mask] = 0
+        self._nl_dirty |= mask
         self.done[mask] = False
         cfg = self.config
         for b in np.flatnonzero(mask):
@@ -209,32 +355,56 @@ class BatchedAirspace:
         spawned = self._spawn(mask)
         self._update_pairs(spawned)
         self.phi[:] = self._potential()
-        return spawned
+        return spawned if spawned is not None else np.zeros(self.present.shape, bool)
 
     # ------------------------------------------------------------------ spawning
     def _sync_queue(self, b: int) -> None:
         q = self.queues[b]
         self.queue_remaining[b] = q.remaining
-        self.queue_next_time_s[b] = q.table[q.next_index, 0] if q.remaining else np.inf
+        t_next = q.table[q.next_index, 0] if q.remaining else np.inf
+        self.queue_next_time_s[b] = t_next
+        # the smallest step count s with t_next <= s·dt + 1e-9 (the due test, same floats)
+        dt = self.config.airspace.decision_dt_s
+        if not np.isfinite(t_next):
+            self._spawn_step[b] = np.iinfo(np.int64).max
+            return
+        s = max(0, int(np.ceil((t_next - 1e-9) / dt)))
+        while s * dt + 1e-9 < t_next:
+            s += 1
+        while s > 0 and (s - 1) * dt + 1e-9 >= t_next:
+            s -= 1
+        self._spawn_step[b] = s
 
-    def _spawn(self, active: np.ndarray) -> np.ndarray:
-        """Move due aircraft from the queues into free slots; returns the ``spawned`` mask."""
+    def _spawn(self, active: np.ndarray | None) -> np.ndarray | None:
+        """Move due aircraft from the queues into free slots; returns the ``spawned`` mask, or
+        None when nobody spawned.  The loop runs over the due airspaces only (events); the new
+        aircraft are then written in one vectorised pass."""
         cfg = self.config
-        spawned = np.zeros((self.n_airspaces, self.n_slots), bool)
-        now_s = self.step_count * cfg.airspace.decision_dt_s
-        n_present = self.present.sum(axis=1)
-        if cfg.traffic.mode == "training":
+        dt = cfg.airspace.decision_dt_s
+        training = cfg.traffic.mode == "training"
+        if training:
+            n_present = self.present.sum(axis=1)
             due = (self.queue_remaining > 0) & (n_present + 2 <= cfg.traffic.max_concurrent)
         else:
-            due = self.queue_next_time_s <= now_s + 1e-9
-        for b in np.flatnonzero(active & due):
+            if self._spawn_dt != dt:     # the step length was edited: recompute the due steps
+                self._spawn_dt = dt
+                for b in range(self.n_airspaces):
+                    self._sync_queue(b)
+            due = self._spawn_step <= self.step_count
+        if active is not None:
+            due &= active
+        if not np.count_nonzero(due):
+            return None
+        placed_b, placed_slots, placed_rows, placed_ids = [], [], [], []
+        for b in due.nonzero()[0]:
             q = self.queues[b]
-            if cfg.traffic.mode == "training":
+            if training:
                 n_pairs = max(0, (cfg.traffic.max_concurrent - int(n_present[b])) // 2)
                 n_new = min(2 * n_pairs, q.remaining)
             else:
                 times = q.table[q.next_index:, 0]
-                n_new = int(np.searchsorted(times, now_s[b] + 1e-9, side="right"))
+                n_new = int(np.searchsorted(times, self.step_count[b] * dt + 1e-9,
+                                            side="right"))
             if n_new == 0:
                 continue
             free = np.flatnonzero(~self.present[b] & ~self.freed[b])
@@ -242,129 +412,333 @@ class BatchedAirspace:
                 if cfg.grow_slots:
                     need = n_new - free.size
                     self._grow(max(2 * self.n_slots, self.n_slots + need))
-                    spawned = np.pad(spawned, ((0, 0), (0, self.n_slots - spawned.shape[1])))
                     free = np.flatnonzero(~self.present[b] & ~self.freed[b])
                 else:
                     # Fixed slots: whatever does not fit waits; pairs stay together.
-                    n_new = free.size - free.size % 2 if cfg.traffic.mode == "training" \
-                        else free.size
+                    n_new = free.size - free.size % 2 if training else free.size
                     if n_new == 0:
                         continue
             slots = free[:n_new]
-            rows = q.table[q.next_index:q.next_index + n_new]
+            placed_b.append(np.full(n_new, b))
+            placed_slots.append(slots)
+            placed_rows.append(q.table[q.next_index:q.next_index + n_new])
+            placed_ids.append(self.n_spawned[b] + np.arange(n_new))
+            self.n_spawned[b] += n_new
             q.next_index += n_new
-            self._place(b, slots, rows, now_s[b])
             self._sync_queue(b)
-            spawned[b, slots] = True
+        if not placed_b:
+            return None
+        bs = np.concatenate(placed_b)
+        slots = np.concatenate(placed_slots)
+        self._place(bs, slots, np.concatenate(placed_rows), np.concatenate(placed_ids))
+        spawned = np.zeros((self.n_airspaces, self.n_slots), bool)
+        spawned[bs, slots] = True
         return spawned
 
-    def _place(self, b: int, slots: np.ndarray, rows: np.ndarray, now_s: float) -> None:
-        f = {name: rows[:, k] for k, name in enumerate(SPAWN_FIELDS)}
-        self.x_m[b, slots] = f["x_m"]
-        self.y_m[b, slots] = f["y_m"]
-        self.z_m[b, slots] = f["z_m"]
-        self.alt_cmd_m[b, slots] = f["z_m"]
-        self.heading_deg[b, slots] = f["heading_deg"]
-        self.heading_cmd_deg[b, slots] = f["heading_deg"]
-        self.speed_mps[b, slots] = f["speed_mps"]
-        self.vz_mps[b, slots] = 0.0
-        self.desired_alt_m[b, slots] = f["desired_alt_m"]
-        self.desired_speed_mps[b, slots] = f["desired_speed_mps"]
-        self.desired_heading_deg[b, slots] = f["desired_heading_deg"]
-        self.entry_time_s[b, slots] = now_s
-        for src, dst in (("x_m", "entry_x_m"), ("y_m", "entry_y_m"), ("z_m", "entry_z_m"),
-                         ("heading_deg", "entry_heading_deg"), ("speed_mps", "entry_speed_mps")):
-            getattr(self, dst)[b, slots] = f[src]
-        self.pair_id[b, slots] = f["pair"].astype(np.int64)
-        self.agent_id[b, slots] = self.n_spawned[b] + np.arange(slots.size)
-        self.n_spawned[b] += slots.size
-        self.entry_step[b, slots] = self.step_count[b]
-        self.n_actions[b, slots] = 0
-        self.n_conflicts[b, slots] = 0
-        self.crash_with[b, slots] = -1
-        self.present[b, slots] = True
-        self.controllable[b, slots] = True
-        self.ever_in_c2[b, slots] = False
-        self.ever_in_partner_c2[b, slots] = False
+    def _place(self, bs: np.ndarray, slots: np.ndarray, rows: np.ndarray,
+               agent_ids: np.ndarray) -> None:
+        """Write new aircraft (queue ``rows``) into slots ``(bs[k], slots[k])``."""
+        f = bs * self.n_slots + slots
+        fl = self._fbuf.reshape(len(_FLOAT_SLOTS), -1)
+        fl[_SPAWN_DST[:, None], f] = rows[:, _SPAWN_SRC].T
+        fl[_F["vz_mps"], f] = 0.0
+        fl[_F["entry_time_s"], f] = self.step_count[bs] * self.config.airspace.decision_dt_s
+        il = self._ibuf.reshape(len(_INT_SLOTS), -1)
+        il[:, f] = _INT_INIT[:, 0]
+        il[_I["pair_id"], f] = rows[:, SPAWN_FIELDS.index("pair")].astype(np.int64)
+        il[_I["agent_id"], f] = agent_ids
+        il[_I["entry_step"], f] = self.step_count[bs]
+        bl = self._bbuf.reshape(len(_BOOL_SLOTS), -1)
+        bl[:, f] = False
+        bl[_B["present"], f] = True
+        self.controllable.reshape(-1)[f] = True
 
-    # ------------------------------------------------------------------ geometry
-    def _update_pairs(self, spawned: np.ndarray) -> None:
-        """Pairwise geometry at the current instant; new conflicts and the uncontrollable rule."""
-        air = self.config.airspace
+    # ------------------------------------------------------------------ dense pair geometry
+    # hdist_m / dz_abs_m / nearest_c2_norm are public but the step never needs them whole (it
+    # works on the neighbour list): they are computed on first access, with the original dense
+    # formula, from the state (which only step() and reset() change, both refreshing them).
+    @property
+    def hdist_m(self) -> np.ndarray:
+        """``[B, M, M]`` horizontal distance of each pair of present aircraft (+inf otherwise,
+        and on the diagonal)."""
+        if self._hd_cache is None:
+            self._dense_geometry()
+        return self._hd_cache
+
+    @hdist_m.setter
+    def hdist_m(self, value: np.ndarray) -> None:
+        self._hd_cache = value
+
+    @property
+    def dz_abs_m(self) -> np.ndarray:
+        """``[B, M, M]`` absolute altitude difference of each slot pair."""
+        if self._dz_cache is None:
+            self._dense_geometry()
+        return self._dz_cache
+
+    @dz_abs_m.setter
+    def dz_abs_m(self, value: np.ndarray) -> None:
+        self._dz_cache = value
+
+    @property
+    def nearest_c2_norm(self) -> np.ndarray:
+        """``[B, M]`` min over neighbours of max(d_h/R_C2, |dz|/H_C2) (≥ 1 when none is in
+        C2, +inf without neighbours)."""
+        if self._near_cache is None:
+            air = self.config.airspace
+            norm = np.maximum(self.hdist_m / air.c2_radius_m, self.dz_abs_m / air.c2_half_height_m)
+            self._near_cache = norm.min(axis=2, initial=np.inf)
+        return self._near_cache
+
+    @nearest_c2_norm.setter
+    def nearest_c2_norm(self, value: np.ndarray) -> None:
+        self._near_cache = value
+
+    def _dense_geometry(self) -> None:
         dx = pairwise_delta(self.x_m)
         dy = pairwise_delta(self.y_m)
         hd = np.sqrt(dx * dx + dy * dy)
-        dz = np.abs(pairwise_delta(self.z_m))
         valid = self.present[:, :, None] & self.present[:, None, :]
         diag = np.arange(self.n_slots)
         valid[:, diag, diag] = False
-        hd = np.where(valid, hd, np.inf)
-        self.hdist_m = hd
-        self.dz_abs_m = dz
-        norm = np.maximum(hd / air.c2_radius_m, dz / air.c2_half_height_m)
-        in_c2 = norm < 1.0
-        self.in_c1 = (hd < air.c1_radius_m) & (dz < air.c1_half_height_m)
-        self.nearest_c2_norm = norm.min(axis=2, initial=np.inf)
-        self.any_c1 = self.in_c1.any(axis=2)
-        new_c2 = in_c2 & ~self.in_c2
-        if new_c2.any():
-            self._new_conflicts(new_c2)
-        self.los_ever |= in_c2
-        if not self.config.airspace.uncontrollable_permanent:
+        self._hd_cache = np.where(valid, hd, np.inf)
+        self._dz_cache = np.abs(pairwise_delta(self.z_m))
+
+    # ------------------------------------------------------------------ neighbour list
+    def _neighbours(self, spawned: np.ndarray | None, gone_any: bool) -> _Neighbours:
+        """The neighbour list, valid for the current positions: rebuilt in full every
+        ``max_steps`` updates (or when slots or the config changed), rebuilt for the airspaces
+        that reset, purged of leavers and extended by the pairs of newcomers."""
+        c = self._c
+        key = (self.n_slots, c.list_radius, c.list_steps)
+        nl = self._nl
+        if nl is None or nl.key != key or self._nl_age >= nl.max_steps:
+            self._rebuild_neighbours(None, key)
+            return self._nl
+        self._nl_age += 1
+        if gone_any:
+            pf = self.present.reshape(-1)
+            keep = pf[nl.row] & pf[nl.col]
+            nl.row, nl.col, nl.f, nl.upper = nl.row[keep], nl.col[keep], nl.f[keep], \
+                nl.upper[keep]
+        if np.count_nonzero(self._nl_dirty):
+            need = self._nl_dirty if spawned is None else self._nl_dirty | spawned.any(axis=1)
+            self._rebuild_neighbours(need, key)
+        elif spawned is not None:
+            self._add_newcomers(spawned, key[1])
+        return self._nl
+
+    def _add_newcomers(self, spawned: np.ndarray, radius: float) -> None:
+        """Append the pairs of newly spawned aircraft (their slots have no entries: leavers
+        are purged when they leave, and a freed slot is not reused in the same step)."""
+        nl = self._nl
+        m = self.n_slots
+        s = spawned.reshape(-1).nonzero()[0]          # b·M + i of each newcomer
+        bs = s // m
+        pos = self._fbuf[:2].reshape(2, -1)
+        others = self._fbuf[:2, bs]                    # [2, S, M]: everybody in its airspace
+        dx = others[0] - pos[0, s, None]
+        dy = others[1] - pos[1, s, None]
+        close = (dx * dx + dy * dy < radius * radius) & self.present[bs]
+        close[np.arange(s.size), s - bs * m] = False
+        k, j = close.nonzero()
+        own = s[k]
+        other = bs[k] * m + j
+        # newcomer → other always; other → newcomer only if the other is no newcomer itself
+        back = ~spawned.reshape(-1)[other]
+        i = own - bs[k] * m
+        nl.row = np.concatenate([nl.row, own, other[back]])
+        nl.col = np.concatenate([nl.col, other, own[back]])
+        nl.f = np.concatenate([nl.f, own * m + j, (other * m + i)[back]])
+        nl.upper = np.concatenate([nl.upper, i < j, (j < i)[back]])
+
+    def _rebuild_neighbours(self, need: np.ndarray | None, key: tuple) -> None:
+        m = self.n_slots
+        radius = key[1]
+        old = self._nl
+        if need is None or need.all():
+            bs = None
+            x, y, p = self.x_m, self.y_m, self.present
+        else:
+            bs = need.nonzero()[0]
+            x, y, p = self.x_m[bs], self.y_m[bs], self.present[bs]
+        dx = x[:, None, :] - x[:, :, None]
+        dy = y[:, None, :] - y[:, :, None]
+        close = (dx * dx + dy * dy < radius * radius) & (p[:, :, None] & p[:, None, :]) \
+            & _offdiag(m)
+        f = close.reshape(-1).nonzero()[0]
+        i = (f // m) % m
+        j = f % m
+        if bs is None:
+            row = f // m
+            col = row - i + j
+        else:
+            bm = bs[f // (m * m)] * m
+            row, col = bm + i, bm + j
+            f = row * m + j
+        upper = i < j
+        if bs is not None:
+            keep = ~need[old.row // m]
+            row = np.concatenate([old.row[keep], row])
+            col = np.concatenate([old.col[keep], col])
+            f = np.concatenate([old.f[keep], f])
+            upper = np.concatenate([old.upper[keep], upper])
+            max_steps = old.max_steps
+        else:
+            self._nl_age = 0
+            max_steps = key[2]
+        self._nl = _Neighbours(key=key, max_steps=max_steps, row=row, col=col, f=f, upper=upper)
+        self._nl_dirty = np.zeros(self.n_airspaces, bool)
+
+    # ------------------------------------------------------------------ geometry
+    def _update_pairs(self, spawned: np.ndarray | None, gone_any: bool = False) -> None:
+        """Pairwise geometry at the current instant; new conflicts and the uncontrollable rule.
+
+        Evaluated on the neighbour list; the ``[B, M, M]`` boolean matrices are scattered from
+        it (a pair outside the list is not in C1, hence not in C2)."""
+        air = self.config.airspace
+        c = self._c
+        b, m = self.n_airspaces, self.n_slots
+        self._hd_cache = self._dz_cache = self._near_cache = None
+        nl = self._neighbours(spawned, gone_any)
+        pos = self._fbuf[:3].reshape(3, -1)
+        d = pos[:, nl.col] - pos[:, nl.row]        # [x, y, z]_j − [x, y, z]_i
+        sq = d[:2] * d[:2]
+        hd = np.sqrt(sq[0] + sq[1])
+        dz = np.abs(d[2])
+        nl.hd, nl.dz = hd, dz
+        c1 = hd < c.c1_r
+        c1 &= dz < c.c1_h
+        in_c1 = np.zeros((b, m, m), bool)
+        any_c1 = np.zeros(b * m, bool)
+        in_c1.reshape(-1)[nl.f[c1]] = True
+        any_c1[nl.row[c1]] = True
+        self.in_c1 = in_c1
+        self.any_c1 = any_c1.reshape(b, m)
+        # norm = max(d/R, |dz|/H) < 1  ⇔  d < R and |dz| < H  (exact for a correctly rounded /)
+        c2 = hd < c.c2_r
+        c2 &= dz < c.c2_h
+        k2 = c2.nonzero()[0]
+        in_c2 = np.zeros((b, m, m), bool)
+        near = c.inf_bm.copy()
+        if k2.size:
+            f2 = nl.f[k2]
+            np.minimum.at(near, nl.row[k2], np.maximum(hd[k2] / air.c2_radius_m,
+                                                       dz[k2] / air.c2_half_height_m))
+            new = k2[~self.in_c2.reshape(-1)[f2] & nl.upper[k2]]
+            if new.size:
+                self._new_conflicts(nl, new)
+            in_c2.reshape(-1)[f2] = True
+            self.los_ever.reshape(-1)[f2] = True
+        # Internal nearest-C2 norm: exact where a neighbour is inside C2 (the only place the
+        # reward reads it), +inf elsewhere.
+        self._near = near.reshape(b, m)
+        self._any_c2 = k2.size > 0
+        if not air.uncontrollable_permanent:
             self.lock &= in_c2
         self.in_c2 = in_c2
-        self.controllable = self.present & ~self.lock.any(axis=2)
+        locked = self.lock.reshape(-1).nonzero()[0] if np.count_nonzero(self.lock) else ()
+        if len(locked):
+            lock_any = np.zeros(b * m, bool)
+            lock_any[locked // m] = True
+            self.controllable = self.present & ~lock_any.reshape(b, m)
+        else:
+            self.controllable = self.present.copy()
         if self.config.track_predicted_conflicts:
-            self._predict_conflicts(dx, dy, valid)
+            self._predict_conflicts()
 
-    def _new_conflicts(self, new_c2: np.ndarray) -> None:
-        """Count new C2 entries and make one member of each new pair uncontrollable."""
-        per_aircraft = new_c2.sum(axis=2)
-        self.n_conflicts += per_aircraft
-        self.ever_in_c2 |= per_aircraft > 0
-        partner = new_c2 & (pairwise_delta(self.pair_id) == 0)
-        self.ever_in_partner_c2 |= partner.any(axis=2)
-        upper = np.triu(new_c2, k=1)
-        bs, is_, js = np.nonzero(upper & ~self.los_ever)
-        np.add.at(self.los_pairs, bs, 1)
-        bs, is_, js = np.nonzero(upper)
+    def _new_conflicts(self, nl: _Neighbours, new: np.ndarray) -> None:
+        """Count new C2 entries (``new``: list entries with i < j) and make one member of each
+        new pair uncontrollable."""
+        m = self.n_slots
+        new = new[np.argsort(nl.f[new], kind="stable")]     # (b, i, j) order, as np.nonzero
+        fi, fj = nl.row[new], nl.col[new]
+        bs = fi // m
+        is_, js = fi - bs * m, fj - bs * m
+        n_conf = self.n_conflicts.reshape(-1)
+        np.add.at(n_conf, fi, 1)
+        np.add.at(n_conf, fj, 1)
+        ever = self.ever_in_c2.reshape(-1)
+        ever[fi] = True
+        ever[fj] = True
+        pid = self.pair_id.reshape(-1)
+        same = pid[fi] == pid[fj]
+        if same.any():
+            partner = self.ever_in_partner_c2.reshape(-1)
+            partner[fi[same]] = True
+            partner[fj[same]] = True
+        first = ~self.los_ever.reshape(-1)[nl.f[new]]
+        np.add.at(self.los_pairs, bs[first], 1)
         np.add.at(self.los_events, bs, 1)
-        # The seeded choice of who loses control comes from each airspace's own generator.
-        for b in np.unique(bs):
-            sel = bs == b
-            pick_first = self.rngs[b].random(int(sel.sum())) < 0.5
-            own = np.where(pick_first, is_[sel], js[sel])
-            other = np.where(pick_first, js[sel], is_[sel])
-            self.lock[b, own, other] = True
+        # The seeded choice of who loses control comes from each airspace's own generator,
+        # airspaces in order, pairs in (i, j) order.
+        cuts = np.flatnonzero(bs[1:] != bs[:-1]) + 1
+        for lo, hi in zip([0, *cuts], [*cuts, bs.size]):
+            bb = int(bs[lo])
+            pick_first = self.rngs[bb].random(hi - lo) < 0.5
+            own = np.where(pick_first, is_[lo:hi], js[lo:hi])
+            other = np.where(pick_first, js[lo:hi], is_[lo:hi])
+            self.lock[bb, own, other] = True
 
-    def _predict_conflicts(self, dx: np.ndarray, dy: np.ndarray, valid: np.ndarray) -> None:
-        """State-based CPA (lookahead ``cpa_lookahead_s``) of every pair; counts new pairs whose
-        predicted miss falls inside C2 (the IPR denominator)."""
+    def _predict_conflicts(self) -> None:
+        """State-based CPA (lookahead ``cpa_lookahead_s``) of every pair of present aircraft;
+        counts new pairs whose predicted miss falls inside C2 (the IPR denominator)."""
         air = self.config.airspace
+        b, m = self.n_airspaces, self.n_slots
+        p = self.present
+        f = np.flatnonzero(p[:, :, None] & p[:, None, :] & _triu(m))
+        if f.size == 0:
+            return
+        fi = f // m
+        bs = f // (m * m)
+        fj = bs * m + (f - fi * m)
         h = np.deg2rad(self.heading_deg)
-        vx = pairwise_delta(self.speed_mps * np.sin(h))
-        vy = pairwise_delta(self.speed_mps * np.cos(h))
-        vz = pairwise_delta(self.vz_mps)
-        rel_p = np.stack([np.where(valid, dx, 1e12), dy, pairwise_delta(self.z_m)], axis=-1)
-        rel_v = np.stack([vx, vy, vz], axis=-1)
-        _, miss = cpa_time_and_distance(rel_p, rel_v, self.config.cpa_lookahead_s)
-        pred = (valid & (np.hypot(miss[..., 0], miss[..., 1]) < air.c2_radius_m)
-                & (np.abs(miss[..., 2]) < air.c2_half_height_m))
-        new = np.triu(pred & ~self.predicted_ever, k=1)
-        self.predicted_pairs += new.sum(axis=(1, 2))
-        self.predicted_ever |= pred
+        vxa = (self.speed_mps * np.sin(h)).reshape(-1)
+        vya = (self.speed_mps * np.cos(h)).reshape(-1)
+        pos = self._fbuf[:3].reshape(3, -1)
+        rel_p = (pos[:, fj] - pos[:, fi]).T
+        rel_v = np.stack([vxa[fj] - vxa[fi], vya[fj] - vya[fi],
+                          self.vz_mps.reshape(-1)[fj] - self.vz_mps.reshape(-1)[fi]], axis=-1)
+        _, miss = cpa_time_and_distance(np.ascontiguousarray(rel_p), rel_v,
+                                        self.config.cpa_lookahead_s)
+        pred = ((np.hypot(miss[:, 0], miss[:, 1]) < air.c2_radius_m)
+                & (np.abs(miss[:, 2]) < air.c2_half_height_m))
+        if not pred.any():
+            return
+        ever = self.predicted_ever.reshape(-1)
+        new = pred & ~ever[f]
+        self.predicted_pairs += np.bincount(bs[new], minlength=b)
+        ever[f[pred]] = True
+        ever[(fj * m + fi % m)[pred]] = True
 
     # ------------------------------------------------------------------ derived state
+    def _diff_stack(self) -> np.ndarray:
+        """``[3, B, M]`` desired − current of (altitude, heading wrapped to (−180, 180], speed)."""
+        d = self._fbuf[8:11] - self._fbuf[2:5]
+        wrap180_inplace(d[1])
+        return d
+
     def diffs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(z_diff_m, s_diff_mps, h_diff_deg)`` = desired − current, each ``[B, M]``."""
-        return (self.desired_alt_m - self.z_m, self.desired_speed_mps - self.speed_mps,
-                wrap_deg_180(self.desired_heading_deg - self.heading_deg))
+        d = self._diff_stack()
+        return d[0], d[2], d[1]
 
-    def _potential(self) -> np.ndarray:
-        z, s, h = self.diffs()
-        phi = potential(goal_distance_steps(z, s, h, self.config.airspace),
-                        self.nearest_c2_norm, self.any_c1, self.controllable, self.config.reward)
-        return np.where(self.present, phi, 0.0)
+    def _potential(self, abs_diff: np.ndarray | None = None) -> np.ndarray:
+        """Φ of every slot: reward.potential of reward.goal_distance_steps (same operations;
+        ``abs_diff`` = |diffs| ``[3, B, M]``).  0 in empty slots, since ``controllable``
+        implies ``present``."""
+        c = self._c
+        if abs_diff is None:
+            abs_diff = np.abs(self._diff_stack())
+        q = abs_diff / c.goal_step
+        steps = q[0] + q[2]          # |z|/100 + |s|/5 + |h|/5, in that order
+        steps += q[1]
+        steps *= c.neg_k
+        phi = np.where(self.any_c1, c.zero, steps)
+        if self._any_c2:
+            near = self._near
+            phi = np.where(near < c.one, c.b * (near - c.one), phi)
+        return np.where(self.controllable, phi, c.zero)
 
     def action_mask(self) -> np.ndarray:
         """``[B, M, 7]`` bool: all actions for controllable aircraft (and empty slots, so a
@@ -372,6 +746,16 @@ class BatchedAirspace:
         mask = np.ones((self.n_airspaces, self.n_slots, N_ACTIONS), bool)
         mask[..., 1:] = ~(self.present & ~self.controllable)[..., None]
         return mask
+
+    def _consts(self) -> _Consts:
+        cfg = self.config
+        t = cfg.traffic
+        key = (tuple(cfg.airspace.__dict__.values()), tuple(cfg.reward.__dict__.values()),
+               t.mode, t.step_limit, t.duration_s, self.n_slots)
+        c = self._consts_cache
+        if c is None or c.key != key:
+            c = self._consts_cache = _Consts(cfg, self.n_airspaces, self.n_slots, key)
+        return c
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> StepResult:
@@ -382,155 +766,256 @@ class BatchedAirspace:
         """
         cfg = self.config
         air = cfg.airspace
+        rew = cfg.reward
         actions = np.asarray(actions)
         if actions.shape != (self.n_airspaces, self.n_slots):
             raise ValueError(f"actions must have shape {(self.n_airspaces, self.n_slots)}, got "
                              f"{actions.shape}")
-        if not np.issubdtype(actions.dtype, np.integer):
+        if actions.dtype.kind not in "iu":
             if not np.all(np.isfinite(actions)):
                 raise ValueError("actions contain NaN or infinite values")
             if np.any(actions != np.round(actions)):
                 raise ValueError("actions must be integers 0–6")
             actions = actions.astype(np.int64)
+        c = self._c = self._consts()
+        done_any = np.count_nonzero(self.done) > 0
         active = ~self.done
-        acting = self.present & active[:, None]
-        live_actions = np.where(acting & self.controllable, actions, 0)
-        if np.any((live_actions < 0) | (live_actions >= N_ACTIONS)):
-            raise ValueError(f"actions must lie in 0–{N_ACTIONS - 1}")
-        was_present = acting.copy()
+        acting = self.present & active[:, None] if done_any else self.present.copy()
         was_controllable = acting & self.controllable
-        self.n_actions += (live_actions != 0)
-        self.freed[:] = False
+        live = np.where(was_controllable, actions, 0)
+        if live.dtype != np.int64:
+            live = live.astype(np.int64)
+        # one unsigned comparison finds negative and too-large actions alike
+        if np.count_nonzero(live.view(np.uint64) >= c.n_actions):
+            raise ValueError(f"actions must lie in 0–{N_ACTIONS - 1}")
+        was_present = acting
+        self.n_actions += live.astype(bool)
 
-        # 1-2. commands and closed-form flight
-        alt_cmd, spd_cmd, hdg_cmd = apply_actions(live_actions, self.alt_cmd_m, self.speed_mps,
-                                                  self.heading_cmd_deg, air)
-        motion = plan_step(self.x_m, self.y_m, self.z_m, self.heading_deg, alt_cmd, spd_cmd,
-                           hdg_cmd, air)
-        x1, y1, z1, h1 = position_at(motion, air.decision_dt_s, air)
-        # Finished phases land exactly on their command (no float drift off the grid).
-        h1 = np.where(motion.turn_time_s < air.decision_dt_s, hdg_cmd, h1)
-        z1 = np.where(motion.climb_time_s < air.decision_dt_s, alt_cmd, z1)
+        # 1. commands (dynamics.apply_actions, same numbers), written into the next state
+        nxt = self._next
+        cmd = nxt[4:7]                                  # speed, alt_cmd, heading_cmd
+        np.add(self._fbuf[4:7], c.action_delta[:, live], out=cmd)
+        np.maximum(cmd, c.cmd_lo, out=cmd)
+        np.minimum(cmd, c.cmd_hi, out=cmd)
+        alt_cmd, hdg_cmd = nxt[5], nxt[6]
+        mod360_inplace(hdg_cmd)                         # wrap_deg_360
+        np.copyto(hdg_cmd, c.zero, where=hdg_cmd >= c.c360)
+        # 2. closed-form flight (finished phases land exactly on their command)
+        motion, x1, y1, z1, h1, vz1 = fly_step(self.x_m, self.y_m, self.z_m, self.heading_deg,
+                                               alt_cmd, nxt[4], hdg_cmd, air, active=acting,
+                                               xy_m=self._fbuf[0:2], out_xy=nxt[0:2])
+        if z1 is alt_cmd and h1 is hdg_cmd:
+            np.copyto(nxt[2:4], nxt[5:7])               # [z, heading] = [alt_cmd, heading_cmd]
+        else:
+            np.copyto(nxt[2], z1)
+            np.copyto(nxt[3], h1)
+        np.copyto(nxt[7], vz1)
+        z1 = nxt[2]
 
         # 3. crashes along the step
-        crashed = self._crashes(motion, acting)
+        crashed = self._crashes(motion, acting, x1, y1, z1)
+        any_crash = crashed is not None
+        if not any_crash:
+            crashed = np.zeros(acting.shape, bool)
 
-        upd = acting
-        for name, new in (("x_m", x1), ("y_m", y1), ("z_m", z1), ("heading_deg", h1),
-                          ("speed_mps", spd_cmd), ("alt_cmd_m", alt_cmd),
-                          ("heading_cmd_deg", hdg_cmd),
-                          ("vz_mps", vertical_rate_at_end(motion, air))):
-            np.copyto(getattr(self, name), new, where=upd)
-        self.step_count[active] += 1
+        np.copyto(self._fbuf[:8], nxt, where=acting)
+        if done_any:
+            self.step_count += active
+        else:
+            self.step_count += 1
 
         # 4. exits and the step limit
-        outside = np.hypot(self.x_m, self.y_m) > air.radius_m
-        exited = acting & outside & ~crashed
-        limit = active & (self.step_count >= cfg.step_limit)
-        z_d, s_d, h_d = self.diffs()
-        goal = at_goal(z_d, s_d, h_d, air)
-        gone = crashed | exited
-        if gone.any():
+        exited = np.hypot(self.x_m, self.y_m) > c.radius
+        exited &= acting
+        if any_crash:
+            exited &= ~crashed
+        limit = self.step_count >= c.step_limit
+        if done_any:
+            limit &= active
+        limit_any = np.count_nonzero(limit) > 0
+        abs_d = np.abs(self._diff_stack())
+        ok = abs_d < c.goal_tol
+        goal = ok[0] & ok[1]
+        goal &= ok[2]
+        gone = crashed | exited if any_crash else exited
+        gone_any = np.count_nonzero(gone) > 0
+        if gone_any:
             self._record(gone, crashed, exited, goal)
-        self.n_exited += exited.sum(axis=1)
-        self.n_crashed += crashed.sum(axis=1)
-        self.present &= ~gone
+            self.n_exited += exited.sum(axis=1)
+            if any_crash:
+                self.n_crashed += crashed.sum(axis=1)
+            self.present &= ~gone
+            gb, gm = np.nonzero(gone)
+            self._pbuf[:, gb, gm, :] = False
+            self._pbuf[:, gb, :, gm] = False
+            self.in_c2[gb, gm, :] = False
+            self.in_c2[gb, :, gm] = False
+            self.agent_id[gb, gm] = -1
         self.freed = gone
-        pair_gone = gone[:, :, None] | gone[:, None, :]
-        for name in ("lock", "in_c2", "los_ever", "predicted_ever"):
-            getattr(self, name)[pair_gone] = False
-        self.agent_id[gone] = -1
 
         # 5-6. newcomers, then the geometry of the new instant
-        spawned = self._spawn(active & ~limit)
-        if spawned.shape[1] != was_present.shape[1]:  # slots grew during spawning
-            pad = ((0, 0), (0, spawned.shape[1] - was_present.shape[1]))
-            was_present, was_controllable, crashed, exited, goal = (
-                np.pad(a, pad) for a in (was_present, was_controllable, crashed, exited, goal))
-        self._update_pairs(spawned)
+        spawned = self._spawn(active & ~limit if done_any or limit_any else None)
+        if spawned is None:
+            spawned = np.zeros(acting.shape, bool)
+            self._update_pairs(None, gone_any)
+        else:
+            if spawned.shape[1] != was_present.shape[1]:  # slots grew during spawning
+                pad = ((0, 0), (0, spawned.shape[1] - was_present.shape[1]))
+                was_present, was_controllable, crashed, exited, goal = (
+                    np.pad(a, pad) for a in (was_present, was_controllable, crashed, exited,
+                                             goal))
+                c = self._c
+            self._update_pairs(spawned, gone_any)
+            abs_d = np.abs(self._diff_stack())   # the newcomers' own; everybody else unchanged
 
-        # 7. rewards; Φ after an exit or crash is 0
-        phi_after = self._potential()
-        reward = step_reward(crashed, self.nearest_c2_norm < 1.0, goal, was_controllable,
-                             np.where(was_present, self.phi, 0.0), phi_after, cfg.reward)
-        reward = np.where(was_present, reward, 0.0)
+        # 7. rewards (reward.step_reward, same numbers); Φ after an exit or crash is 0
+        phi_after = self._potential(abs_d)
+        # Φ(s) is 0 in slots that were empty (phi is refreshed with Φ at every update)
+        phi_before = np.where(was_present, self.phi, c.zero) if done_any else self.phi
+        base = np.where(goal, c.goal_reward, c.zero)
+        if self._any_c2:
+            base = np.where(self._near < c.one, c.conflict_penalty, base)
+        if rew.shaping:
+            shaping = c.gamma * phi_after
+            shaping -= phi_before
+            base += shaping
+        else:
+            base += 0.0 * phi_after
+        reward = np.where(was_controllable, base, c.zero)
+        if any_crash:
+            reward = np.where(crashed, c.crash_penalty + (-phi_before if rew.shaping else 0.0),
+                              reward)
         self.phi = phi_after
 
         # Truncated aircraft stay present (their last state bootstraps); the airspace freezes.
-        truncated = self.present & limit[:, None] & was_present
-        if truncated.any():
-            self._record(truncated, crashed, exited, goal)
-        ep_term = active & ~limit & (self.queue_remaining == 0) & ~self.present.any(axis=1)
-        self.done |= ep_term | limit
-        return StepResult(reward=reward, terminated=crashed | exited, truncated=truncated,
-                          crashed=crashed, exited=exited, was_present=was_present,
-                          was_controllable=was_controllable, spawned=spawned,
-                          episode_terminated=ep_term, episode_truncated=limit)
+        if limit_any:
+            truncated = self.present & limit[:, None] & was_present
+            if np.count_nonzero(truncated):
+                self._record(truncated, crashed, exited, goal)
+        else:
+            truncated = np.zeros(was_present.shape, bool)
+        empty_queue = self.queue_remaining == 0
+        if np.count_nonzero(empty_queue):
+            ep_term = active & ~limit & empty_queue & ~self.present.any(axis=1)
+            self.done |= ep_term | limit
+        else:
+            ep_term = np.zeros(limit.shape, bool)
+            if limit_any:
+                self.done |= limit
+        return StepResult(reward, crashed | exited if any_crash else exited, truncated, crashed,
+                          exited, was_present, was_controllable, spawned, ep_term, limit)
 
-    def _crashes(self, motion, acting: np.ndarray) -> np.ndarray:
+    def _crashes(self, motion: StepMotion, acting: np.ndarray, x1: np.ndarray, y1: np.ndarray,
+                 z1: np.ndarray) -> np.ndarray | None:
         """Aircraft whose 3-D distance to another drops below ``crash_distance_m`` during the
-        step, found by segment CPA on each tick interval.  Only pairs that could meet within
-        the step (start-of-step distances) are sampled."""
+        step, found by segment CPA on each tick interval; None when there are none.
+
+        Only pairs close enough at the step's start to meet within it are candidates (taken
+        from the neighbour list); of those, pairs whose start and end distances prove that the
+        sampled track cannot come within ``crash_distance_m`` are skipped (a pair's relative
+        position moves at most ``(v_i + v_j)`` m/s, so no point of the sampled polyline is
+        closer than ``(|r0| + |r1| − (v_i + v_j)·dt)/2`` minus half a sample chord)."""
         air = self.config.airspace
         dt = air.decision_dt_s
-        reach_h = 2.0 * air.speed_max_mps * dt + air.crash_distance_m
-        reach_v = 2.0 * air.speed_max_mps * np.sin(np.deg2rad(air.max_flight_path_angle_deg)) \
-            * dt + air.crash_distance_m
-        crashed = np.zeros_like(acting)
-        # hdist_m is +inf for pairs that are not both present, and symmetric: keep i < j.
-        bs, is_, js = np.nonzero((self.hdist_m < reach_h) & (self.dz_abs_m < reach_v))
-        keep = (is_ < js) & acting[bs, is_] & acting[bs, js]
-        bs, is_, js = bs[keep], is_[keep], js[keep]
-        if bs.size == 0:
-            return crashed
+        c = self._c
+        reach_h, reach_v = c.reach_h, c.reach_v
+        m = self.n_slots
+        nl = self._nl
+        if (nl is not None and nl.hd is not None and nl.key[0] == m
+                and reach_h <= nl.key[1] - NEIGHBOUR_SKIN_M):
+            near = nl.hd < c.reach_h0
+            if not np.count_nonzero(near):
+                return None
+            near &= nl.dz < c.reach_v0
+            near &= nl.upper
+            e = near.nonzero()[0]
+            e = e[np.argsort(nl.f[e], kind="stable")]    # (b, i, j) order, as np.nonzero
+            fi, fj = nl.row[e], nl.col[e]
+            r0 = np.sqrt(nl.hd[e] ** 2 + nl.dz[e] ** 2)
+        else:  # no list yet, or a reconfigured reach: the dense original
+            hd, dz = self.hdist_m, self.dz_abs_m
+            bs, is_, js = np.nonzero((hd < reach_h) & (dz < reach_v))
+            up = is_ < js
+            bs, is_, js = bs[up], is_[up], js[up]
+            fi, fj = bs * m + is_, bs * m + js
+            r0 = np.sqrt(hd[bs, is_, js] ** 2 + dz[bs, is_, js] ** 2)
+        af = acting.reshape(-1)
+        keep = af[fi] & af[fj]
         n_sub = max(1, int(np.ceil(dt / air.tick_s - 1e-9)))
+        if np.count_nonzero(keep):
+            x1f, y1f, z1f = x1.reshape(-1), y1.reshape(-1), z1.reshape(-1)
+            r1 = np.sqrt((x1f[fj] - x1f[fi]) ** 2 + (y1f[fj] - y1f[fi]) ** 2
+                         + (z1f[fj] - z1f[fi]) ** 2)
+            vf = motion.speed_mps.reshape(-1)
+            travel = (vf[fi] + vf[fj]) * dt
+            bound = 0.5 * (r0 + r1 - travel) - 0.5 * travel / n_sub - 1.0
+            keep &= bound < air.crash_distance_m
+        if not np.count_nonzero(keep):
+            return None
+        fi, fj = fi[keep], fj[keep]
+        c = fi.size
         t = np.linspace(0.0, dt, n_sub + 1)
-
-        def track(slot):
-            sub = type(motion)(**{k: getattr(motion, k)[bs, slot][:, None]
-                                  for k in motion.__dataclass_fields__})
-            x, y, z, _ = position_at(sub, t[None, :], air)
-            return np.stack([x, y, z], axis=-1)       # [C, S+1, 3]
-
-        rel = track(js) - track(is_)
+        both = np.concatenate([fi, fj])
+        sub = StepMotion(**{k: getattr(motion, k).reshape(-1)[both][:, None]
+                            for k in motion.__dataclass_fields__})
+        x, y, z, _ = position_at(sub, t[None, :], air)
+        track = np.stack([x, y, z], axis=-1)       # [2C, S+1, 3]
+        rel = track[c:] - track[:c]
         d_min = segment_min_distance(rel[:, :-1], rel[:, 1:]).min(axis=1)
         hit = d_min < air.crash_distance_m
-        if hit.any():
-            crashed[bs[hit], is_[hit]] = True
-            crashed[bs[hit], js[hit]] = True
-            self.crash_with[bs[hit], is_[hit]] = self.agent_id[bs[hit], js[hit]]
-            self.crash_with[bs[hit], js[hit]] = self.agent_id[bs[hit], is_[hit]]
-            np.add.at(self.crash_events, bs[hit], 1)
+        if not np.count_nonzero(hit):
+            return None
+        crashed = np.zeros(acting.shape, bool)
+        bs = fi[hit] // m
+        is_, js = fi[hit] - bs * m, fj[hit] - bs * m
+        crashed[bs, is_] = True
+        crashed[bs, js] = True
+        self.crash_with[bs, is_] = self.agent_id[bs, js]
+        self.crash_with[bs, js] = self.agent_id[bs, is_]
+        np.add.at(self.crash_events, bs, 1)
         return crashed
 
     # ------------------------------------------------------------------ records
     def _record(self, gone, crashed, exited, goal) -> None:
-        bs, ms = np.nonzero(gone)
-        rec = np.zeros(bs.size, RECORD_DTYPE)
-        for name in ("agent_id", "pair_id", "entry_time_s", "entry_x_m", "entry_y_m",
-                     "entry_z_m", "entry_heading_deg", "entry_speed_mps", "desired_alt_m",
-                     "desired_speed_mps", "desired_heading_deg", "n_actions", "n_conflicts",
-                     "ever_in_c2", "ever_in_partner_c2", "crash_with"):
-            rec[name] = getattr(self, name)[bs, ms]
-        for src, dst in (("x_m", "end_x_m"), ("y_m", "end_y_m"), ("z_m", "end_z_m"),
-                         ("heading_deg", "end_heading_deg"), ("speed_mps", "end_speed_mps")):
-            rec[dst] = getattr(self, src)[bs, ms]
-        rec["end_time_s"] = self.step_count[bs] * self.config.airspace.decision_dt_s
-        rec["outcome"] = np.where(crashed[bs, ms], OUTCOME_CRASH,
-                                  np.where(exited[bs, ms], OUTCOME_EXIT, OUTCOME_TRUNCATED))
-        rec["correct_exit"] = exited[bs, ms] & goal[bs, ms]
-        for b in np.unique(bs):
-            self._records[b].append(rec[bs == b])
+        """Note the final state of the aircraft in ``gone``; the structured records are only
+        assembled when :meth:`finished_records` asks (a few gathers per step instead of a
+        field-by-field copy)."""
+        f = gone.reshape(-1).nonzero()[0]
+        bs = f // gone.shape[1]
+        chunk = (self._fbuf.reshape(len(_FLOAT_SLOTS), -1)[_REC_FLOAT_ROWS[:, None], f],
+                 self._ibuf.reshape(len(_INT_SLOTS), -1)[_REC_INT_ROWS[:, None], f],
+                 self._bbuf.reshape(len(_BOOL_SLOTS), -1)[1:, f],
+                 self.step_count[bs] * self.config.airspace.decision_dt_s,
+                 crashed.reshape(-1)[f], exited.reshape(-1)[f], goal.reshape(-1)[f])
+        # bs is sorted: one slice per airspace
+        cuts = (bs[1:] != bs[:-1]).nonzero()[0] + 1
+        for lo, hi in zip([0, *cuts], [*cuts, bs.size]):
+            self._records[int(bs[lo])].append((chunk, lo, hi))
 
     def finished_records(self, b: int) -> np.ndarray:
         """Structured array (``RECORD_DTYPE``) of every aircraft that left airspace ``b`` in
         its current episode, by exit, crash or truncation, in the order they left."""
-        if not self._records[b]:
+        parts = self._records[b]
+        if not parts:
             return np.zeros(0, RECORD_DTYPE)
-        return np.concatenate(self._records[b])
+        cols = [np.concatenate([chunk[k][..., lo:hi] for chunk, lo, hi in parts], axis=-1)
+                for k in range(7)]
+        fl, il, bl, end_time, crash_f, exit_f, goal_f = cols
+        rec = np.zeros(end_time.size, RECORD_DTYPE)
+        for k, (_, dst) in enumerate(_REC_FLOAT):
+            rec[dst] = fl[k]
+        for k, name in enumerate(_REC_INT):
+            rec[name] = il[k]
+        rec["ever_in_c2"] = bl[0]
+        rec["ever_in_partner_c2"] = bl[1]
+        rec["end_time_s"] = end_time
+        rec["outcome"] = np.where(crash_f, OUTCOME_CRASH,
+                                  np.where(exit_f, OUTCOME_EXIT, OUTCOME_TRUNCATED))
+        rec["correct_exit"] = exit_f & goal_f
+        return rec
 
     def adjacency(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(A_all, A_C1, A_C2)``, each bool ``[B, M, M]`` over present aircraft, no self-loops."""
-        valid = np.isfinite(self.hdist_m)
+        p = self.present
+        valid = (p[:, :, None] & p[:, None, :]) & _offdiag(self.n_slots)
         return valid, self.in_c1 & valid, self.in_c2
-

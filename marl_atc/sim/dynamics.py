@@ -31,11 +31,42 @@ def apply_actions(actions: np.ndarray, alt_cmd_m: np.ndarray, speed_cmd_mps: np.
     ``actions``: int ``[...]`` in 0–6 (callers pass 0 for aircraft whose action is ignored).
     Returns the new ``(alt_cmd_m, speed_cmd_mps, heading_cmd_deg)``, each ``[...]``.
     """
-    alt = alt_cmd_m + cfg.alt_step_m * ((actions == 1).astype(float) - (actions == 2))
-    spd = speed_cmd_mps + cfg.speed_step_mps * ((actions == 3).astype(float) - (actions == 4))
-    hdg = heading_cmd_deg + cfg.heading_step_deg * ((actions == 6).astype(float) - (actions == 5))
-    return (np.clip(alt, cfg.alt_min_m, cfg.alt_max_m),
-            np.clip(spd, cfg.speed_min_mps, cfg.speed_max_mps),
+    actions = np.asarray(actions)
+    if actions.dtype.kind not in "iu" or actions.ndim == 0:
+        alt = alt_cmd_m + cfg.alt_step_m * ((actions == 1).astype(float) - (actions == 2))
+        spd = speed_cmd_mps + cfg.speed_step_mps * ((actions == 3).astype(float) - (actions == 4))
+        hdg = heading_cmd_deg + cfg.heading_step_deg * ((actions == 6).astype(float)
+                                                        - (actions == 5))
+        return (np.clip(alt, cfg.alt_min_m, cfg.alt_max_m),
+                np.clip(spd, cfg.speed_min_mps, cfg.speed_max_mps),
+                wrap_deg_360(hdg))
+    # Integer actions: look the command changes up in per-action tables (the same products
+    # step·(±1 or 0) as above, so the same numbers); values outside 0–6 change nothing.
+    if actions.size and (actions.min() < 0 or actions.max() >= N_ACTIONS):
+        actions = np.where((actions >= 0) & (actions < N_ACTIONS), actions, 0)
+    return apply_valid_actions(actions, alt_cmd_m, speed_cmd_mps, heading_cmd_deg, cfg)
+
+
+_ALT_SIGN = np.array([0.0, 1.0, -1.0, 0.0, 0.0, 0.0, 0.0])
+_SPD_SIGN = np.array([0.0, 0.0, 0.0, 1.0, -1.0, 0.0, 0.0])
+_HDG_SIGN = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.0])
+_TABLES: dict[tuple[float, float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def apply_valid_actions(actions: np.ndarray, alt_cmd_m: np.ndarray, speed_cmd_mps: np.ndarray,
+                        heading_cmd_deg: np.ndarray, cfg: AirspaceConfig
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`apply_actions` for integer actions already known to lie in 0–6 (no checks)."""
+    key = (cfg.alt_step_m, cfg.speed_step_mps, cfg.heading_step_deg)
+    tables = _TABLES.get(key)
+    if tables is None:
+        tables = _TABLES[key] = (cfg.alt_step_m * _ALT_SIGN, cfg.speed_step_mps * _SPD_SIGN,
+                                 cfg.heading_step_deg * _HDG_SIGN)
+    alt = alt_cmd_m + tables[0][actions]
+    spd = speed_cmd_mps + tables[1][actions]
+    hdg = heading_cmd_deg + tables[2][actions]
+    return (np.minimum(np.maximum(alt, cfg.alt_min_m), cfg.alt_max_m),
+            np.minimum(np.maximum(spd, cfg.speed_min_mps), cfg.speed_max_mps),
             wrap_deg_360(hdg))
 
 
@@ -118,3 +149,223 @@ def position_at(m: StepMotion, t_s: np.ndarray | float, cfg: AirspaceConfig
 def vertical_rate_at_end(m: StepMotion, cfg: AirspaceConfig) -> np.ndarray:
     """Vertical speed at the end of the step (non-zero only if the climb is unfinished)."""
     return np.where(m.climb_time_s >= cfg.decision_dt_s, m.climb_dir * m.vz_max_mps, 0.0)
+
+
+_CLIMB: dict[float, tuple[float, float]] = {}
+
+
+def _climb_constants(cfg: AirspaceConfig) -> tuple[float, float]:
+    """``(sin γ_max, cos γ_max)`` exactly as :func:`plan_step` computes them (cached)."""
+    c = _CLIMB.get(cfg.max_flight_path_angle_deg)
+    if c is None:
+        sin_g = np.sin(np.deg2rad(cfg.max_flight_path_angle_deg))
+        c = _CLIMB[cfg.max_flight_path_angle_deg] = (sin_g, np.sqrt(1.0 - sin_g * sin_g))
+    return c
+
+
+# Constants as 0-d arrays: a NumPy operation with a 0-d array operand skips the conversion of a
+# Python float (≈ 0.3 µs per call on small arrays); the values, hence the results, are the same.
+_C0 = np.array(0.0)
+_C05 = np.array(0.5)
+_C180 = np.array(180.0)
+_CM180 = np.array(-180.0)
+_C360 = np.array(360.0)
+_CPI = np.array(np.pi)
+_EPS = np.array(np.finfo(np.float64).eps)
+_FLY: dict[tuple[float, float, float], tuple[np.ndarray, ...]] = {}
+#: From this many elements on, ``mod360_inplace`` uses two masked shifts instead of ``np.mod``
+#: (the same numbers on the range it accepts; ``fmod`` is slow per element).
+WRAP_SHIFT_MIN_SIZE = 256
+
+
+def _fly_constants(cfg: AirspaceConfig) -> tuple[np.ndarray, ...]:
+    """``(dt, max_turn_rate, sin γ, cos γ)`` as 0-d arrays (cached per config values)."""
+    key = (cfg.decision_dt_s, cfg.max_turn_rate_dps, cfg.max_flight_path_angle_deg)
+    c = _FLY.get(key)
+    if c is None:
+        sin_g, cos_g = _climb_constants(cfg)
+        c = _FLY[key] = (np.array(cfg.decision_dt_s), np.array(cfg.max_turn_rate_dps),
+                         np.array(sin_g), np.array(cos_g))
+    return c
+
+
+def wrap180_inplace(a: np.ndarray) -> None:
+    """``a[...] = wrap_deg_180(a)`` for ``a`` in (−540, 540) (e.g. a difference of two headings
+    in [0, 360)), with the same operations."""
+    np.add(a, _C180, out=a)
+    mod360_inplace(a)
+    np.subtract(a, _C180, out=a)
+    np.copyto(a, _C180, where=a == _CM180)
+
+
+def mod360_inplace(a: np.ndarray) -> None:
+    """``a[...] = np.mod(a, 360)`` for ``a`` in [−360, 720).
+
+    ``np.mod`` is ``fmod`` (exact) plus 360 where that is negative; on [−360, 720) this is
+    ``a + 360`` for ``a < 0`` and ``a − 360`` (exact) for ``a ≥ 360``, which large arrays get
+    through two masked shifts."""
+    if a.size < WRAP_SHIFT_MIN_SIZE:
+        np.mod(a, _C360, out=a)
+        return
+    np.copyto(a, a + _C360, where=a < _C0)
+    np.copyto(a, a - _C360, where=a >= _C360)
+
+
+def _sinc(x: np.ndarray) -> np.ndarray:
+    """``np.sinc`` without its Python overhead (same operations)."""
+    y = _CPI * x
+    y = np.where(y, y, _EPS)
+    return np.sin(y) / y
+
+
+def fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.ndarray,
+             alt_cmd_m: np.ndarray, speed_cmd_mps: np.ndarray, heading_cmd_deg: np.ndarray,
+             cfg: AirspaceConfig, out: tuple[np.ndarray, ...] | None = None,
+             active: np.ndarray | None = None, xy_m: np.ndarray | None = None,
+             out_xy: np.ndarray | None = None
+             ) -> tuple[StepMotion, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One whole decision step: ``(motion, x1, y1, z1, heading1, vz1)`` at its end.
+
+    Bit-for-bit the same numbers as :func:`plan_step`, then :func:`position_at` at
+    ``t = decision_dt_s``, then snapping finished turns/climbs onto their commands
+    (``heading1 = heading_cmd`` where the turn ends inside the step, ``z1 = alt_cmd`` where the
+    climb does) and :func:`vertical_rate_at_end`; only operations that are exact no-ops at
+    ``t = dt`` are left out, so it costs about a third of the array passes.  In the common case
+    (no aircraft both turns and climbs: one action changes one command, and every action
+    finishes inside its step) the first piece is empty, the second one is a turn or a climb,
+    and the third one is straight (``sinc(0) = 1``); when nobody turns, both share one heading.
+
+    ``heading_deg`` and ``heading_cmd_deg`` must lie in [0, 360) (the core's invariant).
+    ``out``: optional arrays ``(x1, y1, z1, heading1, vz1)`` to write the results into; without
+    one, ``z1`` / ``heading1`` may be ``alt_cmd_m`` / ``heading_cmd_deg`` themselves.
+    ``active``: optional bool mask of the aircraft whose results matter (the others' results
+    are still computed, but do not steer the choice of code path).  ``xy_m``: optional
+    ``[2, ...]`` stack of ``x_m, y_m`` (saves a pass); ``out_xy``: optional ``[2, ...]`` array
+    for ``(x1, y1)`` (then ``out[0]``, ``out[1]`` are ignored).
+    """
+    dt, max_rate, sin_g, cos_g = _fly_constants(cfg)
+    shape = x_m.shape
+    # -- plan_step, with (heading, altitude) stacked: [dh, dz], [turn, climb] time and direction
+    g = np.empty((2,) + shape)
+    np.subtract(heading_cmd_deg, heading_deg, out=g[0])
+    wrap180_inplace(g[0])
+    np.subtract(alt_cmd_m, z_m, out=g[1])
+    rates = np.empty((2,) + shape)
+    rates[0] = max_rate
+    vz_max = np.multiply(speed_cmd_mps, sin_g, out=rates[1])
+    times = np.abs(g)
+    np.divide(times, rates, out=times)
+    np.minimum(times, dt, out=times)
+    dirs = np.sign(g)
+    turn_time, climb_time = times[0], times[1]
+    turn_dir, climb_dir = dirs[0], dirs[1]
+    v_climb = speed_cmd_mps * cos_g
+    motion = StepMotion(turn_dir, turn_time, climb_dir, climb_time, speed_cmd_mps, vz_max,
+                        v_climb, heading_deg, x_m, y_m, z_m)
+    # -- position_at(motion, dt): pieces [0, t1], [t1, t2], [t2, dt]
+    rate = turn_dir * max_rate
+    rt = rate * turn_time
+    t2 = np.maximum(turn_time, climb_time)
+    if xy_m is None:
+        xy_m = np.stack([x_m, y_m])
+    trig = np.empty((2,) + shape)
+    if np.count_nonzero(np.minimum(turn_time, climb_time)):
+        # Some slot both turns and climbs (not from single actions): the general pieces.
+        t1 = np.minimum(turn_time, climb_time)
+        x, y = x_m, y_m
+        mid = 0.5 * t1
+        v = np.where(mid < climb_time, v_climb, speed_cmd_mps)
+        seg_rate = np.where(mid < turn_time, rate, 0.0)
+        dx, dy = _arc(v, t1, heading_deg + rate * 0.0, seg_rate)
+        x = x + dx
+        y = y + dy
+        mid = 0.5 * (t1 + t2)
+        v = np.where(mid < climb_time, v_climb, speed_cmd_mps)
+        seg_rate = np.where(mid < turn_time, rate, 0.0)
+        dx, dy = _arc(v, t2 - t1, heading_deg + rate * t1, seg_rate)
+        xy = np.stack([x + dx, y + dy])
+        ang = np.deg2rad(heading_deg + rt)
+        np.sin(ang, out=trig[0])
+        np.cos(ang, out=trig[1])
+    elif not np.count_nonzero(rt):
+        # Nobody turns: rt = 0, every piece is straight along the initial heading (the middle
+        # one's half-angle is 0, sinc(0) = 1, and h0 + 0 = h0), so one sin/cos serves both.
+        ang = np.deg2rad(heading_deg)
+        np.sin(ang, out=trig[0])
+        np.cos(ang, out=trig[1])
+        chord = np.where(climb_time > _C0, v_climb, speed_cmd_mps)
+        chord *= t2
+        xy = xy_m + chord * trig
+    else:
+        # t1 = 0: the middle piece [0, t2] is the turn (t2 = turn time, rate ≠ 0) or the climb
+        # (t2 = climb time, rate = 0: straight), or empty; mid < climb_time is climb_time > 0,
+        # the piece's rate is ``rate`` itself and rate·t2 = rate·turn_time.
+        chord = np.where(climb_time > _C0, v_climb, speed_cmd_mps)
+        chord *= t2
+        if x_m.size < WRAP_SHIFT_MIN_SIZE:
+            half = _C05 * np.deg2rad(rt)
+            mid = np.deg2rad(heading_deg)
+            mid += half
+            chord *= _sinc(half / _CPI)
+            np.sin(mid, out=trig[0])
+            np.cos(mid, out=trig[1])
+            xy = xy_m + chord * trig
+            ang = np.deg2rad(heading_deg + rt)
+            np.sin(ang, out=trig[0])
+            np.cos(ang, out=trig[1])
+        else:
+            # Large arrays: the trigonometry of the initial heading for everybody (a
+            # non-turner's pieces both run along it: half-angle 0, sinc(0) = 1, h0 + 0 = h0),
+            # the turn's own angles only for the turners.
+            a0 = np.deg2rad(heading_deg)
+            np.sin(a0, out=trig[0])
+            np.cos(a0, out=trig[1])
+            k = rt.reshape(-1).nonzero()[0]
+            rt_k = rt.reshape(-1)[k]
+            h0_k = heading_deg.reshape(-1)[k]
+            half = _C05 * np.deg2rad(rt_k)
+            mid = a0.reshape(-1)[k] + half
+            chord.reshape(-1)[k] *= _sinc(half / _CPI)
+            trig_mid = trig.copy()
+            flat = trig_mid.reshape(2, -1)
+            flat[0, k] = np.sin(mid)
+            flat[1, k] = np.cos(mid)
+            xy = xy_m + chord * trig_mid
+            ang = np.deg2rad(h0_k + rt_k)
+            flat = trig.reshape(2, -1)
+            flat[0, k] = np.sin(ang)
+            flat[1, k] = np.cos(ang)
+    # last piece: straight (rate 0, sinc(0) = 1) at the commanded speed
+    chord = speed_cmd_mps * (dt - t2)
+    xy = np.add(xy, chord * trig, out=xy if out_xy is None else out_xy)
+    x1, y1 = xy[0], xy[1]
+    if out is None:
+        out = (None,) * 5
+    if out_xy is None:
+        if out[0] is not None:
+            np.copyto(out[0], x1)
+            x1 = out[0]
+        if out[1] is not None:
+            np.copyto(out[1], y1)
+            y1 = out[1]
+    unfinished = times >= dt
+    if active is not None:
+        unfinished &= active
+    z1, vz1, h1 = alt_cmd_m, _C0, heading_cmd_deg
+    if np.count_nonzero(unfinished):
+        if np.count_nonzero(unfinished[1]):
+            late = times[1] >= dt
+            z1 = np.where(late, z_m + climb_dir * vz_max * climb_time, alt_cmd_m)
+            vz1 = np.where(late, climb_dir * vz_max, 0.0)
+        if np.count_nonzero(unfinished[0]):
+            h1 = np.where(times[0] >= dt, wrap_deg_360(heading_deg + rt), heading_cmd_deg)
+    results = []
+    for value, target in zip((z1, h1, vz1), out[2:]):
+        if target is None:
+            if value is _C0:
+                value = np.zeros(shape)
+            target = value
+        else:
+            np.copyto(target, value)
+        results.append(target)
+    return (motion, x1, y1, *results)

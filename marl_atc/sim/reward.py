@@ -38,15 +38,18 @@ def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray, any_c1: np.nd
 
 def step_reward(crashed: np.ndarray, in_c2: np.ndarray, goal: np.ndarray, was_controllable:
                 np.ndarray, phi_before: np.ndarray, phi_after: np.ndarray,
-                rew: RewardConfig) -> np.ndarray:
+                rew: RewardConfig, any_crash: bool | None = None) -> np.ndarray:
     """r = R(s, a, s') + γΦ(s') − Φ(s) per aircraft that was present at the step's start.
 
     Priority crash > penalty > goal.  An aircraft whose action was ignored (uncontrollable at
     the start of the step) gets 0, unless it crashed.  ``phi_after`` must already be 0 for
-    aircraft that left or crashed.
+    aircraft that left or crashed.  ``any_crash`` (optional) tells whether ``crashed`` has any
+    True entry, which saves the crash pass when it has none.
     """
     base = np.where(in_c2, rew.conflict_penalty, np.where(goal, rew.goal_reward, 0.0))
     shaping = rew.gamma * phi_after - phi_before if rew.shaping else 0.0 * phi_after
     r = np.where(was_controllable, base + shaping, 0.0)
+    if any_crash is False:
+        return r
     crash = rew.crash_penalty + (-phi_before if rew.shaping else 0.0)
     return np.where(crashed, crash, r)
