@@ -3,6 +3,12 @@
 Everything per aircraft or per pair is an array operation over ``[B, M]`` or ``[B, M, M]``; the
 only Python loops run over *events* (spawns, new conflicts), never over aircraft or pairs.
 
+Performance (``docs/performance.md``): pair quantities are evaluated on a neighbour list (the
+pairs within C1 or crash reach plus a 20 km skin, maintained across steps) with the same per-pair
+arithmetic as the dense formulas, the ``[B, M, M]`` boolean matrices are scattered from it, and
+the dense ``hdist_m`` / ``dz_abs_m`` / ``nearest_c2_norm`` are computed on first access.  Results
+are bit-for-bit those of the dense implementation (``benchmarks/golden.py``).
+
 Slot life cycle: a spawned aircraft takes a free slot; when it exits, crashes or is truncated,
 its slot is freed and may not be reused in the same step (``freed`` this step), so that a
 leaving aircraft's last transition and a newcomer never share a slot within one step.
@@ -25,10 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import SimConfig
-from .dynamics import (N_ACTIONS, StepMotion, fly_step, mod360_inplace, position_at,
-                       wrap180_inplace)
+from .dynamics import N_ACTIONS, StepMotion, fly_step, mod360_inplace, position_at, wrap180_inplace
 from .geometry import cpa_time_and_distance, pairwise_delta, segment_min_distance
-from .reward import potential
 from .scenario import load_scenario
 from .traffic import SPAWN_FIELDS, SpawnQueue, poisson_queue, training_queue
 
@@ -276,6 +280,7 @@ class BatchedAirspace:
         self._near_cache = np.full((b, m), np.inf)
         self._nl: _Neighbours | None = None
         self._nl_dirty = np.ones(b, bool)
+        self._pp_cache = None     # present-pair indices of the CPA prediction, per presence
 
     def _grow(self, m_new: int) -> None:
         """Pad every per-slot array to ``m_new`` slots (new slots empty)."""
@@ -636,11 +641,15 @@ class BatchedAirspace:
         self._any_c2 = k2.size > 0
         if not air.uncontrollable_permanent:
             self.lock &= in_c2
+            # every lock now sits on a C2 pair, i.e. on an entry of k2
+            locked = nl.row[k2[self.lock.reshape(-1)[nl.f[k2]]]] if k2.size else ()
+        else:
+            locked = self.lock.reshape(-1).nonzero()[0] // m if np.count_nonzero(self.lock) \
+                else ()
         self.in_c2 = in_c2
-        locked = self.lock.reshape(-1).nonzero()[0] if np.count_nonzero(self.lock) else ()
         if len(locked):
             lock_any = np.zeros(b * m, bool)
-            lock_any[locked // m] = True
+            lock_any[locked] = True
             self.controllable = self.present & ~lock_any.reshape(b, m)
         else:
             self.controllable = self.present.copy()
@@ -673,7 +682,7 @@ class BatchedAirspace:
         # The seeded choice of who loses control comes from each airspace's own generator,
         # airspaces in order, pairs in (i, j) order.
         cuts = np.flatnonzero(bs[1:] != bs[:-1]) + 1
-        for lo, hi in zip([0, *cuts], [*cuts, bs.size]):
+        for lo, hi in zip([0, *cuts], [*cuts, bs.size], strict=True):
             bb = int(bs[lo])
             pick_first = self.rngs[bb].random(hi - lo) < 0.5
             own = np.where(pick_first, is_[lo:hi], js[lo:hi])
@@ -685,31 +694,37 @@ class BatchedAirspace:
         counts new pairs whose predicted miss falls inside C2 (the IPR denominator)."""
         air = self.config.airspace
         b, m = self.n_airspaces, self.n_slots
+        pairs = self._pp_cache
         p = self.present
-        f = np.flatnonzero(p[:, :, None] & p[:, None, :] & _triu(m))
+        if pairs is None or pairs[0].shape != p.shape or not np.array_equal(pairs[0], p):
+            f = (p[:, :, None] & p[:, None, :] & _triu(m)).reshape(-1).nonzero()[0]
+            fi = f // m
+            bs = f // (m * m)
+            fj = bs * m + (f - fi * m)
+            pairs = self._pp_cache = (p.copy(), f, fi, fj, bs, fj * m + fi % m)
+        _, f, fi, fj, bs, fji = pairs
         if f.size == 0:
             return
-        fi = f // m
-        bs = f // (m * m)
-        fj = bs * m + (f - fi * m)
         h = np.deg2rad(self.heading_deg)
-        vxa = (self.speed_mps * np.sin(h)).reshape(-1)
-        vya = (self.speed_mps * np.cos(h)).reshape(-1)
+        vel = np.empty((3,) + p.shape)
+        np.multiply(self.speed_mps, np.sin(h), out=vel[0])
+        np.multiply(self.speed_mps, np.cos(h), out=vel[1])
+        vel[2] = self.vz_mps
+        vel = vel.reshape(3, -1)
         pos = self._fbuf[:3].reshape(3, -1)
-        rel_p = (pos[:, fj] - pos[:, fi]).T
-        rel_v = np.stack([vxa[fj] - vxa[fi], vya[fj] - vya[fi],
-                          self.vz_mps.reshape(-1)[fj] - self.vz_mps.reshape(-1)[fi]], axis=-1)
-        _, miss = cpa_time_and_distance(np.ascontiguousarray(rel_p), rel_v,
-                                        self.config.cpa_lookahead_s)
-        pred = ((np.hypot(miss[:, 0], miss[:, 1]) < air.c2_radius_m)
-                & (np.abs(miss[:, 2]) < air.c2_half_height_m))
-        if not pred.any():
+        # [P, 3] C-contiguous, as the dense original's last axis (einsum sums the same way)
+        rel_p = np.ascontiguousarray((pos[:, fj] - pos[:, fi]).T)
+        rel_v = np.ascontiguousarray((vel[:, fj] - vel[:, fi]).T)
+        _, miss = cpa_time_and_distance(rel_p, rel_v, self.config.cpa_lookahead_s)
+        pred = np.hypot(miss[:, 0], miss[:, 1]) < air.c2_radius_m
+        pred &= np.abs(miss[:, 2]) < air.c2_half_height_m
+        if not np.count_nonzero(pred):
             return
         ever = self.predicted_ever.reshape(-1)
         new = pred & ~ever[f]
         self.predicted_pairs += np.bincount(bs[new], minlength=b)
         ever[f[pred]] = True
-        ever[(fj * m + fi % m)[pred]] = True
+        ever[fji[pred]] = True
 
     # ------------------------------------------------------------------ derived state
     def _diff_stack(self) -> np.ndarray:
@@ -989,7 +1004,7 @@ class BatchedAirspace:
                  crashed.reshape(-1)[f], exited.reshape(-1)[f], goal.reshape(-1)[f])
         # bs is sorted: one slice per airspace
         cuts = (bs[1:] != bs[:-1]).nonzero()[0] + 1
-        for lo, hi in zip([0, *cuts], [*cuts, bs.size]):
+        for lo, hi in zip([0, *cuts], [*cuts, bs.size], strict=True):
             self._records[int(bs[lo])].append((chunk, lo, hi))
 
     def finished_records(self, b: int) -> np.ndarray:

@@ -360,7 +360,7 @@ def fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.
         if np.count_nonzero(unfinished[0]):
             h1 = np.where(times[0] >= dt, wrap_deg_360(heading_deg + rt), heading_cmd_deg)
     results = []
-    for value, target in zip((z1, h1, vz1), out[2:]):
+    for value, target in zip((z1, h1, vz1), out[2:], strict=True):
         if target is None:
             if value is _C0:
                 value = np.zeros(shape)

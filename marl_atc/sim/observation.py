@@ -33,11 +33,22 @@ def own_features(sim, air: AirspaceConfig) -> np.ndarray:
     spd_mid = 0.5 * (air.speed_min_mps + air.speed_max_mps)
     spd_half = 0.5 * (air.speed_max_mps - air.speed_min_mps)
     h = np.deg2rad(sim.heading_deg)
-    feats = np.stack([sim.x_m / air.radius_m, sim.y_m / air.radius_m,
-                      (sim.z_m - alt_mid) / alt_half, np.sin(h), np.cos(h),
-                      (sim.speed_mps - spd_mid) / spd_half, z_d / (2 * alt_half),
-                      s_d / (2 * spd_half), h_d / 180.0], axis=-1)
-    return np.where(sim.present[..., None], feats, 0.0)
+    # Feature-major rows written in place (contiguous, no stacking pass); the same operations
+    # per feature.  Returned as a [B, M, 9] view.
+    feats = np.empty((len(OWN_FEATURES),) + sim.present.shape)
+    np.divide(sim.x_m, air.radius_m, out=feats[0])
+    np.divide(sim.y_m, air.radius_m, out=feats[1])
+    np.subtract(sim.z_m, alt_mid, out=feats[2])
+    np.divide(feats[2], alt_half, out=feats[2])
+    np.sin(h, out=feats[3])
+    np.cos(h, out=feats[4])
+    np.subtract(sim.speed_mps, spd_mid, out=feats[5])
+    np.divide(feats[5], spd_half, out=feats[5])
+    np.divide(z_d, 2 * alt_half, out=feats[6])
+    np.divide(s_d, 2 * spd_half, out=feats[7])
+    np.divide(h_d, 180.0, out=feats[8])
+    np.copyto(feats, 0.0, where=~sim.present)
+    return np.moveaxis(feats, 0, -1)
 
 
 def intruder_features(sim, air: AirspaceConfig, k: int) -> np.ndarray:
@@ -53,9 +64,10 @@ def intruder_features(sim, air: AirspaceConfig, k: int) -> np.ndarray:
         dist = np.take_along_axis(hd, order, axis=-1)
         valid = np.isfinite(dist)
 
+        rows = np.arange(b)[:, None, None]
+
         def rel(values):
-            other = np.take_along_axis(values[:, None, :].repeat(m, axis=1), order, axis=-1)
-            return other - values[..., None]
+            return values[rows, order] - values[..., None]
 
         h = np.deg2rad(sim.heading_deg)
         vmax2 = 2.0 * air.speed_max_mps
@@ -73,4 +85,4 @@ def observations(sim, air: AirspaceConfig, k: int) -> np.ndarray:
     obs = own_features(sim, air)
     if k > 0:
         obs = np.concatenate([obs, intruder_features(sim, air, k)], axis=-1)
-    return obs.astype(np.float32)
+    return obs.astype(np.float32, order="C")

@@ -78,7 +78,8 @@ def load_scenario(source: Any, air: AirspaceConfig) -> SpawnQueue:
                                  f"{row[name]!r}") from None
             if not np.isfinite(table[k, col]):
                 raise ValueError(f"scenario aircraft {k}: field {name!r} is not finite")
-    checks = (("z_m", air.alt_min_m, air.alt_max_m), ("desired_alt_m", air.alt_min_m, air.alt_max_m),
+    checks = (("z_m", air.alt_min_m, air.alt_max_m),
+              ("desired_alt_m", air.alt_min_m, air.alt_max_m),
               ("speed_mps", air.speed_min_mps, air.speed_max_mps),
               ("desired_speed_mps", air.speed_min_mps, air.speed_max_mps))
     for name, low, high in checks:
