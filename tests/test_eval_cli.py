@@ -155,3 +155,32 @@ def test_sweep_dir_groups_checkpoints_into_cells(tmp_path):
     summary = read_csv(out / "summary.csv")
     assert [(r["method"], r["n_runs"]) for r in summary] == [("noop", "2"), ("GAT", "4"),
                                                              ("GCN", "2")]
+
+
+def test_merge_of_split_jobs_equals_one_job(tmp_path):
+    """Cells flown by two jobs and merged summarise like one job flying both (up to the
+    10-digit rounding of runs.csv); a duplicated run is refused."""
+    import math
+
+    from marl_atc.evaluation.merge import merge_results
+
+    def job(name, baselines):
+        cfg = EvalConfig(baselines=baselines, densities=[1.0], seeds=[0, 1], duration_s=1200,
+                         out_dir=str(tmp_path / name), progress=False, plots=False)
+        return run_evaluation(cfg, log=lambda _m: None)
+
+    both, a, b = job("both", ["noop", "mvp"]), job("a", ["noop"]), job("b", ["mvp"])
+    merged = merge_results([a, b], tmp_path / "merged")
+    one, two = read_csv(both / "summary.csv"), read_csv(merged / "summary.csv")
+    assert [r["method"] for r in one] == [r["method"] for r in two]
+    for r1, r2 in zip(one, two):
+        for col in summary_columns():
+            if col == "method":
+                continue
+            x, y = float(r1[col]), float(r2[col])
+            assert (math.isnan(x) and math.isnan(y)) or math.isclose(x, y, rel_tol=1e-8,
+                                                                       abs_tol=1e-9), col
+    with pytest.raises(ValueError, match="more than one input"):
+        merge_results([a, a], tmp_path / "dup")
+    with pytest.raises(FileExistsError):
+        merge_results([a, b], tmp_path / "merged")

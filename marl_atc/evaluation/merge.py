@@ -1,0 +1,69 @@
+"""Merge the ``runs.csv`` of several evaluation jobs into one set of results.
+
+Cells flown as separate jobs (on different machines, or while other work held the cores) are
+summarised together exactly as if one job had flown them: the per-run rows already hold every
+metric (DEP included, computed against its twin in its own job), so the summary is recomputed
+from the union of rows.  The traffic picture is copied from the first input that has one.
+"""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+
+from . import report
+from .metrics import COUNT_COLUMNS, METRICS
+
+_NUMERIC = ("density", "seed", "duration_s", *METRICS, *COUNT_COLUMNS)
+
+
+def read_runs(path: Path) -> list[dict]:
+    """Rows of one ``runs.csv`` with numeric columns as floats (empty cells → NaN)."""
+    if not path.is_file():
+        raise FileNotFoundError(f"no runs.csv in {path.parent}")
+    with path.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    missing = [c for c in report.run_columns() if rows and c not in rows[0]]
+    if missing:
+        raise ValueError(f"{path} lacks columns {missing}: not a marl_atc runs.csv")
+    for r in rows:
+        for c in _NUMERIC:
+            r[c] = float(r[c]) if r[c] not in ("", "nan") else float("nan")
+        r["seed"] = int(r["seed"])
+    return rows
+
+
+def merge_results(inputs: Sequence[str | Path], out_dir: str | Path, overwrite: bool = False
+                  ) -> Path:
+    """Write runs.csv, summary.csv, summary.md, metrics.md and plots/ of the merged inputs."""
+    out = Path(out_dir)
+    if (out / "summary.csv").exists() and not overwrite:
+        raise FileExistsError(f"{out} already holds results; pass overwrite=True")
+    rows: list[dict] = []
+    seen: set[tuple] = set()
+    for d in inputs:
+        for r in read_runs(Path(d) / "runs.csv"):
+            key = (r["method"], r["density"], r["checkpoint"], r["seed"])
+            if key in seen:
+                raise ValueError(f"run {key} appears in more than one input")
+            seen.add(key)
+            rows.append(r)
+    summary = report.summarize(rows)
+    meta = {"merged from": [str(d) for d in inputs],
+            "seeds": sorted({r["seed"] for r in rows}),
+            "duration_s": sorted({r["duration_s"] for r in rows}),
+            "methods": list(dict.fromkeys(r["method"] for r in rows))}
+    out.mkdir(parents=True, exist_ok=True)
+    report.atomic_write_text(out / "runs.csv", report.runs_csv(rows))
+    report.atomic_write_text(out / "summary.csv", report.summary_csv(summary))
+    report.atomic_write_text(out / "summary.md", report.summary_markdown(summary, meta))
+    report.atomic_write_text(out / "metrics.md", report.metrics_markdown())
+    report.box_plots(rows, out)
+    for d in inputs:
+        pic = Path(d) / "plots" / "traffic_hour.png"
+        if pic.is_file():
+            shutil.copyfile(pic, out / "plots" / "traffic_hour.png")
+            break
+    return out
