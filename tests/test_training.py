@@ -328,3 +328,28 @@ def test_episode_tracker_counts_noop_crashes():
         assert episode["crashed_aircraft_per_episode"] == 30
         assert episode["crash_events_per_episode"] == 15
         assert episode["episode_return_per_aircraft"] < -90
+
+
+def test_export_policy_is_small_and_evaluates(tmp_path):
+    """An exported checkpoint loads as an actor with the same weights, without the optimiser."""
+    import torch
+
+    from marl_atc.models import make_actor_net
+    from marl_atc.training.checkpoint import export_policy, load_actor, save_checkpoint
+
+    net = make_actor_net(9, layer="gcn")
+    opt = torch.optim.Adam(net.parameters())
+    net(torch.zeros(1, 2, 9), torch.ones(1, 2, dtype=torch.bool),
+        *(torch.zeros(1, 2, 2, dtype=torch.bool),) * 3).sum().backward()
+    opt.step()
+    state = {"format_version": 1, "actor": net.state_dict(), "critic": {},
+             "optimizer": opt.state_dict(), "rng": {"torch": torch.get_rng_state()},
+             "config": {"model": {"layer": "gcn"}, "sim": {"n_intruders": 0}, "seed": 0},
+             "counters": {"updates": 1}, "actor_spec": {"obs_dim": 9, "n_actions": 7}}
+    src = save_checkpoint(tmp_path / "final.pt", state)
+    dst = export_policy(src, tmp_path / "gcn_seed0.pt")
+    assert dst.stat().st_size < src.stat().st_size
+    actor, cfg = load_actor(dst)
+    for k, v in net.state_dict().items():
+        assert torch.equal(actor.state_dict()[k], v)
+    assert cfg["model"]["layer"] == "gcn"

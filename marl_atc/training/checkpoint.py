@@ -30,6 +30,7 @@ import torch
 
 __all__ = [
     "FORMAT_VERSION",
+    "export_policy",
     "REQUIRED_KEYS",
     "load_actor",
     "load_checkpoint",
@@ -89,6 +90,18 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     if missing:
         raise ValueError(f"{path} is not a complete marl_atc checkpoint (missing {missing})")
     return state
+
+
+def export_policy(src: str | os.PathLike, dst: str | os.PathLike) -> Path:
+    """Write a small, evaluation-only copy of checkpoint ``src`` to ``dst`` (atomically).
+
+    Keeps the networks, the config, the counters and the actor spec; drops the optimiser moments
+    and RNG states (two thirds of the file), so the copy evaluates (``load_actor``) but cannot
+    resume training.  Marked with ``"exported_from"``.
+    """
+    state = load_checkpoint(src)
+    small = {**state, "optimizer": {}, "rng": {}, "exported_from": str(src)}
+    return save_checkpoint(dst, small)
 
 
 def _actor_dims(state: dict[str, Any], path: Path) -> tuple[int, int]:

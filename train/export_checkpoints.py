@@ -1,0 +1,37 @@
+"""Copy every final.pt of a training sweep as a small evaluation-only checkpoint.
+
+    python train/export_checkpoints.py multirun/paper-grid results/paper-grid/checkpoints
+
+Each copy is named ``<layer>_seed<seed>.pt`` from its stored config, holds the actor, critic,
+config and counters (no optimiser/RNG state: it evaluates but cannot resume), and is written
+atomically (``marl_atc.training.checkpoint.export_policy``).
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+from marl_atc.training.checkpoint import export_policy, load_checkpoint
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="export a sweep's final.pt files")
+    parser.add_argument("sweep_dir")
+    parser.add_argument("out_dir")
+    args = parser.parse_args()
+    found = sorted(Path(args.sweep_dir).rglob("final.pt"))
+    if not found:
+        print(f"error: no final.pt under {args.sweep_dir}", file=sys.stderr)
+        sys.exit(2)
+    for src in found:
+        cfg = load_checkpoint(src)["config"]
+        dst = Path(args.out_dir) / f"{cfg['model']['layer']}_seed{cfg['seed']}.pt"
+        if dst.exists():
+            print(f"error: {dst} exists (two runs with the same layer and seed?)", file=sys.stderr)
+            sys.exit(2)
+        export_policy(src, dst)
+        print(f"{src} -> {dst} ({dst.stat().st_size / 1e6:.2f} MB)")
+
+
+if __name__ == "__main__":
+    main()
