@@ -1,0 +1,75 @@
+"""Fly a two-aircraft head-on encounter with a policy and save radar frames of it.
+
+    python eval/render_encounter.py --policy results/paper-grid/checkpoints/gat_seed0.pt \
+        --out docs/encounter.png
+    python eval/render_encounter.py --policy mvp --out /tmp/mvp.png
+
+The encounter is a user scenario (``marl_atc.sim.scenario``): two aircraft at the same flight
+level on reciprocal headings, 60 km apart, each wanting to keep its state — under no action they
+crash after ≈ 130 s.  The picture shows the PettingZoo env's ``rgb_array`` frame at the closest
+approach and at the end, with the tracks flown.
+"""
+
+import argparse
+
+import numpy as np
+
+import marl_atc
+from marl_atc.baselines import make_policy
+
+HEAD_ON = [dict(x_m=-30_000.0, y_m=-200.0, z_m=8000.0, heading_deg=90.0, speed_mps=230.0,
+                desired_alt_m=8000.0, desired_speed_mps=230.0, desired_heading_deg=90.0),
+           dict(x_m=30_000.0, y_m=200.0, z_m=8000.0, heading_deg=270.0, speed_mps=230.0,
+                desired_alt_m=8000.0, desired_speed_mps=230.0, desired_heading_deg=270.0)]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="render a resolved head-on encounter")
+    parser.add_argument("--policy", required=True, help="checkpoint path or baseline name")
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--steps", type=int, default=80)
+    args = parser.parse_args()
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    policy = make_policy(args.policy)
+    env = marl_atc.parallel_env(scenario=HEAD_ON, render_mode="rgb_array", step_limit=args.steps)
+    env.reset(seed=0)
+    policy.reset(env.sim, [0])
+    closest, frame_closest, track = np.inf, None, []
+    while env.agents:
+        sim = env.sim
+        acts = policy.act(sim)[0]
+        actions = {f"aircraft_{int(sim.agent_id[0, s])}": int(acts[s])
+                   for s in np.flatnonzero(sim.present[0])}
+        env.step(actions)
+        p = env.sim.present[0]
+        track.append(np.stack([env.sim.x_m[0, :2], env.sim.y_m[0, :2], env.sim.z_m[0, :2]]))
+        if p[:2].all():
+            d = np.hypot(env.sim.x_m[0, 0] - env.sim.x_m[0, 1],
+                         env.sim.y_m[0, 0] - env.sim.y_m[0, 1])
+            if d < closest:
+                closest, frame_closest = d, env.render()
+    records = env.sim.finished_records(0)
+    outcome = "crash" if (records["outcome"] == 1).any() else "no crash"
+    fig, axes = plt.subplots(1, 2, figsize=(16, 6.5))
+    axes[0].imshow(frame_closest)
+    axes[0].set_title(f"closest approach: {closest / 1000:.1f} km horizontal")
+    t = np.array(track)
+    for k, colour in ((0, "tab:blue"), (1, "tab:red")):
+        axes[1].plot(t[:, 0, k] / 1000, t[:, 2, k], colour, label=f"aircraft_{k}")
+    axes[1].set_xlabel("east (km)")
+    axes[1].set_ylabel("altitude (m)")
+    axes[1].set_title(f"{policy.name}: altitude along the encounter ({outcome})")
+    axes[1].legend()
+    axes[0].axis("off")
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=80)
+    print(f"wrote {args.out}: closest horizontal distance {closest:.0f} m, {outcome}")
+
+
+if __name__ == "__main__":
+    main()
