@@ -173,7 +173,7 @@ def test_merge_of_split_jobs_equals_one_job(tmp_path):
     merged = merge_results([a, b], tmp_path / "merged")
     one, two = read_csv(both / "summary.csv"), read_csv(merged / "summary.csv")
     assert [r["method"] for r in one] == [r["method"] for r in two]
-    for r1, r2 in zip(one, two):
+    for r1, r2 in zip(one, two, strict=True):
         for col in summary_columns():
             if col == "method":
                 continue

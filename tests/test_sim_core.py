@@ -237,7 +237,7 @@ def test_batched_core_equals_single_airspaces():
     batch = BatchedAirspace(SimConfig(), n_airspaces=3)
     batch.reset(seeds=seeds)
     singles = [BatchedAirspace(SimConfig(), n_airspaces=1) for _ in seeds]
-    for s, sd in zip(singles, seeds):
+    for s, sd in zip(singles, seeds, strict=True):
         s.reset(seeds=[sd])
     for _ in range(300):
         acts = np.zeros((3, batch.n_slots), np.int64)
@@ -258,8 +258,9 @@ def test_same_seed_same_trajectory_other_seed_differs():
         return _trajectory(sim, 500, 0)
 
     a, b, c = run(5), run(5), run(6)
-    assert all(np.array_equal(x, y) for ta, tb in zip(a, b) for x, y in zip(ta, tb))
-    assert not all(np.array_equal(ta[0], tc[0]) for ta, tc in zip(a, c))
+    assert all(np.array_equal(x, y)
+               for ta, tb in zip(a, b, strict=True) for x, y in zip(ta, tb, strict=True))
+    assert not all(np.array_equal(ta[0], tc[0]) for ta, tc in zip(a, c, strict=True))
 
 
 def test_partial_reset_leaves_others_untouched():
