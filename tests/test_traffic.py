@@ -69,22 +69,28 @@ PAPER_COUNTS = {1.0: (11, 25), 1.5: (16, 35)}
 EXPECTED_MEAN_BAND = {1.0: (13.0, 19.0), 1.5: (20.0, 28.5)}
 
 
+def random_day_counts(n_airspaces: int, seed: int, **traffic) -> np.ndarray:
+    """Aircraft counts ``[steps, B]`` of Poisson days flown with random actions (few crashes,
+    so crossings keep their natural length)."""
+    cfg = SimConfig()
+    cfg.traffic.mode = "poisson"
+    for name, value in traffic.items():
+        setattr(cfg.traffic, name, value)
+    sim = BatchedAirspace(cfg, n_airspaces=n_airspaces)
+    sim.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    counts = []
+    while not sim.done.all():
+        sim.step(rng.integers(0, 7, size=(n_airspaces, sim.n_slots)))
+        counts.append(sim.present.sum(axis=1))
+    return np.array(counts)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("density", [1.0, 1.5])
 def test_traffic_calibration(density, capsys):
-    """Mean/max aircraft count over a 24-hour day (random actions, so few crashes shorten
-    crossings), printed beside the paper's figures."""
-    cfg = SimConfig()
-    cfg.traffic.mode = "poisson"
-    cfg.traffic.density = density
-    sim = BatchedAirspace(cfg, n_airspaces=2)
-    sim.reset(seed=0)
-    rng = np.random.default_rng(0)
-    counts = []
-    while not sim.done.all():
-        sim.step(rng.integers(0, 7, size=(2, sim.n_slots)))
-        counts.append(sim.present.sum(axis=1))
-    counts = np.array(counts)
+    """Mean/max aircraft count over a 24-hour day, printed beside the paper's figures."""
+    counts = random_day_counts(2, 0, density=density)
     mean, peak = counts.mean(), counts.max()
     with capsys.disabled():
         print(f"\n[calibration] density {density}x: mean {mean:.1f} / max {peak} aircraft "
@@ -96,15 +102,5 @@ def test_traffic_calibration(density, capsys):
 @pytest.mark.slow
 def test_paper_count_calibrated_rate():
     """The 'paper_count' setting (0.68× of the rate) brings the mean near the paper's 11."""
-    cfg = SimConfig()
-    cfg.traffic.mode = "poisson"
-    cfg.traffic.pairs_per_day_at_1x = 650.0 * 0.68
-    cfg.traffic.duration_s = 6 * 3600.0
-    sim = BatchedAirspace(cfg, n_airspaces=4)
-    sim.reset(seed=1)
-    rng = np.random.default_rng(1)
-    counts = []
-    while not sim.done.all():
-        sim.step(rng.integers(0, 7, size=(4, sim.n_slots)))
-        counts.append(sim.present.sum(axis=1))
+    counts = random_day_counts(4, 1, pairs_per_day_at_1x=650.0 * 0.68, duration_s=6 * 3600.0)
     assert 8.5 <= np.mean(counts[len(counts) // 6:]) <= 13.5
