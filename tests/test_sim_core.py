@@ -362,3 +362,13 @@ def test_reset_with_own_done_array_as_mask():
     assert sim.done.all()
     sim.reset(mask=sim.done)
     assert (sim.present.sum(axis=1) == 10).all() and not sim.done.any()
+
+
+def test_adjacency_arrays_are_not_live_views():
+    sim = scenario_sim([ac(0, 0, 5.0), ac(10_200, 0, 355.0)])
+    sim.step(noop(sim))
+    _, _, c2 = sim.adjacency()
+    kept = c2.copy()
+    for _ in range(400):
+        sim.step(noop(sim))
+    assert np.array_equal(c2, kept)

@@ -1030,7 +1030,10 @@ class BatchedAirspace:
         return rec
 
     def adjacency(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(A_all, A_C1, A_C2)``, each bool ``[B, M, M]`` over present aircraft, no self-loops."""
+        """``(A_all, A_C1, A_C2)``, each bool ``[B, M, M]`` over present aircraft, no self-loops.
+
+        Fresh arrays: a caller may keep them across steps (the core updates its own pair state
+        in place)."""
         p = self.present
         valid = (p[:, :, None] & p[:, None, :]) & _offdiag(self.n_slots)
-        return valid, self.in_c1 & valid, self.in_c2
+        return valid, self.in_c1 & valid, self.in_c2.copy()
