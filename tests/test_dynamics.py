@@ -74,3 +74,32 @@ def test_clamps_hold():
     assert spd[1] == 250 and spd[4] == 215
     assert 0 <= hdg[2] < 360 and abs(hdg[2] - 2.5) < 1e-9
     assert abs(hdg[5] - 357.5) < 1e-9
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_fast_step_equals_general_closed_form(seed):
+    """``fly_step`` (the core's hot path) gives exactly what the general closed form gives
+    (``plan_step`` + ``position_at`` at dt, finished phases snapped onto their commands,
+    ``vertical_rate_at_end``), which the tests above check against the 0.1 s reference —
+    including turns and climbs in the same step, unfinished phases and 0°/360° wraps."""
+    from marl_atc.sim.dynamics import fly_step, vertical_rate_at_end
+
+    rng = np.random.default_rng(seed)
+    n = 500
+    x, y = rng.uniform(-1e5, 1e5, n), rng.uniform(-1e5, 1e5, n)
+    z = 6000.0 + 100.0 * rng.integers(0, 41, n) + rng.choice([0.0, 37.5], n)
+    h = rng.choice([0.0, 5.0, 355.0, 180.0, 92.5], n)
+    alt_c = np.clip(z + rng.choice([-300.0, -100.0, 0.0, 100.0, 250.0], n), 6000, 10000)
+    spd_c = rng.choice([215.0, 230.0, 250.0], n)
+    hdg_c = (h + rng.choice([-10.0, -5.0, 0.0, 5.0, 12.5], n)) % 360.0
+    dt = AIR.decision_dt_s
+    m = plan_step(x, y, z, h, alt_c, spd_c, hdg_c, AIR)
+    gx, gy, gz, gh = position_at(m, dt, AIR)
+    gh = np.where(m.turn_time_s < dt, hdg_c, gh)
+    gz = np.where(m.climb_time_s < dt, alt_c, gz)
+    _, fx, fy, fz, fh, fvz = fly_step(x, y, z, h, alt_c, spd_c, hdg_c, AIR)
+    np.testing.assert_allclose(fx, gx, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fy, gy, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(fz, gz, rtol=0, atol=1e-9)
+    np.testing.assert_allclose((fh - gh + 180) % 360 - 180, 0.0, atol=1e-9)
+    np.testing.assert_array_equal(fvz, vertical_rate_at_end(m, AIR))
