@@ -17,12 +17,6 @@ def wrap_deg_360(angle_deg: np.ndarray) -> np.ndarray:
     return np.where(wrapped >= 360.0, 0.0, wrapped)
 
 
-def velocity_en(heading_deg: np.ndarray, ground_speed_mps: np.ndarray) -> np.ndarray:
-    """East/north velocity ``[..., 2]`` for heading 0 = north, clockwise."""
-    h = np.deg2rad(heading_deg)
-    return np.stack([ground_speed_mps * np.sin(h), ground_speed_mps * np.cos(h)], axis=-1)
-
-
 def pairwise_delta(values: np.ndarray) -> np.ndarray:
     """``out[..., i, j] = values[..., j] - values[..., i]`` for ``values`` of shape ``[..., M]``."""
     return values[..., None, :] - values[..., :, None]
