@@ -16,6 +16,7 @@ share its name with a group folder).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 import typing
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from typing import Any
@@ -94,9 +95,15 @@ class TrainingConfig:
     # Ray collector (needs `pip install -e .[ray]`), ``num_collectors`` workers, synchronous.
     collector_backend: str = "sync"
     num_collectors: int = 1
+    # Warm start: a checkpoint whose actor (and critic, when it has one) initialise a new run;
+    # the optimiser and counters start fresh.  Lets a variant fine-tune a trained policy under a
+    # changed reward or traffic (a curriculum stage) instead of relearning goal-seeking.
+    init_from: str | None = None
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
+        _require(self.init_from is None or Path(self.init_from).is_file(),
+                 f"training.init_from: checkpoint not found: {self.init_from!r}")
         _require(self.algorithm in ALGORITHMS,
                  f"training.algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
         _require(self.collector_backend in COLLECTOR_BACKENDS,

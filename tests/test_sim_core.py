@@ -214,6 +214,27 @@ def test_reward_c1_only_has_zero_potential():
     assert res.reward[0, 0] == pytest.approx(0.0)
 
 
+def test_reward_c1_goal_potential_option():
+    """``c1_potential="goal"``: a C1-only neighbour leaves Φ = −k·(goal distance) in place, and
+    the core's inlined Φ equals ``reward.potential``."""
+    from marl_atc.sim.config import RewardConfig
+    from marl_atc.sim.reward import potential
+
+    sim = scenario_sim([ac(0, 0, 0.0, des={"desired_heading_deg": 20.0}), ac(20_000, 0, 0.0)],
+                       reward=RewardConfig(c1_potential="goal"))
+    assert sim.any_c1[0, 0]
+    assert sim.phi[0, 0] == pytest.approx(-0.1 * 4)
+    near = np.full((1, sim.n_slots), 2.0)
+    ref = potential(np.array([[4.0, 0.0]]), near[:, :2], sim.any_c1[:, :2],
+                    sim.controllable[:, :2], sim.config.reward)
+    np.testing.assert_allclose(sim.phi[:, :2], ref)
+    res = sim.step(noop(sim))
+    # one step flown at the commanded (current) heading: no progress, so F = (γ − 1)·Φ
+    assert res.reward[0, 0] == pytest.approx((0.99 - 1.0) * -0.4)
+    with pytest.raises(ValueError, match="c1_potential"):
+        RewardConfig(c1_potential="none").validate()
+
+
 def test_reward_shaping_off():
     sim = scenario_sim([ac(0, 0, 0.0, des={"desired_alt_m": 8300.0})])
     sim.config.reward.shaping = False

@@ -68,6 +68,22 @@ def test_tiny_run_writes_checkpoints_and_log(tmp_path):
     assert not actor.training and config["model"]["layer"] == "gat"
 
 
+def test_same_seed_same_weights_and_caller_rng_untouched(tmp_path):
+    """Training is reproducible from its seed and leaves the caller's torch RNG as it was."""
+    torch.manual_seed(123)
+    before = torch.get_rng_state()
+    a = load_checkpoint(train(tiny_config(tmp_path / "a"))["final_checkpoint"])
+    assert torch.equal(torch.get_rng_state(), before)
+    torch.manual_seed(999)      # a different caller state must not matter
+    b = load_checkpoint(train(tiny_config(tmp_path / "b"))["final_checkpoint"])
+    for k, v in a["actor"].items():
+        assert torch.equal(b["actor"][k], v), k
+    other = tiny_config(tmp_path / "c")
+    other.seed = 1
+    c = load_checkpoint(train(other)["final_checkpoint"])
+    assert any(not torch.equal(c["actor"][k], v) for k, v in a["actor"].items())
+
+
 def test_ppo_tiny_run(tmp_path):
     summary = train(tiny_config(tmp_path, algorithm="ppo", ppo_epochs=2, ppo_minibatches=2,
                                 max_updates=1))
@@ -84,6 +100,39 @@ def test_resume_continues_counters_and_log(tmp_path):
     assert summary["counters"]["updates"] == 3
     assert summary["counters"]["frames"] == 3 * 2 * 16
     assert [s for s, _ in csv_rows(tmp_path, "loss_objective")] == [1, 2, 3]
+
+
+def test_init_from_warm_starts_networks_not_counters(tmp_path):
+    """``training.init_from``: a new run starts from another run's actor and critic (an exported
+    checkpoint works too), with fresh counters; a mismatched model or a missing file is an
+    error naming the problem."""
+    from marl_atc.training.checkpoint import export_policy
+
+    train(tiny_config(tmp_path / "a", max_updates=1))
+    src = export_policy(tmp_path / "a" / "final.pt", tmp_path / "a.pt")
+    cfg = tiny_config(tmp_path / "b", init_from=str(src), lr_actor=1e-12, lr_critic=1e-12)
+    summary = train(cfg)
+    assert summary["counters"]["updates"] == 2
+    before, after = load_checkpoint(src), load_checkpoint(tmp_path / "b" / "final.pt")
+    for net in ("actor", "critic"):
+        for k, v in before[net].items():
+            # Adam moves each weight by at most ~lr per update: the loaded weights stay.
+            assert torch.allclose(after[net][k], v, atol=1e-9), (net, k)
+    # Observation widening (K = 0 -> 1): old input columns kept, the new ones start at zero.
+    wide = tiny_config(tmp_path / "w", init_from=str(src), lr_actor=1e-12, lr_critic=1e-12)
+    wide.sim.n_intruders = 1
+    train(wide)
+    w_src = before["actor"]["embed.0.weight"]
+    w_new = load_checkpoint(tmp_path / "w" / "final.pt")["actor"]["embed.0.weight"]
+    assert w_new.shape[1] == w_src.shape[1] + 7
+    assert torch.allclose(w_new[:, :w_src.shape[1]], w_src, atol=1e-9)
+    assert w_new[:, w_src.shape[1]:].abs().max() < 1e-9
+    gcn = tiny_config(tmp_path / "c", init_from=str(src))
+    gcn.model = ModelConfig(layer="gcn")
+    with pytest.raises(ValueError, match="init_from.*does not fit"):
+        train(gcn)
+    with pytest.raises(ValueError, match="init_from: checkpoint not found"):
+        train(tiny_config(tmp_path / "d", init_from=str(tmp_path / "nope.pt")))
 
 
 def test_resume_trims_rows_logged_after_last_checkpoint(tmp_path):

@@ -28,7 +28,8 @@ from .base import POLICY_STREAM, RngLike
 __all__ = ["GroupedPolicy", "LearnedPolicy", "policy_inputs"]
 
 
-def policy_inputs(sim: BatchedAirspace, n_intruders: int, device: str | torch.device = "cpu"
+def policy_inputs(sim: BatchedAirspace, n_intruders: int, device: str | torch.device = "cpu",
+                  intruder_features: str = "basic", cpa_lookahead_s: float = 300.0
                   ) -> dict[str, torch.Tensor]:
     """Network inputs of every airspace, compacted to the present aircraft.
 
@@ -42,7 +43,8 @@ def policy_inputs(sim: BatchedAirspace, n_intruders: int, device: str | torch.de
     n_keep = max(1, int(present.sum(axis=1).max()))
     slots = np.argsort(~present, axis=1, kind="stable")[:, :n_keep]          # present first
     rows = np.arange(sim.n_airspaces)[:, None]
-    obs = observations(sim, sim.config.airspace, n_intruders)[rows, slots]
+    obs = observations(sim, sim.config.airspace, n_intruders, intruder_features,
+                       cpa_lookahead_s)[rows, slots]
     pair = (rows[:, :, None], slots[:, :, None], slots[:, None, :])
     a_all, a_c1, a_c2 = (a[pair] for a in sim.adjacency())
     as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
@@ -65,15 +67,19 @@ class LearnedPolicy:
         actor_net: ``GraphNet``-like module, ``forward(obs, mask, adj_all, adj_c1, adj_c2)``
             → ``[..., M, 7]`` logits.
         n_intruders: K of the observation the net was trained on.
+        intruder_features, cpa_lookahead_s: its intruder feature set (``SimConfig``).
         sample: sample from the masked softmax instead of taking the argmax.
         name: label in result tables.
         tag: mixed into the per-run sampling seeds (distinct per checkpoint of a cell).
     """
 
     def __init__(self, actor_net: torch.nn.Module, n_intruders: int, sample: bool = False,
-                 name: str = "learned", device: str | torch.device = "cpu", tag: int = 0):
+                 name: str = "learned", device: str | torch.device = "cpu", tag: int = 0,
+                 intruder_features: str = "basic", cpa_lookahead_s: float = 300.0):
         self.net = actor_net.to(device).eval()
         self.n_intruders = int(n_intruders)
+        # Everything the observation depends on: policies with equal keys share one computation.
+        self.obs_key = (self.n_intruders, str(intruder_features), float(cpa_lookahead_s))
         self.sample = bool(sample)
         self.name = name
         self.device = device
@@ -107,7 +113,7 @@ class LearnedPolicy:
         return out
 
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
-        inputs = policy_inputs(sim, self.n_intruders, self.device)
+        inputs = policy_inputs(sim, *self.obs_key[:1], self.device, *self.obs_key[1:])
         return self.act_inputs(inputs, np.arange(sim.n_airspaces), self._gens, sim.n_slots)
 
 
@@ -139,9 +145,9 @@ class GroupedPolicy:
         cache: dict[int, dict[str, torch.Tensor]] = {}
         for k, (p, rows) in enumerate(zip(self.policies, self.groups, strict=True)):
             if isinstance(p, LearnedPolicy):
-                key = p.n_intruders
+                key = p.obs_key
                 if key not in cache:
-                    cache[key] = policy_inputs(sim, key, p.device)
+                    cache[key] = policy_inputs(sim, key[0], p.device, *key[1:])
                 out[rows] = p.act_inputs(cache[key], rows, self._gens[k], sim.n_slots)
             else:
                 out[rows] = p.act(sim, rng)[rows]

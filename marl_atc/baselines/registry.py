@@ -37,7 +37,9 @@ def load_learned_policy(path: str | os.PathLike, sample: bool = False, device: s
     n_intruders = int(sim_cfg.get("n_intruders", 0) or 0)
     layer = str((config.get("model") or {}).get("layer", "learned"))
     return LearnedPolicy(net, n_intruders, sample=sample, name=name or layer.upper(),
-                         device=device, tag=tag), config
+                         device=device, tag=tag,
+                         intruder_features=str(sim_cfg.get("intruder_features", "basic")),
+                         cpa_lookahead_s=float(sim_cfg.get("cpa_lookahead_s", 300.0))), config
 
 
 def make_policy(name_or_checkpoint: str | os.PathLike, *, sample: bool = False,

@@ -11,7 +11,7 @@
 | Agents (possible)  | training 30 (`max_total`); poisson: bound (below); scenario: its size |
 | Action Shape       | `Discrete(7)`                                                        |
 | Action Values      | 0 none, 1/2 climb/descend 100 m, 3/4 speed ±5 m/s, 5/6 turn left/right 5° |
-| Observation Shape  | `(9 + 7·K,)`, K = `n_intruders` (default 0, i.e. `(9,)`)             |
+| Observation Shape  | `(9 + F·K,)`, K = `n_intruders` (default 0: `(9,)`), F = 7 or 10 (cpa) |
 | Observation Values | `Box(-inf, inf)`, float32; normalised, mostly within [−1, 1]         |
 | State Shape        | `(len(possible_agents) · 11,)`                                       |
 | State Values       | `Box(-inf, inf)`, float32                                            |
@@ -58,7 +58,12 @@ Per aircraft, from :mod:`marl_atc.sim.observation` (float32):
   (``*_diff`` = desired − current, heading wrapped to (−180°, 180°]);
 * K nearest intruders by horizontal distance (7 each): relative east/north/up position over the
   C1 size (30 km, 1200 m), relative east/north velocity over ``2·v_max``, horizontal distance over
-  ``R_C1`` and a validity flag (all zero when fewer than K other aircraft are present).
+  ``R_C1`` and a validity flag (all zero when fewer than K other aircraft are present);
+* with ``intruder_features="cpa"``, 3 more per intruder (10 each) - time to the closest point of
+  approach within ``cpa_lookahead_s`` (300 s) over that lookahead, the horizontal miss there over
+  ``R_C2`` and the vertical separation there over ``H_C2`` (both clipped to ±4) - and the K
+  intruders are ordered by threat: predicted C2 intrusions first (soonest first), then by
+  distance.
 
 The observation returned together with ``terminated=True`` is the aircraft's final own state
 (outside the circle after an exit) with an all-zero intruder block; its value is 0, so learners
@@ -93,6 +98,8 @@ Per aircraft per step (SPEC §5; paper eq. 6–9): ``r = R(s, a, s') + γ·Φ(s'
   k = 0.1) when no aircraft is within its C1; ``b·(max(d_h/R_C2, d_z/H_C2) − 1)`` toward its
   nearest C2 intruder (eq. 9 with c1 = b/2R_C2, c2 = b/2H_C2, b = 1) when one is in its C2;
   0 otherwise, while uncontrollable, and after exit or crash.  ``shaping=False`` drops ``F``.
+  ``c1_potential="goal"`` keeps the goal term while a neighbour is in C1 only (the SPEC's 0
+  there pays a bonus for approaching traffic).
 * A crash gives ``−100 − Φ(s)`` (Φ after it is 0); an exit ``R − Φ(s)``.
 * An aircraft that was uncontrollable at the start of the step gets 0, unless it crashed.
   A newly entered aircraft gets 0 in its first dicts.
@@ -120,7 +127,8 @@ raise ``ValueError``).  The common ones, with defaults:
   ``duration_s=86400``) or ``"scenario"``.
 * ``scenario=None``: a list of aircraft dicts or a YAML/CSV path (see
   :mod:`marl_atc.sim.scenario`); giving it selects ``traffic="scenario"``.
-* ``n_intruders=0``: K nearest intruders in each observation.
+* ``n_intruders=0``: K nearest intruders in each observation; ``intruder_features="basic"`` or
+  ``"cpa"``.
 * ``step_limit=1000`` (alias ``max_cycles``): truncation in training/scenario mode (poisson mode
   rejects it: set ``duration_s``).
 * ``min_warning_time_s=120``, ``desired_heading_offset_max_deg=30``: traffic generation.
@@ -128,7 +136,8 @@ raise ``ValueError``).  The common ones, with defaults:
   ``c2_half_height_m=600``, ``crash_distance_m=100``, ``uncontrollable_permanent=False``,
   ``radius_m=150000``: geometry and separation.
 * ``gamma=0.99``, ``shaping=True``, ``goal_potential_k=0.1``, ``conflict_potential_b=1.0``,
-  ``goal_reward=1``, ``conflict_penalty=-1``, ``crash_penalty=-100``: reward.
+  ``goal_reward=1``, ``conflict_penalty=-1``, ``crash_penalty=-100``, ``c1_potential="zero"``:
+  reward.
 
 Seeding: ``reset(seed=s)`` re-seeds the simulator (traffic draws and the uncontrollable pick);
 the same seed and actions give the same trajectory.  ``reset(seed=None)`` continues the current
@@ -136,7 +145,8 @@ generator.  ``options`` is accepted and ignored.
 
 ## Version History
 
-* v0: initial release (marl_atc 0.1.0).
+* v0: initial release (marl_atc 0.1.0).  Later additions that leave the defaults unchanged:
+  ``intruder_features="cpa"`` and ``c1_potential="goal"`` (opt-in, for the "beat it" variants).
 """
 
 from __future__ import annotations
@@ -219,7 +229,7 @@ class AirspaceParallelEnv(ParallelEnv):
         self.n_intruders = self.config.n_intruders
         self.possible_agents = [agent_name(k) for k in range(max_agents(self.config))]
         self._possible = frozenset(self.possible_agents)
-        self._obs_space = spaces.Box(-np.inf, np.inf, (obs_dim(self.n_intruders),), np.float32)
+        self._obs_space = spaces.Box(-np.inf, np.inf, (obs_dim(self.n_intruders, self.config.intruder_features),), np.float32)
         self._act_space = spaces.Discrete(N_ACTIONS)
         self.state_space = spaces.Box(-np.inf, np.inf,
                                       (len(self.possible_agents) * len(STATE_FEATURES),),
@@ -267,6 +277,12 @@ class AirspaceParallelEnv(ParallelEnv):
         ids = self.sim.agent_id[0, slots]
         order = np.argsort(ids, kind="stable")
         return {agent_name(ids[i]): int(slots[i]) for i in order}
+
+    def _observe(self, sim) -> np.ndarray:
+        """``[M, obs_dim]`` observations of airspace 0 of ``sim`` (the core or a final view)."""
+        c = self.config
+        return observations(sim, c.airspace, self.n_intruders, c.intruder_features,
+                            c.cpa_lookahead_s)[0]
 
     def _info(self, slot: int, mask_row: np.ndarray) -> dict[str, Any]:
         sim = self.sim
@@ -345,7 +361,7 @@ class AirspaceParallelEnv(ParallelEnv):
         self._crash_marks = []
         self._slot = self._live_slots()
         self.agents = list(self._slot)
-        obs_all = observations(self.sim, self.config.airspace, self.n_intruders)[0]
+        obs_all = self._observe(self.sim)
         obs = {a: obs_all[s] for a, s in self._slot.items()}
         infos = {a: self._info(s, self._mask_row(s)) for a, s in self._slot.items()}
         if self.render_mode == "human":
@@ -377,7 +393,7 @@ class AirspaceParallelEnv(ParallelEnv):
                    for s in np.flatnonzero(res.spawned[0])}
         gone = res.terminated[0]
         view = _FinalView(sim, sim.present | res.terminated)
-        obs_all = observations(view, self.config.airspace, self.n_intruders)[0]
+        obs_all = self._observe(view)
 
         obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
         for agent, s in before.items():
@@ -392,7 +408,7 @@ class AirspaceParallelEnv(ParallelEnv):
         # Final observations are taken before skipping, which may hand freed slots to newcomers.
         late = self._skip_empty()
         if late:
-            obs_all = observations(sim, self.config.airspace, self.n_intruders)[0]
+            obs_all = self._observe(sim)
             spawned.update(late)
         for agent, s in spawned.items():
             obs[agent] = obs_all[s]

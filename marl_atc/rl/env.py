@@ -90,7 +90,7 @@ class AirspaceGraphEnv(EnvBase):
         self.sim = BatchedAirspace(self.sim_config, n_airspaces)
         self.n_airspaces = n_airspaces
         self.n_slots = int(max_slots)
-        self.obs_dim = obs_dim(self.sim_config.n_intruders)
+        self.obs_dim = obs_dim(self.sim_config.n_intruders, self.sim_config.intruder_features)
         specs = graph_specs((n_airspaces,), self.n_slots, self.obs_dim, N_ACTIONS, self.device,
                             root_counters=(N_AIRCRAFT_KEY, CRASH_EVENTS_KEY))
         self.observation_spec = specs["observation"]
@@ -127,7 +127,9 @@ class AirspaceGraphEnv(EnvBase):
         a_all, a_c1, a_c2 = sim.adjacency()
         group = {
             "observation": _t(observations(sim, self.sim_config.airspace,
-                                           self.sim_config.n_intruders)),
+                                           self.sim_config.n_intruders,
+                                           self.sim_config.intruder_features,
+                                           self.sim_config.cpa_lookahead_s)),
             "mask": _t(sim.present.copy()),
             "action_mask": _t(sim.action_mask()),
             "adj_all": _t(a_all), "adj_c1": _t(a_c1), "adj_c2": _t(a_c2.copy()),

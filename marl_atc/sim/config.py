@@ -17,6 +17,9 @@ def _require(cond: bool, message: str) -> None:
         raise ValueError(message)
 
 
+C1_POTENTIALS = ("zero", "goal")
+
+
 @dataclass
 class AirspaceConfig:
     """Geometry, flight envelope, point-mass dynamics and separation volumes (SPEC §1–3)."""
@@ -80,9 +83,15 @@ class RewardConfig:
     goal_potential_k: float = 0.1
     # eq. 9 offset b; c1 = b/(2·R_C2), c2 = b/(2·H_C2).
     conflict_potential_b: float = 1.0
+    # Φ while a neighbour is in C1 but none in C2.  "zero" is SPEC §5 (eq. 8).  "goal" keeps the
+    # goal term there: under "zero", entering a neighbour's C1 lifts Φ from -k·(goal distance) to
+    # 0, a shaping bonus for approaching traffic (and a penalty for leaving it).
+    c1_potential: str = "zero"
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
+        _require(self.c1_potential in C1_POTENTIALS,
+                 f"reward.c1_potential must be one of {C1_POTENTIALS}, got {self.c1_potential!r}")
         _require(0.0 < self.gamma <= 1.0, f"reward.gamma must be in (0, 1], got {self.gamma!r}")
         for name in ("goal_reward", "conflict_penalty", "crash_penalty", "goal_potential_k",
                      "conflict_potential_b"):
@@ -143,6 +152,9 @@ class SimConfig:
     grow_slots: bool = True
     # K nearest intruders appended to each observation (0 = the paper's bare 8-tuple).
     n_intruders: int = 0
+    # Intruder feature set: "basic" (7 each, by distance) or "cpa" (10 each, by threat; see
+    # marl_atc.sim.observation).  The CPA uses ``cpa_lookahead_s``.
+    intruder_features: str = "basic"
     # Per-pair CPA prediction for the IPR metric (costs time; evaluation turns it on).
     track_predicted_conflicts: bool = False
     cpa_lookahead_s: float = 300.0
@@ -155,6 +167,8 @@ class SimConfig:
         _require(self.initial_slots >= 2, "initial_slots must be >= 2")
         _require(self.n_intruders >= 0, f"n_intruders must be >= 0, got {self.n_intruders!r}")
         _require(self.cpa_lookahead_s > 0, "cpa_lookahead_s must be positive")
+        _require(self.intruder_features in ("basic", "cpa"),
+                 f"intruder_features must be 'basic' or 'cpa', got {self.intruder_features!r}")
 
     @property
     def step_limit(self) -> int:

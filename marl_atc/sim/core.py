@@ -182,6 +182,7 @@ class _Consts:
         self.goal_reward, self.conflict_penalty = a(rew.goal_reward), a(rew.conflict_penalty)
         self.crash_penalty, self.gamma = a(rew.crash_penalty), a(rew.gamma)
         self.neg_k, self.b = a(-rew.goal_potential_k), a(rew.conflict_potential_b)
+        self.c1_zero = rew.c1_potential == "zero"
         self.inf_bm = np.full(b * m, np.inf)
 
 
@@ -749,7 +750,7 @@ class BatchedAirspace:
         steps = q[0] + q[2]          # |z|/100 + |s|/5 + |h|/5, in that order
         steps += q[1]
         steps *= c.neg_k
-        phi = np.where(self.any_c1, c.zero, steps)
+        phi = np.where(self.any_c1, c.zero, steps) if c.c1_zero else steps
         if self._any_c2:
             near = self._near
             phi = np.where(near < c.one, c.b * (near - c.one), phi)

@@ -8,6 +8,13 @@ the envelope's range; h_diff / 180°.
 Intruder features (``INTRUDER_FEATURES``, 7 per intruder, K nearest by horizontal distance):
 relative east/north/up position / C1 size, relative east/north velocity / (2·v_max), horizontal
 distance / R_C1 and a validity flag (0 when fewer than K other aircraft are present).
+
+``kind="cpa"`` (``SimConfig.intruder_features``, a "beat it" variant) adds 3 features per
+intruder (``CPA_FEATURES``) - the closest point of approach of the straight-line extrapolation
+within ``SimConfig.cpa_lookahead_s``: time to it / lookahead, horizontal miss / R_C2 and vertical
+separation there / H_C2 (both clipped to ±4) - and orders intruders by threat: predicted C2
+intrusions first, soonest first, then the rest by horizontal distance.  Relative positions and
+velocities determine these, but a small MLP would have to learn a division to get them.
 """
 
 from __future__ import annotations
@@ -18,11 +25,20 @@ from .config import AirspaceConfig
 
 OWN_FEATURES = ("x", "y", "z", "sin_h", "cos_h", "s", "z_diff", "s_diff", "h_diff")
 INTRUDER_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist", "valid")
+CPA_FEATURES = ("t_cpa", "miss_h", "miss_z")
+INTRUDER_KINDS = ("basic", "cpa")
 
 
-def obs_dim(n_intruders: int) -> int:
+def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
+    """Names of one intruder's features for ``kind`` ("basic" or "cpa")."""
+    if kind not in INTRUDER_KINDS:
+        raise ValueError(f"intruder_features must be one of {INTRUDER_KINDS}, got {kind!r}")
+    return INTRUDER_FEATURES + (CPA_FEATURES if kind == "cpa" else ())
+
+
+def obs_dim(n_intruders: int, kind: str = "basic") -> int:
     """Length of one aircraft's observation vector for K = ``n_intruders``."""
-    return len(OWN_FEATURES) + len(INTRUDER_FEATURES) * n_intruders
+    return len(OWN_FEATURES) + len(intruder_feature_names(kind)) * n_intruders
 
 
 def own_features(sim, air: AirspaceConfig) -> np.ndarray:
@@ -51,16 +67,42 @@ def own_features(sim, air: AirspaceConfig) -> np.ndarray:
     return np.moveaxis(feats, 0, -1)
 
 
-def intruder_features(sim, air: AirspaceConfig, k: int) -> np.ndarray:
-    """``[B, M, K·7]`` features of each aircraft's K nearest other aircraft."""
+def _cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
+    """Dense pairwise CPA of the straight-line extrapolation, each ``[B, M, M]``:
+    ``(t_cpa_s, miss_h_m, miss_z_m, predicted_c2)`` (row = own aircraft, column = intruder)."""
+    h = np.deg2rad(sim.heading_deg)
+    pos = (sim.x_m, sim.y_m, sim.z_m)
+    vel = (sim.speed_mps * np.sin(h), sim.speed_mps * np.cos(h), sim.vz_mps)
+    rp = [p[:, None, :] - p[:, :, None] for p in pos]
+    rv = [v[:, None, :] - v[:, :, None] for v in vel]
+    vv = rv[0] ** 2 + rv[1] ** 2
+    t = -(rp[0] * rv[0] + rp[1] * rv[1]) / np.where(vv > 0, vv, 1.0)
+    t = np.clip(np.where(vv > 0, t, 0.0), 0.0, lookahead_s)
+    miss_h = np.hypot(rp[0] + t * rv[0], rp[1] + t * rv[1])
+    miss_z = rp[2] + t * rv[2]
+    pred = (miss_h < air.c2_radius_m) & (np.abs(miss_z) < air.c2_half_height_m)
+    return t, miss_h, miss_z, pred
+
+
+def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
+                      lookahead_s: float = 300.0) -> np.ndarray:
+    """``[B, M, K·F]`` features of each aircraft's K intruders (F = 7, or 10 for ``"cpa"``)."""
+    names = intruder_feature_names(kind)
     b, m = sim.present.shape
     if k == 0:
         return np.zeros((b, m, 0))
     kk = min(k, m - 1) if m > 1 else 0
-    out = np.zeros((b, m, k, len(INTRUDER_FEATURES)))
+    out = np.zeros((b, m, k, len(names)))
     if kk > 0:
         hd = sim.hdist_m
-        order = np.argsort(hd, axis=-1, kind="stable")[..., :kk]      # [B, M, kk]
+        if kind == "cpa":
+            t_cpa, miss_h, miss_z, pred = _cpa_blocks(sim, air, lookahead_s)
+            # Two tiers: predicted C2 intrusions by time to CPA, then the rest by distance
+            # (absent aircraft have hd = inf and stay last).
+            key = np.where(pred & np.isfinite(hd), t_cpa - 2.0 * lookahead_s, hd)
+        else:
+            key = hd
+        order = np.argsort(key, axis=-1, kind="stable")[..., :kk]      # [B, M, kk]
         dist = np.take_along_axis(hd, order, axis=-1)
         valid = np.isfinite(dist)
 
@@ -75,14 +117,23 @@ def intruder_features(sim, air: AirspaceConfig, k: int) -> np.ndarray:
                 rel(sim.z_m) / air.c1_half_height_m, rel(sim.speed_mps * np.sin(h)) / vmax2,
                 rel(sim.speed_mps * np.cos(h)) / vmax2,
                 np.where(valid, dist, 0.0) / air.c1_radius_m, valid.astype(float)]
+        if kind == "cpa":
+            def pick(block):
+                return np.take_along_axis(block, order, axis=-1)
+
+            cols += [pick(t_cpa) / lookahead_s,
+                     np.clip(pick(miss_h) / air.c2_radius_m, 0.0, 4.0),
+                     np.clip(pick(miss_z) / air.c2_half_height_m, -4.0, 4.0)]
         block = np.stack(cols, axis=-1)
         out[:, :, :kk] = np.where(valid[..., None], block, 0.0)
-    return out.reshape(b, m, k * len(INTRUDER_FEATURES))
+    return out.reshape(b, m, k * len(names))
 
 
-def observations(sim, air: AirspaceConfig, k: int) -> np.ndarray:
-    """``[B, M, obs_dim(k)]`` float32 observations of every slot (zeros in empty slots)."""
+def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
+                 lookahead_s: float = 300.0) -> np.ndarray:
+    """``[B, M, obs_dim(k, kind)]`` float32 observations of every slot (zeros in empty
+    slots)."""
     obs = own_features(sim, air)
     if k > 0:
-        obs = np.concatenate([obs, intruder_features(sim, air, k)], axis=-1)
+        obs = np.concatenate([obs, intruder_features(sim, air, k, kind, lookahead_s)], axis=-1)
     return obs.astype(np.float32, order="C")

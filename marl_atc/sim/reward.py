@@ -31,8 +31,10 @@ def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray, any_c1: np.nd
     b·(nearest_c2_norm − 1): −b when the two coincide, 0 on the C2 boundary.
     """
     in_c2 = nearest_c2_norm < 1.0
-    phi = np.where(in_c2, rew.conflict_potential_b * (nearest_c2_norm - 1.0),
-                   np.where(any_c1, 0.0, -rew.goal_potential_k * goal_steps))
+    goal_phi = -rew.goal_potential_k * goal_steps
+    if rew.c1_potential == "zero":
+        goal_phi = np.where(any_c1, 0.0, goal_phi)
+    phi = np.where(in_c2, rew.conflict_potential_b * (nearest_c2_norm - 1.0), goal_phi)
     return np.where(controllable, phi, 0.0)
 
 

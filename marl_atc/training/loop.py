@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import random
 import time
 import warnings
 from pathlib import Path
@@ -43,7 +42,7 @@ from marl_atc.training.checkpoint import FORMAT_VERSION, load_checkpoint, save_c
 from marl_atc.training.loggers import EpisodeTracker, log_scalars, make_logger, trim_csv_scalars
 from marl_atc.training.losses import compute_advantage, update
 
-__all__ = ["resolve_device", "train"]
+__all__ = ["resolve_device", "train", "warm_start"]
 
 LAST, FINAL = "last.pt", "final.pt"
 
@@ -60,30 +59,48 @@ def resolve_device(name: str) -> torch.device:
 
 
 def _rng_state() -> dict[str, Any]:
-    kind, keys, pos, has_gauss, gauss = np.random.get_state()
-    state = {"torch": torch.get_rng_state(),
-             "numpy": [kind, torch.from_numpy(keys.astype(np.int64)), int(pos), int(has_gauss),
-                       float(gauss)],
-             "python": list(random.getstate())}
+    state = {"torch": torch.get_rng_state()}
     if torch.cuda.is_available():
         state["cuda"] = torch.cuda.get_rng_state_all()
     return state
 
 
 def _set_rng_state(state: dict[str, Any]) -> None:
+    # Checkpoints of earlier versions also hold numpy/python states: nothing here uses them.
     torch.set_rng_state(state["torch"])
-    kind, keys, pos, has_gauss, gauss = state["numpy"]
-    np.random.set_state((kind, keys.numpy().astype(np.uint32), pos, has_gauss, gauss))
-    version, internal, gauss_next = state["python"]
-    random.setstate((version, tuple(internal), gauss_next))
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def _seed_everything(seed: int) -> None:
-    torch.manual_seed(seed)
-    np.random.seed(seed)
-    random.seed(seed)
+def warm_start(modules, path: str, device: torch.device) -> None:
+    """Load the actor and critic of checkpoint ``path`` into ``modules`` (optimiser untouched).
+
+    Evaluation-only exports (``export_policy``) carry both networks, so committed checkpoints
+    warm-start too.  Observation widening is allowed: when this run observes more features than
+    the source (``sim.n_intruders`` raised; the own features stay a prefix of the observation),
+    the source's input weights fill the first columns and the new columns start at zero, so the
+    warm-started network computes exactly the source's function until it learns to use them.
+
+    Raises:
+        FileNotFoundError / ValueError: missing or corrupt checkpoint, or weights that do not fit
+            this run's model (e.g. another layer type); the message names it.
+    """
+    state = load_checkpoint(path, map_location=device)
+    for name, net in (("actor", modules.actor_net), ("critic", modules.critic_net)):
+        src = dict(state[name])
+        own = net.state_dict()
+        first = next(iter(own))          # the input layer's weight, [hidden, obs_dim]
+        if first in src and src[first].ndim == 2 and own[first].ndim == 2:
+            w_src, w_own = src[first], own[first]
+            if w_src.shape[0] == w_own.shape[0] and w_src.shape[1] < w_own.shape[1]:
+                widened = torch.zeros_like(w_own)
+                widened[:, :w_src.shape[1]] = w_src
+                src[first] = widened
+        try:
+            net.load_state_dict(src)
+        except RuntimeError as err:
+            raise ValueError(f"training.init_from={path}: its {name} does not fit this run's "
+                             f"model/observation settings: {err}") from err
 
 
 def _budget_reached(cfg: TrainConfig, counters: dict[str, Any]) -> bool:
@@ -105,8 +122,21 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
 
     Summary keys: ``run_dir``, ``final_checkpoint``, ``counters`` and ``last_metrics`` (the last
     update's logged scalars).
+
+    Randomness: the simulator draws from its own ``SeedSequence([seed, ...])`` generators.  Torch
+    draws (weight init, TorchRL's action sampling, PPO minibatches) come from torch's default
+    generator, which TorchRL's samplers offer no way to replace; it is seeded with ``cfg.seed``
+    inside ``torch.random.fork_rng``, so the caller's RNG state is restored afterwards and
+    runs in one process do not disturb each other.
     """
     cfg.validate()
+    devices = list(range(torch.cuda.device_count())) if torch.cuda.is_available() else []
+    with torch.random.fork_rng(devices=devices):
+        torch.manual_seed(cfg.seed)
+        return _train(cfg)
+
+
+def _train(cfg: TrainConfig) -> dict[str, Any]:
     torch.set_num_threads(cfg.num_threads)
     device = resolve_device(cfg.device)
     # Env, collector and checkpoint config all see the concrete device ("auto" resolved).
@@ -127,7 +157,6 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     counters = dict(state["counters"]) if state else {
         "episodes": 0, "frames": 0, "aircraft_steps": 0, "updates": 0, "wall_time_s": 0.0}
 
-    _seed_everything(cfg.seed)
     env_seed = int(np.random.SeedSequence([cfg.seed, counters["updates"]]).generate_state(1)[0])
     env_maker = functools.partial(build_env, cfg, env_seed)
     probe = env_maker()
@@ -142,6 +171,8 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         _set_rng_state(state["rng"])
         if cfg.logger.backend == "csv":
             trim_csv_scalars(run_dir, cfg.logger.exp_name, counters["updates"])
+    elif cfg.training.init_from:
+        warm_start(modules, cfg.training.init_from, device)
 
     def checkpoint(name: str) -> Path:
         return save_checkpoint(run_dir / name, {

@@ -1,0 +1,101 @@
+"""Observation features against plain per-aircraft loops (SPEC §2; intruder sets "basic" and
+"cpa")."""
+
+import math
+
+import numpy as np
+import pytest
+
+from marl_atc.sim import BatchedAirspace, SimConfig
+from marl_atc.sim.observation import intruder_feature_names, obs_dim, observations
+
+
+def busy_sim(seed: int = 3, steps: int = 40, **kw) -> BatchedAirspace:
+    sim = BatchedAirspace(SimConfig(**kw), n_airspaces=2)
+    sim.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        sim.step(rng.integers(0, 7, size=(2, sim.n_slots)))
+    return sim
+
+
+def reference_intruders(sim, b, i, k, kind, lookahead_s):
+    """One aircraft's intruder block, the slow way: loop over the others."""
+    air = sim.config.airspace
+
+    def state(j):
+        h = math.radians(sim.heading_deg[b, j])
+        return (sim.x_m[b, j], sim.y_m[b, j], sim.z_m[b, j],
+                sim.speed_mps[b, j] * math.sin(h), sim.speed_mps[b, j] * math.cos(h),
+                sim.vz_mps[b, j])
+
+    xi, yi, zi, vxi, vyi, vzi = state(i)
+    rows = []
+    for j in np.flatnonzero(sim.present[b]):
+        if j == i:
+            continue
+        xj, yj, zj, vxj, vyj, vzj = state(j)
+        dx, dy, dz, dvx, dvy, dvz = xj - xi, yj - yi, zj - zi, vxj - vxi, vyj - vyi, vzj - vzi
+        dist = math.hypot(dx, dy)
+        feats = [dx / air.c1_radius_m, dy / air.c1_radius_m, dz / air.c1_half_height_m,
+                 dvx / (2 * air.speed_max_mps), dvy / (2 * air.speed_max_mps),
+                 dist / air.c1_radius_m, 1.0]
+        key = dist
+        if kind == "cpa":
+            vv = dvx * dvx + dvy * dvy
+            t = 0.0 if vv == 0 else min(max(-(dx * dvx + dy * dvy) / vv, 0.0), lookahead_s)
+            miss_h = math.hypot(dx + t * dvx, dy + t * dvy)
+            miss_z = dz + t * dvz
+            if miss_h < air.c2_radius_m and abs(miss_z) < air.c2_half_height_m:
+                key = t - 2 * lookahead_s
+            feats += [t / lookahead_s, min(miss_h / air.c2_radius_m, 4.0),
+                      min(max(miss_z / air.c2_half_height_m, -4.0), 4.0)]
+        rows.append((key, j, feats))
+    rows.sort(key=lambda r: (r[0], r[1]))
+    width = len(intruder_feature_names(kind))
+    out = [f for _, _, f in rows[:k]]
+    out += [[0.0] * width] * (k - len(out))
+    return np.array(out).reshape(-1)
+
+
+@pytest.mark.parametrize("kind", ["basic", "cpa"])
+def test_intruder_features_match_loop_reference(kind):
+    sim = busy_sim()
+    k = 4
+    obs = observations(sim, sim.config.airspace, k, kind, 300.0)
+    assert obs.shape == (2, sim.n_slots, obs_dim(k, kind))
+    n_checked = 0
+    for b in range(2):
+        for i in np.flatnonzero(sim.present[b]):
+            ref = reference_intruders(sim, b, i, k, kind, 300.0)
+            np.testing.assert_allclose(obs[b, i, 9:], ref, rtol=1e-5, atol=1e-6)
+            n_checked += 1
+    assert n_checked >= 10
+    assert not obs[~sim.present].any()
+
+
+def test_cpa_features_rank_a_predicted_intrusion_first():
+    """A far aircraft on a collision course outranks a near one flying parallel."""
+    def ac(x, y, heading):
+        return {"t_s": 0.0, "x_m": x, "y_m": y, "z_m": 8000.0, "heading_deg": heading,
+                "speed_mps": 230.0, "desired_alt_m": 8000.0, "desired_speed_mps": 230.0,
+                "desired_heading_deg": heading}
+
+    cfg = SimConfig(n_intruders=1, intruder_features="cpa")
+    cfg.traffic.mode = "scenario"
+    cfg.traffic.scenario = [ac(0, 0, 90.0), ac(0, 15_000, 90.0), ac(60_000, 0, 270.0)]
+    sim = BatchedAirspace(cfg, n_airspaces=1)
+    sim.reset(seed=0)
+    basic = observations(sim, cfg.airspace, 1)[0, 0, 9:]
+    cpa = observations(sim, cfg.airspace, 1, "cpa", cfg.cpa_lookahead_s)[0, 0, 9:]
+    assert basic[1] == pytest.approx(0.5)                       # nearest: the parallel one
+    assert cpa[0] == pytest.approx(2.0) and cpa[1] == pytest.approx(0.0)   # the head-on one
+    assert cpa[7] == pytest.approx(60_000 / 460 / 300)          # t_cpa / lookahead
+    assert cpa[8] == pytest.approx(0.0, abs=1e-9)               # miss distance 0
+
+
+def test_unknown_intruder_feature_set_is_rejected():
+    with pytest.raises(ValueError, match="intruder_features"):
+        obs_dim(2, "fancy")
+    with pytest.raises(ValueError, match="intruder_features"):
+        SimConfig(intruder_features="fancy").validate()
