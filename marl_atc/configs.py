@@ -16,9 +16,9 @@ share its name with a group folder).
 from __future__ import annotations
 
 import math
-from pathlib import Path
 import typing
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from pathlib import Path
 from typing import Any
 
 from marl_atc.models.config import ModelConfig

@@ -229,7 +229,8 @@ class AirspaceParallelEnv(ParallelEnv):
         self.n_intruders = self.config.n_intruders
         self.possible_agents = [agent_name(k) for k in range(max_agents(self.config))]
         self._possible = frozenset(self.possible_agents)
-        self._obs_space = spaces.Box(-np.inf, np.inf, (obs_dim(self.n_intruders, self.config.intruder_features),), np.float32)
+        width = obs_dim(self.n_intruders, self.config.intruder_features)
+        self._obs_space = spaces.Box(-np.inf, np.inf, (width,), np.float32)
         self._act_space = spaces.Discrete(N_ACTIONS)
         self.state_space = spaces.Box(-np.inf, np.inf,
                                       (len(self.possible_agents) * len(STATE_FEATURES),),

@@ -90,7 +90,8 @@ class AirspaceGraphEnv(EnvBase):
         self.sim = BatchedAirspace(self.sim_config, n_airspaces)
         self.n_airspaces = n_airspaces
         self.n_slots = int(max_slots)
-        self.obs_dim = obs_dim(self.sim_config.n_intruders, self.sim_config.intruder_features)
+        self.obs_dim = obs_dim(self.sim_config.n_intruders,
+                               self.sim_config.intruder_features)
         specs = graph_specs((n_airspaces,), self.n_slots, self.obs_dim, N_ACTIONS, self.device,
                             root_counters=(N_AIRCRAFT_KEY, CRASH_EVENTS_KEY))
         self.observation_spec = specs["observation"]
