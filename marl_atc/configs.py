@@ -28,6 +28,7 @@ __all__ = [
     "ALGORITHMS",
     "COLLECTOR_BACKENDS",
     "LOGGER_BACKENDS",
+    "ImitationConfig",
     "LoggerConfig",
     "TrainConfig",
     "TrainingConfig",
@@ -50,6 +51,37 @@ def _require(cond: bool, message: str) -> None:
 
 def _positive_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and value > 0
+
+
+@dataclass
+class ImitationConfig:
+    """DAgger warm start from a rule-based expert before RL (``marl_atc.training.imitation``);
+    ``rounds = 0`` (the default) skips it."""
+
+    rounds: int = 0
+    expert: str = "mvp"
+    steps_per_round: int = 500     # decision steps of the B training airspaces per round
+    explore_eps: float = 0.1       # share of executed actions replaced at random
+    epochs: int = 4                # passes over the aggregated data after each round
+    minibatch_steps: int = 64      # airspace-steps per minibatch
+    lr: float = 1e-3
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        from marl_atc.baselines import BASELINES
+
+        _require(isinstance(self.rounds, int) and self.rounds >= 0,
+                 f"training.imitation.rounds must be an integer >= 0, got {self.rounds!r}")
+        _require(self.expert in BASELINES,
+                 f"training.imitation.expert must be one of {sorted(BASELINES)}, got "
+                 f"{self.expert!r}")
+        for name in ("steps_per_round", "epochs", "minibatch_steps"):
+            _require(_positive_int(getattr(self, name)), f"training.imitation.{name} must be a "
+                     f"positive integer, got {getattr(self, name)!r}")
+        _require(0.0 <= self.explore_eps <= 1.0,
+                 f"training.imitation.explore_eps must be in [0, 1], got {self.explore_eps!r}")
+        _require(math.isfinite(self.lr) and self.lr > 0,
+                 f"training.imitation.lr must be a positive number, got {self.lr!r}")
 
 
 @dataclass
@@ -99,9 +131,18 @@ class TrainingConfig:
     # the optimiser and counters start fresh.  Lets a variant fine-tune a trained policy under a
     # changed reward or traffic (a curriculum stage) instead of relearning goal-seeking.
     init_from: str | None = None
+    # Imitation (DAgger) phase before RL; see ImitationConfig.
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    # RL updates at the start during which only the critic learns (the actor's lr is 0), so a
+    # warm-started actor is not pushed around by a critic that has not fitted its values yet.
+    critic_warmup_updates: int = 0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
+        self.imitation.validate()
+        _require(isinstance(self.critic_warmup_updates, int) and self.critic_warmup_updates >= 0,
+                 f"training.critic_warmup_updates must be an integer >= 0, got "
+                 f"{self.critic_warmup_updates!r}")
         _require(self.init_from is None or Path(self.init_from).is_file(),
                  f"training.init_from: checkpoint not found: {self.init_from!r}")
         _require(self.algorithm in ALGORITHMS,

@@ -5,13 +5,14 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from marl_atc.configs import TrainConfig, TrainingConfig
+from marl_atc.configs import ImitationConfig, TrainConfig, TrainingConfig
 from marl_atc.models import ModelConfig
 from marl_atc.rl import keys as K
 from marl_atc.training import checkpoint as ckpt
@@ -402,3 +403,79 @@ def test_export_policy_is_small_and_evaluates(tmp_path):
     for k, v in net.state_dict().items():
         assert torch.equal(actor.state_dict()[k], v)
     assert cfg["model"]["layer"] == "gcn"
+
+
+# --------------------------------------------------------------------------- imitation phase
+
+def test_imitation_loss_matches_manual_cross_entropy():
+    """Masked CE over weighted entries only; disallowed actions get no probability."""
+    from marl_atc.training.imitation import LABEL_KEY, WEIGHT_KEY, imitation_loss
+
+    logits = torch.tensor([[[2.0, 1.0, 0.0, 0, 0, 0, 0], [0.0, 3.0, 0, 0, 0, 0, 0]]])
+
+    class Fixed(nn.Module):
+        def forward(self, obs, mask, a, b, c):
+            return logits
+
+    amask = torch.ones(1, 2, 7, dtype=torch.bool)
+    amask[0, 0, 2:] = False                        # slot 0 may only take 0 or 1
+    g = TensorDict({"observation": torch.zeros(1, 2, 9), "mask": torch.ones(1, 2, dtype=bool),
+                    "adj_all": torch.zeros(1, 2, 2, dtype=bool),
+                    "adj_c1": torch.zeros(1, 2, 2, dtype=bool),
+                    "adj_c2": torch.zeros(1, 2, 2, dtype=bool), "action_mask": amask,
+                    LABEL_KEY[1]: torch.tensor([[1, 0]]),
+                    WEIGHT_KEY[1]: torch.tensor([[True, False]])}, batch_size=[1, 2])
+    loss, acc = imitation_loss(Fixed(), g)
+    expected = -math.log(math.exp(1.0) / (math.exp(2.0) + math.exp(1.0)))
+    assert float(loss) == pytest.approx(expected, rel=1e-6)
+    assert acc == 0.0                                # argmax of slot 0 is action 0, label 1
+
+
+def test_expert_round_labels_are_the_expert_trajectory():
+    """Round 0 without noise flies the expert: every executed action is its label, and the
+    stored states equal those of the expert flying a separate copy of the same airspaces."""
+    from marl_atc.baselines import make_policy
+    from marl_atc.training.builders import build_env
+    from marl_atc.training.imitation import LABEL_KEY, collect_round
+
+    cfg = tiny_config(Path("/nonexistent"))
+    env = build_env(cfg, seed=5)
+    rng = np.random.default_rng(0)
+    data = collect_round(env, make_policy("nominal"), None, 30, 0.0, rng)
+    assert data.shape[0] == 30 * cfg.training.n_airspaces
+    twin = build_env(cfg, seed=5)
+    expert = make_policy("nominal")
+    expert.reset(twin.sim, [0, 1])
+    td = twin.reset()
+    for t in range(30):
+        rows = slice(t * 2, t * 2 + 2)
+        assert torch.equal(data[rows].get("observation"), td.get(K.OBS_KEY))
+        acts = expert.act(twin.sim)
+        assert torch.equal(data[rows].get(LABEL_KEY[1]),
+                           torch.from_numpy(np.where(twin.sim.controllable, acts, 0)))
+        td.set(K.ACTION_KEY, torch.from_numpy(acts))
+        _, td = twin.step_and_maybe_reset(td)
+
+
+def test_imitation_phase_then_critic_warmup_then_resume(tmp_path):
+    """DAgger rows are logged at steps <= 0 and survive a resume, which does not redo the
+    phase; during the critic warm-up only the critic moves."""
+    im = ImitationConfig(rounds=2, expert="nominal", steps_per_round=20, epochs=1)
+
+    def run(name, updates, warmup, resume=False):
+        cfg = tiny_config(tmp_path / name, max_updates=updates, critic_warmup_updates=warmup)
+        cfg.training.imitation = im
+        cfg.resume = resume
+        return load_checkpoint(train(cfg)["final_checkpoint"])
+
+    one, two = run("a", 1, 1), run("b", 2, 2)
+    assert [s for s, _ in csv_rows(tmp_path / "b", "imitation_accuracy")] == [-1, 0]
+    for k, v in one["actor"].items():
+        assert torch.equal(two["actor"][k], v), k        # a second warm-up update: actor fixed
+    assert any(not torch.equal(two["critic"][k], v) for k, v in one["critic"].items())
+    three = run("b", 3, 2, resume=True)
+    assert [s for s, _ in csv_rows(tmp_path / "b", "imitation_accuracy")] == [-1, 0]
+    assert [s for s, _ in csv_rows(tmp_path / "b", "loss_objective")] == [1, 2, 3]
+    assert any(not torch.equal(three["actor"][k], v) for k, v in two["actor"].items())
+    with pytest.raises(ValueError, match="imitation.expert"):
+        ImitationConfig(rounds=1, expert="oracle").validate()

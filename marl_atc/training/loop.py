@@ -6,6 +6,10 @@ Run directory layout (``cfg.run_dir``)::
     final.pt           when the budget is reached
     <exp_name>/scalars/<metric>.csv   TorchRL CSVLogger output, one "update,value" row per update
 
+Phases: an optional imitation (DAgger) phase (``training.imitation.rounds > 0``, see
+:mod:`marl_atc.training.imitation`; its CSV rows use steps ≤ 0, and ``last.pt`` is written after
+it), then RL updates, the first ``training.critic_warmup_updates`` of them critic-only.
+
 Budget: ``training.episodes`` finished airspace episodes (root ``done``; paper: 5000), or
 ``training.max_updates`` updates / ``training.max_wall_time_s`` seconds if set and reached first.
 
@@ -187,6 +191,12 @@ def _train(cfg: TrainConfig) -> dict[str, Any]:
         })
 
     logger = make_logger(cfg.logger, run_dir, config_dict)
+    if state is None and cfg.training.imitation.rounds > 0:
+        from marl_atc.training.imitation import IMITATION_STREAM, pretrain
+
+        im_seed = int(np.random.SeedSequence([cfg.seed, IMITATION_STREAM]).generate_state(1)[0])
+        pretrain(cfg, modules, functools.partial(build_env, cfg, im_seed), cfg.seed, logger)
+        checkpoint(LAST)        # a resumed run continues after the imitation phase
     metrics: dict[str, float] = {}
     if not _budget_reached(cfg, counters):
         metrics = _run(cfg, probe, env_maker, modules, loss, optimizer, counters, logger,
@@ -229,6 +239,10 @@ def _run(cfg, env, env_maker, modules, loss, optimizer, counters, logger, checkp
                 key = ("next", *K.REWARD_KEY)
                 batch.set(key, batch.get(key) * t.reward_scale)
             compute_advantage(loss, batch, t)
+            warmup = counters["updates"] < t.critic_warmup_updates
+            for group in optimizer.param_groups:
+                if group.get("name") == "actor":
+                    group["lr"] = 0.0 if warmup else t.lr_actor
             stats = update(loss, optimizer, modules, batch, t)
             collector.update_policy_weights_()
 

@@ -1,0 +1,169 @@
+"""Imitation warm start: DAgger from a rule-based expert (MVP by default) before RL.
+
+A "beat it" variant (``training.imitation``).  The A2C policy of the paper learns goal-seeking
+within minutes but barely learns to avoid cross traffic (results/paper-grid); the MVP resolver
+already does.  This phase teaches the actor the expert's actions by supervised learning, so the
+RL phase starts from a policy that avoids, and can then trade maneuvers and delay against
+safety under the environment's own reward.
+
+Procedure (Ross et al., 2011, DAgger), over ``rounds`` rounds:
+
+1. Collect ``steps_per_round`` decision steps of the ``B = training.n_airspaces`` training
+   airspaces (the run's own ``sim`` config).  Round 0 flies the expert; later rounds fly the
+   current student (argmax), so the data covers the states the student itself reaches.  In
+   every round a fraction ``explore_eps`` of the executed actions is replaced by uniform random
+   ones.  The *label* is always the expert's action in the visited state.
+2. Fit the actor on all data so far: masked cross-entropy over present, controllable aircraft
+   (an uncontrollable aircraft's only action carries no information), ``epochs`` passes of
+   Adam over minibatches of ``minibatch_steps`` airspace-steps (each keeps its whole graph).
+
+The critic is not trained here; ``training.critic_warmup_updates`` lets the RL phase fit it
+before the actor moves.  Randomness: executed-action noise draws from
+``SeedSequence([seed, IMITATION_STREAM])``; minibatch order and weights come from the run's
+forked torch generator (``loop.train``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from marl_atc.models import N_ACTIONS
+from marl_atc.rl import keys as K
+from marl_atc.training.builders import NET_IN_KEYS, Modules
+
+__all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_loss", "pretrain"]
+
+#: Stream tag of the executed-action noise (kept apart from traffic and policy streams).
+IMITATION_STREAM = 7_101
+
+_KEEP = [*NET_IN_KEYS, K.ACTION_MASK_KEY]
+LABEL_KEY = (K.GROUP, "expert_action")
+WEIGHT_KEY = (K.GROUP, "imitation_weight")
+
+
+def _expert(name: str):
+    from marl_atc.baselines import make_policy
+
+    policy = make_policy(name)
+    if not hasattr(policy, "act"):
+        raise ValueError(f"training.imitation.expert={name!r} is not a policy")
+    return policy
+
+
+def collect_round(env, expert, student, steps: int, explore_eps: float,
+                  rng: np.random.Generator, progress: bool = False) -> TensorDict:
+    """``steps`` decision steps of ``env`` (an ``AirspaceGraphEnv``); returns ``[steps·B, M]``.
+
+    Flies ``student`` (a policy on the core, or ``None`` for the expert itself), with a fraction
+    ``explore_eps`` of actions replaced at random; stores the network inputs, the action mask,
+    the expert's action as the label, and a weight (1 where the aircraft is present and
+    controllable).
+    """
+    from tqdm.auto import tqdm
+
+    sim = env.sim
+    expert.reset(sim, list(range(env.n_airspaces)))
+    if student is not None:
+        student.reset(sim, list(range(env.n_airspaces)))
+    td = env.reset()
+    out = []
+    for _ in tqdm(range(steps), disable=not progress, desc="imitation: collect", leave=False):
+        label = expert.act(sim)
+        acts = label if student is None else student.act(sim)
+        noise = rng.random(label.shape) < explore_eps
+        acts = np.where(noise, rng.integers(0, N_ACTIONS, label.shape), acts)
+        acts = np.where(sim.controllable, acts, 0)
+        group = td.get(K.GROUP)
+        rec = group.select(*(k[1] for k in _KEEP)).clone()
+        rec.set(LABEL_KEY[1], torch.from_numpy(np.where(sim.controllable, label, 0)))
+        rec.set(WEIGHT_KEY[1], torch.from_numpy(sim.present & sim.controllable))
+        out.append(rec)
+        td.set(K.ACTION_KEY, torch.from_numpy(acts.astype(np.int64)))
+        _, td = env.step_and_maybe_reset(td)
+    return torch.cat(out, dim=0)
+
+
+def imitation_loss(actor_net: torch.nn.Module, g: TensorDict) -> tuple[torch.Tensor, float]:
+    """Masked cross-entropy of ``actor_net``'s logits against the expert labels; returns
+    ``(loss, accuracy)`` over weighted entries (``g``: ``[n, M]`` "aircraft"-group records of
+    :func:`collect_round`)."""
+    logits = actor_net(*(g.get(k[1]) for k in NET_IN_KEYS))
+    logits = logits.masked_fill(~g.get(K.ACTION_MASK_KEY[1]), torch.finfo(logits.dtype).min)
+    weight = g.get(WEIGHT_KEY[1])
+    label = g.get(LABEL_KEY[1])
+    ce = torch.nn.functional.cross_entropy(logits.flatten(0, -2), label.flatten(),
+                                           reduction="none").view_as(label)
+    n = weight.sum().clamp_min(1)
+    loss = (ce * weight).sum() / n
+    acc = float(((logits.argmax(-1) == label) & weight).sum() / n)
+    return loss, acc
+
+
+def fit_actor(actor_net: torch.nn.Module, data: TensorDict, epochs: int, minibatch_steps: int,
+              lr: float, max_grad_norm: float, optimizer: torch.optim.Optimizer | None = None,
+              progress: bool = False) -> tuple[torch.optim.Optimizer, dict[str, float]]:
+    """``epochs`` passes of Adam over ``data`` (``[N, M]``); returns the optimiser (reused
+    across rounds) and the last epoch's mean loss and accuracy."""
+    from tqdm.auto import tqdm
+
+    opt = optimizer or torch.optim.Adam(actor_net.parameters(), lr=lr)
+    n = data.shape[0]
+    stats: dict[str, float] = {}
+    for _ in tqdm(range(epochs), disable=not progress, desc="imitation: fit", leave=False):
+        tot_loss = tot_acc = 0.0
+        chunks = torch.randperm(n).split(minibatch_steps)
+        for idx in chunks:
+            loss, acc = imitation_loss(actor_net, data[idx])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(actor_net.parameters(), max_grad_norm)
+            opt.step()
+            tot_loss += float(loss.detach())
+            tot_acc += acc
+        stats = {"imitation_loss": tot_loss / len(chunks),
+                 "imitation_accuracy": tot_acc / len(chunks)}
+    return opt, stats
+
+
+def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[str, Any]:
+    """Run the DAgger phase of ``cfg.training.imitation`` on ``modules.actor_net`` in place.
+
+    Logs ``imitation_loss`` / ``imitation_accuracy`` / ``imitation_samples`` per round when a
+    logger is given, at steps ``1 − rounds … 0`` (before RL update 1, so a resume's trimming of
+    rows logged after the last checkpoint keeps them); returns the last round's stats.
+    """
+    from marl_atc.baselines import LearnedPolicy
+    from marl_atc.training.loggers import log_scalars
+
+    im = cfg.training.imitation
+    expert = _expert(im.expert)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, IMITATION_STREAM]))
+    env = env_maker()
+    progress = cfg.logger.progress_bar
+    data: TensorDict | None = None
+    opt = None
+    stats: dict[str, float] = {}
+    net = modules.actor_net
+    for r in range(im.rounds):
+        student = None
+        if r > 0:
+            student = LearnedPolicy(net, cfg.sim.n_intruders, name="student",
+                                    intruder_features=cfg.sim.intruder_features,
+                                    cpa_lookahead_s=cfg.sim.cpa_lookahead_s)
+        net.eval()
+        with torch.no_grad():
+            fresh = collect_round(env, expert, student, im.steps_per_round, im.explore_eps, rng,
+                                  progress)
+        data = fresh if data is None else torch.cat([data, fresh], dim=0)
+        net.train()
+        opt, stats = fit_actor(net, data, im.epochs, im.minibatch_steps, im.lr,
+                               cfg.training.max_grad_norm, opt, progress)
+        stats = {**stats, "imitation_samples": float(data.get(WEIGHT_KEY[1]).sum())}
+        if logger is not None:
+            log_scalars(logger, stats, r + 1 - im.rounds)
+    env.close()
+    return stats
