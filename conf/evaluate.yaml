@@ -8,7 +8,7 @@ defaults:
   - override hydra/job_logging: stdout
   - _self_
 
-sweep_dir: null          # every final.pt below it; grouped by stored model layer and density
+sweep_dir: null          # every final.pt below it; grouped by stored method (layer-variant) and density
 checkpoints: []          # explicit checkpoint paths (grouped the same way)
 baselines: [noop, nominal, mvp]   # any of noop, random, nominal, mvp
 densities: [1.0, 1.5]

@@ -2,11 +2,13 @@
 #   python train/train.py                                   # GAT, paper settings
 #   python train/train.py model=gcn density=1.5 seed=3
 #   python train/train.py -m model=gat,gcn density=1.0,1.5 seed=0,1,2,3,4 hydra/launcher=joblib
+#   python train/train.py variant=cpa_dagger training=grid      # a named "beat it" variant
 # Every key is typed by the schema: a misspelt key or a wrong type fails at compose time.
 defaults:
   - train_schema
   - model: gat
   - training: default
+  - variant: paper      # after training: a variant may change training keys too
   - logger: csv
   - _self_
 

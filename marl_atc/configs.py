@@ -65,10 +65,34 @@ class ImitationConfig:
     epochs: int = 4                # passes over the aggregated data after each round
     minibatch_steps: int = 64      # airspace-steps per minibatch
     lr: float = 1e-3
+    # Where the data comes from: "training" = the run's own training scenario (sim.traffic);
+    # "poisson" = evaluation-like Poisson traffic at ``density`` in episodes of ``episode_s``
+    # (other seeds than any evaluation), which is denser than the training scenario.
+    traffic: str = "training"
+    density: float = 1.0
+    episode_s: float = 3600.0
+    n_airspaces: int | None = None  # None: training.n_airspaces
+    # Loss weight of samples where the expert's action differs from the nominal controller's
+    # (conflict resolution: ~15 % of the samples, the ones that matter for safety).
+    avoidance_weight: float = 1.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
         from marl_atc.baselines import BASELINES
+
+        _require(self.traffic in ("training", "poisson"),
+                 f"training.imitation.traffic must be 'training' or 'poisson', got "
+                 f"{self.traffic!r}")
+        _require(math.isfinite(self.density) and self.density > 0,
+                 f"training.imitation.density must be positive, got {self.density!r}")
+        _require(math.isfinite(self.avoidance_weight) and self.avoidance_weight > 0,
+                 f"training.imitation.avoidance_weight must be positive, got "
+                 f"{self.avoidance_weight!r}")
+        _require(math.isfinite(self.episode_s) and self.episode_s > 0,
+                 f"training.imitation.episode_s must be positive, got {self.episode_s!r}")
+        _require(self.n_airspaces is None or _positive_int(self.n_airspaces),
+                 f"training.imitation.n_airspaces must be a positive integer or null, got "
+                 f"{self.n_airspaces!r}")
 
         _require(isinstance(self.rounds, int) and self.rounds >= 0,
                  f"training.imitation.rounds must be an integer >= 0, got {self.rounds!r}")
@@ -218,6 +242,9 @@ class TrainConfig:
     # Density of the evaluation day this run is meant for (SPEC §4); see the module docstring.
     density: float = 1.0
     checkpoint_every: int = 10
+    # Name of the experiment variant ("paper" = the paper-faithful setup); stored in the
+    # checkpoint, it names the method in evaluation tables (GAT, GAT-<variant>).
+    variant: str = "paper"
     model: ModelConfig = field(default_factory=ModelConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
@@ -236,6 +263,9 @@ class TrainConfig:
         _require(math.isfinite(self.density) and self.density >= 0,
                  f"density must be a non-negative number, got {self.density!r}")
         _require(bool(self.run_dir), "run_dir must not be empty")
+        _require(bool(self.variant) and self.variant.replace("_", "").isalnum(),
+                 f"variant must be a non-empty name of letters, digits and '_', got "
+                 f"{self.variant!r}")
         _require(self.sim.traffic.mode == "training",
                  "sim.traffic.mode must be 'training' for training (SPEC §4/§V.C); "
                  "density selects the evaluation day")

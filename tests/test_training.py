@@ -409,7 +409,7 @@ def test_export_policy_is_small_and_evaluates(tmp_path):
 
 def test_imitation_loss_matches_manual_cross_entropy():
     """Masked CE over weighted entries only; disallowed actions get no probability."""
-    from marl_atc.training.imitation import LABEL_KEY, WEIGHT_KEY, imitation_loss
+    from marl_atc.training.imitation import LABEL_KEY, NOMINAL_KEY, WEIGHT_KEY, imitation_loss
 
     logits = torch.tensor([[[2.0, 1.0, 0.0, 0, 0, 0, 0], [0.0, 3.0, 0, 0, 0, 0, 0]]])
 
@@ -426,9 +426,16 @@ def test_imitation_loss_matches_manual_cross_entropy():
                     LABEL_KEY[1]: torch.tensor([[1, 0]]),
                     WEIGHT_KEY[1]: torch.tensor([[True, False]])}, batch_size=[1, 2])
     loss, acc = imitation_loss(Fixed(), g)
-    expected = -math.log(math.exp(1.0) / (math.exp(2.0) + math.exp(1.0)))
-    assert float(loss) == pytest.approx(expected, rel=1e-6)
+    ce0 = -math.log(math.exp(1.0) / (math.exp(2.0) + math.exp(1.0)))
+    assert float(loss) == pytest.approx(ce0, rel=1e-6)
     assert acc == 0.0                                # argmax of slot 0 is action 0, label 1
+    # avoidance weighting: slot 1 counted, its label (0) differs from the nominal action (1)
+    g.set(WEIGHT_KEY[1], torch.tensor([[True, True]]))
+    g.set(NOMINAL_KEY[1], torch.tensor([[1, 1]]))
+    ce1 = -math.log(1.0 / (math.exp(3.0) + 6.0))
+    loss, acc = imitation_loss(Fixed(), g, avoidance_weight=3.0)
+    assert float(loss) == pytest.approx((ce0 + 3.0 * ce1) / 4.0, rel=1e-6)
+    assert acc == 0.0
 
 
 def test_expert_round_labels_are_the_expert_trajectory():
@@ -479,3 +486,17 @@ def test_imitation_phase_then_critic_warmup_then_resume(tmp_path):
     assert any(not torch.equal(three["actor"][k], v) for k, v in two["actor"].items())
     with pytest.raises(ValueError, match="imitation.expert"):
         ImitationConfig(rounds=1, expert="oracle").validate()
+
+
+def test_imitation_env_poisson_traffic_leaves_training_config_alone():
+    from marl_atc.training.imitation import imitation_env
+
+    cfg = tiny_config(Path("/nonexistent"))
+    cfg.training.imitation = ImitationConfig(rounds=1, traffic="poisson", density=1.5,
+                                             episode_s=600.0, n_airspaces=3)
+    env = imitation_env(cfg, seed=1)
+    t = env.sim.config.traffic
+    assert (t.mode, t.density, t.duration_s, env.n_airspaces) == ("poisson", 1.5, 600.0, 3)
+    assert cfg.sim.traffic.mode == "training"
+    with pytest.raises(ValueError, match="imitation.traffic"):
+        ImitationConfig(traffic="metro").validate()

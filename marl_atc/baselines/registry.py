@@ -10,7 +10,21 @@ from .learned import LearnedPolicy
 from .mvp import MVPConfig, MVPPolicy
 from .simple import NominalPolicy, NoopPolicy, RandomPolicy
 
-__all__ = ["BASELINES", "load_learned_policy", "make_policy"]
+__all__ = ["BASELINES", "PAPER_VARIANT", "learned_method_name", "load_learned_policy",
+           "make_policy"]
+
+#: ``TrainConfig.variant`` of the paper-faithful model; methods of other variants carry their
+#: name ("GAT-cpa_dagger").
+PAPER_VARIANT = "paper"
+
+
+def learned_method_name(config: dict[str, Any]) -> str:
+    """Result-table name of a checkpoint from its stored training config: the upper-cased
+    graph layer, suffixed with ``-<variant>`` unless it is the paper-faithful one."""
+    layer = str((config.get("model") or {}).get("layer", "learned")).upper()
+    variant = config.get("variant") or PAPER_VARIANT
+    return layer if variant == PAPER_VARIANT else f"{layer}-{variant}"
+
 
 #: Baseline name → factory(**options).
 BASELINES = {
@@ -26,7 +40,7 @@ def load_learned_policy(path: str | os.PathLike, sample: bool = False, device: s
                         ) -> tuple[LearnedPolicy, dict[str, Any]]:
     """Load a checkpoint's actor as a :class:`LearnedPolicy`; returns ``(policy, config)``.
 
-    The method name defaults to the upper-cased graph layer (``"GAT"``, ``"GCN"``).
+    The method name defaults to :func:`learned_method_name` (``"GAT"``, ``"GCN-cpa_dagger"``).
     Raises ``FileNotFoundError`` / ``ValueError`` (from ``load_actor``) for a missing or
     corrupt checkpoint.
     """
@@ -35,8 +49,7 @@ def load_learned_policy(path: str | os.PathLike, sample: bool = False, device: s
     net, config = load_actor(path, device=device)
     sim_cfg = config.get("sim") or {}
     n_intruders = int(sim_cfg.get("n_intruders", 0) or 0)
-    layer = str((config.get("model") or {}).get("layer", "learned"))
-    return LearnedPolicy(net, n_intruders, sample=sample, name=name or layer.upper(),
+    return LearnedPolicy(net, n_intruders, sample=sample, name=name or learned_method_name(config),
                          device=device, tag=tag,
                          intruder_features=str(sim_cfg.get("intruder_features", "basic")),
                          cpa_lookahead_s=float(sim_cfg.get("cpa_lookahead_s", 300.0))), config

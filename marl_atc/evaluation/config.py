@@ -25,10 +25,10 @@ class EvalConfig:
     """One evaluation job: which methods, which densities, which seeds, where the results go.
 
     Learned methods come from ``sweep_dir`` (every ``final.pt`` below it) and/or explicit
-    ``checkpoints``; they are grouped by the graph layer stored in each checkpoint (method
-    "GAT"/"GCN") and its stored ``density``.  ``learned_density="checkpoint"`` evaluates each
-    group at its stored density (if listed in ``densities``); ``"all"`` evaluates every layer's
-    checkpoints at every density.  Baselines fly every density with B = len(seeds).
+    ``checkpoints``; they are grouped by method - the graph layer and variant stored in each
+    checkpoint ("GAT", "GCN", "GAT-<variant>") - and its stored ``density``.
+    ``learned_density="checkpoint"`` evaluates each group at its stored density (if listed in
+    ``densities``); ``"all"`` evaluates every method's checkpoints at every density.  Baselines fly every density with B = len(seeds).
     """
 
     sweep_dir: str | None = None

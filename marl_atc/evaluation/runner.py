@@ -50,7 +50,7 @@ class EvalError(Exception):
 class Loaded:
     path: Path
     policy: LearnedPolicy
-    layer: str
+    method: str
     density: float | None
     config: dict[str, Any]
 
@@ -102,9 +102,8 @@ def load_all(paths: list[Path], cfg: EvalConfig) -> list[Loaded]:
             errors.append(f"cannot load checkpoint {p}: corrupt or not a marl_atc checkpoint "
                           f"({type(err).__name__}: {err})")
             continue
-        layer = str((config.get("model") or {}).get("layer", "learned")).upper()
         density = config.get("density")
-        loaded.append(Loaded(path=p, policy=policy, layer=layer,
+        loaded.append(Loaded(path=p, policy=policy, method=policy.name,
                              density=None if density is None else float(density), config=config))
     if errors:
         raise EvalError("checkpoint problem(s), nothing was evaluated:\n  " + "\n  ".join(errors))
@@ -116,19 +115,19 @@ def plan_cells(cfg: EvalConfig, loaded: list[Loaded], warn: Callable[[str], None
     """Cells per density: the listed baselines (the DEP twin's baseline first when listed),
     then the learned methods (sorted by name)."""
     densities = [float(d) for d in cfg.densities]
-    by_layer: dict[str, list[Loaded]] = {}
+    by_method: dict[str, list[Loaded]] = {}
     for ck in loaded:
-        by_layer.setdefault(ck.layer, []).append(ck)
+        by_method.setdefault(ck.method, []).append(ck)
     cells = []
     order = sorted(cfg.baselines, key=lambda b: b != cfg.dep_twin)
     for d in densities:
         cells += [Cell(method=b, density=d, baseline=b) for b in order]
-        for layer in sorted(by_layer):
-            cks = by_layer[layer]
+        for method in sorted(by_method):
+            cks = by_method[method]
             if cfg.learned_density == "checkpoint":
                 cks = [c for c in cks if c.density is None or np.isclose(c.density, d)]
             if cks:
-                cells.append(Cell(method=layer, density=d, checkpoints=cks))
+                cells.append(Cell(method=method, density=d, checkpoints=cks))
     if cfg.learned_density == "checkpoint":
         for ck in loaded:
             if ck.density is not None and not any(np.isclose(ck.density, d) for d in densities):

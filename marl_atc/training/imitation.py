@@ -8,8 +8,9 @@ safety under the environment's own reward.
 
 Procedure (Ross et al., 2011, DAgger), over ``rounds`` rounds:
 
-1. Collect ``steps_per_round`` decision steps of the ``B = training.n_airspaces`` training
-   airspaces (the run's own ``sim`` config).  Round 0 flies the expert; later rounds fly the
+1. Collect ``steps_per_round`` decision steps of ``B`` airspaces (``imitation.n_airspaces``,
+   default ``training.n_airspaces``) of the run's training scenario or, with
+   ``imitation.traffic="poisson"``, of evaluation-like Poisson traffic (:func:`imitation_env`).  Round 0 flies the expert; later rounds fly the
    current student (argmax), so the data covers the states the student itself reaches.  In
    every round a fraction ``explore_eps`` of the executed actions is replaced by uniform random
    ones.  The *label* is always the expert's action in the visited state.
@@ -31,11 +32,13 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from marl_atc.baselines.simple import sim_nominal_actions
 from marl_atc.models import N_ACTIONS
 from marl_atc.rl import keys as K
 from marl_atc.training.builders import NET_IN_KEYS, Modules
 
-__all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_loss", "pretrain"]
+__all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_env", "imitation_loss",
+           "pretrain"]
 
 #: Stream tag of the executed-action noise (kept apart from traffic and policy streams).
 IMITATION_STREAM = 7_101
@@ -43,6 +46,9 @@ IMITATION_STREAM = 7_101
 _KEEP = [*NET_IN_KEYS, K.ACTION_MASK_KEY]
 LABEL_KEY = (K.GROUP, "expert_action")
 WEIGHT_KEY = (K.GROUP, "imitation_weight")
+#: The nominal controller's action in the same state: where the expert's label differs, the
+#: expert is resolving a conflict (the rare samples that ``avoidance_weight`` up-weights).
+NOMINAL_KEY = (K.GROUP, "nominal_action")
 
 
 def _expert(name: str):
@@ -52,6 +58,26 @@ def _expert(name: str):
     if not hasattr(policy, "act"):
         raise ValueError(f"training.imitation.expert={name!r} is not a policy")
     return policy
+
+
+def imitation_env(cfg, seed: int):
+    """The ``AirspaceGraphEnv`` the imitation data is collected in (``training.imitation``):
+    the run's training scenario, or Poisson traffic at ``density`` in ``episode_s`` episodes
+    (slots as for the evaluation day, ``default_max_slots``)."""
+    import dataclasses
+
+    from marl_atc.rl import AirspaceGraphEnv
+
+    im = cfg.training.imitation
+    sim = cfg.sim
+    max_slots = cfg.training.max_slots
+    if im.traffic == "poisson":
+        traffic = dataclasses.replace(sim.traffic, mode="poisson", density=float(im.density),
+                                      duration_s=float(im.episode_s))
+        sim = dataclasses.replace(sim, traffic=traffic)
+        max_slots = None
+    return AirspaceGraphEnv(sim, n_airspaces=im.n_airspaces or cfg.training.n_airspaces,
+                            max_slots=max_slots, device=cfg.device, seed=seed)
 
 
 def collect_round(env, expert, student, steps: int, explore_eps: float,
@@ -81,16 +107,19 @@ def collect_round(env, expert, student, steps: int, explore_eps: float,
         rec = group.select(*(k[1] for k in _KEEP)).clone()
         rec.set(LABEL_KEY[1], torch.from_numpy(np.where(sim.controllable, label, 0)))
         rec.set(WEIGHT_KEY[1], torch.from_numpy(sim.present & sim.controllable))
+        rec.set(NOMINAL_KEY[1], torch.from_numpy(sim_nominal_actions(sim)))
         out.append(rec)
         td.set(K.ACTION_KEY, torch.from_numpy(acts.astype(np.int64)))
         _, td = env.step_and_maybe_reset(td)
     return torch.cat(out, dim=0)
 
 
-def imitation_loss(actor_net: torch.nn.Module, g: TensorDict) -> tuple[torch.Tensor, float]:
+def imitation_loss(actor_net: torch.nn.Module, g: TensorDict, avoidance_weight: float = 1.0
+                   ) -> tuple[torch.Tensor, float]:
     """Masked cross-entropy of ``actor_net``'s logits against the expert labels; returns
     ``(loss, accuracy)`` over weighted entries (``g``: ``[n, M]`` "aircraft"-group records of
-    :func:`collect_round`)."""
+    :func:`collect_round`).  Entries whose label differs from the nominal action count
+    ``avoidance_weight`` times in the loss (accuracy stays unweighted)."""
     logits = actor_net(*(g.get(k[1]) for k in NET_IN_KEYS))
     logits = logits.masked_fill(~g.get(K.ACTION_MASK_KEY[1]), torch.finfo(logits.dtype).min)
     weight = g.get(WEIGHT_KEY[1])
@@ -98,14 +127,18 @@ def imitation_loss(actor_net: torch.nn.Module, g: TensorDict) -> tuple[torch.Ten
     ce = torch.nn.functional.cross_entropy(logits.flatten(0, -2), label.flatten(),
                                            reduction="none").view_as(label)
     n = weight.sum().clamp_min(1)
-    loss = (ce * weight).sum() / n
+    w = weight.to(ce.dtype)
+    if avoidance_weight != 1.0 and NOMINAL_KEY[1] in g.keys():
+        w = w * torch.where(label != g.get(NOMINAL_KEY[1]), avoidance_weight, 1.0)
+    loss = (ce * w).sum() / w.sum().clamp_min(1e-12)
     acc = float(((logits.argmax(-1) == label) & weight).sum() / n)
     return loss, acc
 
 
 def fit_actor(actor_net: torch.nn.Module, data: TensorDict, epochs: int, minibatch_steps: int,
               lr: float, max_grad_norm: float, optimizer: torch.optim.Optimizer | None = None,
-              progress: bool = False) -> tuple[torch.optim.Optimizer, dict[str, float]]:
+              progress: bool = False, avoidance_weight: float = 1.0
+              ) -> tuple[torch.optim.Optimizer, dict[str, float]]:
     """``epochs`` passes of Adam over ``data`` (``[N, M]``); returns the optimiser (reused
     across rounds) and the last epoch's mean loss and accuracy."""
     from tqdm.auto import tqdm
@@ -117,7 +150,7 @@ def fit_actor(actor_net: torch.nn.Module, data: TensorDict, epochs: int, minibat
         tot_loss = tot_acc = 0.0
         chunks = torch.randperm(n).split(minibatch_steps)
         for idx in chunks:
-            loss, acc = imitation_loss(actor_net, data[idx])
+            loss, acc = imitation_loss(actor_net, data[idx], avoidance_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(actor_net.parameters(), max_grad_norm)
@@ -161,7 +194,7 @@ def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[s
         data = fresh if data is None else torch.cat([data, fresh], dim=0)
         net.train()
         opt, stats = fit_actor(net, data, im.epochs, im.minibatch_steps, im.lr,
-                               cfg.training.max_grad_norm, opt, progress)
+                               cfg.training.max_grad_norm, opt, progress, im.avoidance_weight)
         stats = {**stats, "imitation_samples": float(data.get(WEIGHT_KEY[1]).sum())}
         if logger is not None:
             log_scalars(logger, stats, r + 1 - im.rounds)

@@ -192,10 +192,10 @@ def _train(cfg: TrainConfig) -> dict[str, Any]:
 
     logger = make_logger(cfg.logger, run_dir, config_dict)
     if state is None and cfg.training.imitation.rounds > 0:
-        from marl_atc.training.imitation import IMITATION_STREAM, pretrain
+        from marl_atc.training.imitation import IMITATION_STREAM, imitation_env, pretrain
 
         im_seed = int(np.random.SeedSequence([cfg.seed, IMITATION_STREAM]).generate_state(1)[0])
-        pretrain(cfg, modules, functools.partial(build_env, cfg, im_seed), cfg.seed, logger)
+        pretrain(cfg, modules, functools.partial(imitation_env, cfg, im_seed), cfg.seed, logger)
         checkpoint(LAST)        # a resumed run continues after the imitation phase
     metrics: dict[str, float] = {}
     if not _budget_reached(cfg, counters):
