@@ -438,12 +438,31 @@ def test_imitation_loss_matches_manual_cross_entropy():
     assert acc == 0.0
 
 
+def test_compact_moves_present_aircraft_first_with_their_graph():
+    from marl_atc.training.imitation import _compact, concat_records
+
+    present = np.array([[False, True, False, True], [True, False, False, False]])
+    obs = torch.arange(2 * 4, dtype=torch.float32).view(2, 4, 1)
+    adj = torch.zeros(2, 4, 4, dtype=torch.bool)
+    adj[0, 1, 3] = adj[0, 3, 1] = True
+    rec = TensorDict({"observation": obs, "adj_all": adj,
+                      "action_mask": torch.ones(2, 4, 7, dtype=torch.bool)}, batch_size=[2, 4])
+    out = _compact(rec, present)
+    assert out.shape == (2, 2)
+    assert out["observation"][0, :, 0].tolist() == [1.0, 3.0]     # slots 1, 3 of airspace 0
+    assert out["observation"][1, 0, 0].item() == 4.0
+    assert out["adj_all"][0].tolist() == [[False, True], [True, False]]
+    both = concat_records([out, _compact(rec, np.ones((2, 4), bool))])
+    assert both.shape == (4, 4)
+    assert both["action_mask"][:2, 2:].all() and not both["adj_all"][:2, 2:].any()
+
+
 def test_expert_round_labels_are_the_expert_trajectory():
     """Round 0 without noise flies the expert: every executed action is its label, and the
     stored states equal those of the expert flying a separate copy of the same airspaces."""
     from marl_atc.baselines import make_policy
     from marl_atc.training.builders import build_env
-    from marl_atc.training.imitation import LABEL_KEY, collect_round
+    from marl_atc.training.imitation import LABEL_KEY, _compact, _pad_slots, collect_round
 
     cfg = tiny_config(Path("/nonexistent"))
     env = build_env(cfg, seed=5)
@@ -455,11 +474,13 @@ def test_expert_round_labels_are_the_expert_trajectory():
     expert.reset(twin.sim, [0, 1])
     td = twin.reset()
     for t in range(30):
-        rows = slice(t * 2, t * 2 + 2)
-        assert torch.equal(data[rows].get("observation"), td.get(K.OBS_KEY))
         acts = expert.act(twin.sim)
-        assert torch.equal(data[rows].get(LABEL_KEY[1]),
-                           torch.from_numpy(np.where(twin.sim.controllable, acts, 0)))
+        rec = td.get(K.GROUP).select("observation", "adj_c1").clone()
+        rec.set(LABEL_KEY[1], torch.from_numpy(np.where(twin.sim.controllable, acts, 0)))
+        want = _pad_slots(_compact(rec, twin.sim.present), data.shape[1])
+        got = data[t * 2:t * 2 + 2]
+        for key in ("observation", "adj_c1", LABEL_KEY[1]):
+            assert torch.equal(got.get(key), want.get(key)), (t, key)
         td.set(K.ACTION_KEY, torch.from_numpy(acts))
         _, td = twin.step_and_maybe_reset(td)
 

@@ -44,6 +44,7 @@ __all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_env", "i
 IMITATION_STREAM = 7_101
 
 _KEEP = [*NET_IN_KEYS, K.ACTION_MASK_KEY]
+_ADJ = {k[1] for k in K.ADJ_KEYS}
 LABEL_KEY = (K.GROUP, "expert_action")
 WEIGHT_KEY = (K.GROUP, "imitation_weight")
 #: The nominal controller's action in the same state: where the expert's label differs, the
@@ -80,14 +81,55 @@ def imitation_env(cfg, seed: int):
                             max_slots=max_slots, device=cfg.device, seed=seed)
 
 
+def _compact(rec: TensorDict, present: np.ndarray) -> TensorDict:
+    """``rec`` ``[B, M]`` with each airspace's present aircraft moved to the front (stable) and
+    the slots cut to the largest present count ``P`` (≥ 1): ``[B, P]``.  The nets are
+    permutation-equivariant and padding-invariant, and Poisson traffic leaves most of its 64+
+    slots empty, so this cuts the fitting cost several-fold."""
+    p = max(1, int(present.sum(axis=1).max()))
+    order = torch.from_numpy(np.argsort(~present, axis=1, kind="stable")[:, :p])
+    rows = torch.arange(present.shape[0])[:, None]
+    out = {}
+    for key, value in rec.items():
+        value = value[rows, order]
+        if key in _ADJ:
+            value = value[rows[:, :, None], torch.arange(p)[None, :, None], order[:, None, :]]
+        out[key] = value
+    return TensorDict(out, batch_size=[present.shape[0], p])
+
+
+def _pad_slots(rec: TensorDict, p: int) -> TensorDict:
+    """``rec`` ``[n, P0]`` padded with empty slots to ``[n, p]`` (absent: all actions allowed,
+    as the env marks empty slots)."""
+    n, p0 = rec.shape
+    if p0 == p:
+        return rec
+    out = {}
+    for key, value in rec.items():
+        pad = [0, 0] * (value.ndim - 2) + [0, p - p0]
+        if key in _ADJ:
+            pad = [0, p - p0, 0, p - p0]
+        fill = True if key == K.ACTION_MASK_KEY[1] else 0
+        out[key] = torch.nn.functional.pad(value, pad, value=fill) if value.dtype != torch.bool \
+            else torch.nn.functional.pad(value.to(torch.uint8), pad, value=int(fill)).bool()
+    return TensorDict(out, batch_size=[n, p])
+
+
+def concat_records(records: list[TensorDict]) -> TensorDict:
+    """Stack ``[n_i, P_i]`` records into ``[Σn_i, max P_i]`` (padding with empty slots)."""
+    p = max(r.shape[1] for r in records)
+    return torch.cat([_pad_slots(r, p) for r in records], dim=0)
+
+
 def collect_round(env, expert, student, steps: int, explore_eps: float,
                   rng: np.random.Generator, progress: bool = False) -> TensorDict:
-    """``steps`` decision steps of ``env`` (an ``AirspaceGraphEnv``); returns ``[steps·B, M]``.
+    """``steps`` decision steps of ``env`` (an ``AirspaceGraphEnv``); returns ``[steps·B, P]``
+    with each step's present aircraft first (``_compact``; P = the largest count seen).
 
     Flies ``student`` (a policy on the core, or ``None`` for the expert itself), with a fraction
     ``explore_eps`` of actions replaced at random; stores the network inputs, the action mask,
-    the expert's action as the label, and a weight (1 where the aircraft is present and
-    controllable).
+    the expert's action as the label, the nominal controller's action, and a weight (1 where
+    the aircraft is present and controllable).
     """
     from tqdm.auto import tqdm
 
@@ -108,10 +150,10 @@ def collect_round(env, expert, student, steps: int, explore_eps: float,
         rec.set(LABEL_KEY[1], torch.from_numpy(np.where(sim.controllable, label, 0)))
         rec.set(WEIGHT_KEY[1], torch.from_numpy(sim.present & sim.controllable))
         rec.set(NOMINAL_KEY[1], torch.from_numpy(sim_nominal_actions(sim)))
-        out.append(rec)
+        out.append(_compact(rec, sim.present))
         td.set(K.ACTION_KEY, torch.from_numpy(acts.astype(np.int64)))
         _, td = env.step_and_maybe_reset(td)
-    return torch.cat(out, dim=0)
+    return concat_records(out)
 
 
 def imitation_loss(actor_net: torch.nn.Module, g: TensorDict, avoidance_weight: float = 1.0
@@ -191,7 +233,7 @@ def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[s
         with torch.no_grad():
             fresh = collect_round(env, expert, student, im.steps_per_round, im.explore_eps, rng,
                                   progress)
-        data = fresh if data is None else torch.cat([data, fresh], dim=0)
+        data = fresh if data is None else concat_records([data, fresh])
         net.train()
         opt, stats = fit_actor(net, data, im.epochs, im.minibatch_steps, im.lr,
                                cfg.training.max_grad_norm, opt, progress, im.avoidance_weight)
