@@ -136,6 +136,14 @@ def test_init_from_warm_starts_networks_not_counters(tmp_path):
         train(tiny_config(tmp_path / "d", init_from=str(tmp_path / "nope.pt")))
 
 
+def test_fresh_start_drops_rows_of_a_run_killed_before_its_first_checkpoint(tmp_path):
+    train(tiny_config(tmp_path, max_updates=2))
+    (tmp_path / "last.pt").unlink()
+    (tmp_path / "final.pt").unlink()
+    train(tiny_config(tmp_path, max_updates=1))
+    assert [s for s, _ in csv_rows(tmp_path, "loss_objective")] == [1]
+
+
 def test_resume_trims_rows_logged_after_last_checkpoint(tmp_path):
     cfg = tiny_config(tmp_path, max_updates=3)
     cfg.checkpoint_every = 2

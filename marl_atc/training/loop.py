@@ -190,6 +190,9 @@ def _train(cfg: TrainConfig) -> dict[str, Any]:
             "actor_spec": {"obs_dim": obs_dim, "n_actions": n_actions},
         })
 
+    if state is None and cfg.logger.backend == "csv":
+        # Rows of a run killed before its first checkpoint: this fresh start replaces them.
+        trim_csv_scalars(run_dir, cfg.logger.exp_name, -(2**62))
     logger = make_logger(cfg.logger, run_dir, config_dict)
     if state is None and cfg.training.imitation.rounds > 0:
         from marl_atc.training.imitation import IMITATION_STREAM, imitation_env, pretrain
