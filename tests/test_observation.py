@@ -47,7 +47,12 @@ def reference_intruders(sim, b, i, k, kind, lookahead_s):
             miss_h = math.hypot(dx + t * dvx, dy + t * dvy)
             miss_z = dz + t * dvz
             if miss_h < air.c2_radius_m and abs(miss_z) < air.c2_half_height_m:
-                key = t - 2 * lookahead_s
+                key = t / lookahead_s - 10.0          # predicted intrusion: soonest first
+            elif t > 0:                                # approaching: closest CPA first
+                key = min(max(miss_h / air.c2_radius_m, abs(miss_z) / air.c2_half_height_m),
+                          999.0)
+            else:                                      # diverging: by distance
+                key = 1000.0 + dist / air.c1_radius_m
             feats += [t / lookahead_s, min(miss_h / air.c2_radius_m, 4.0),
                       min(max(miss_z / air.c2_half_height_m, -4.0), 4.0)]
         rows.append((key, j, feats))

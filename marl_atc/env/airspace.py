@@ -62,8 +62,8 @@ Per aircraft, from :mod:`marl_atc.sim.observation` (float32):
 * with ``intruder_features="cpa"``, 3 more per intruder (10 each) - time to the closest point of
   approach within ``cpa_lookahead_s`` (300 s) over that lookahead, the horizontal miss there over
   ``R_C2`` and the vertical separation there over ``H_C2`` (both clipped to ±4) - and the K
-  intruders are ordered by threat: predicted C2 intrusions first (soonest first), then by
-  distance.
+  intruders are ordered by threat: predicted C2 intrusions first (soonest first), then other
+  approaching aircraft by how close their CPA comes, then diverging ones by distance.
 
 The observation returned together with ``terminated=True`` is the aircraft's final own state
 (outside the circle after an exit) with an all-zero intruder block; its value is 0, so learners

@@ -13,7 +13,8 @@ distance / R_C1 and a validity flag (0 when fewer than K other aircraft are pres
 intruder (``CPA_FEATURES``) - the closest point of approach of the straight-line extrapolation
 within ``SimConfig.cpa_lookahead_s``: time to it / lookahead, horizontal miss / R_C2 and vertical
 separation there / H_C2 (both clipped to ±4) - and orders intruders by threat: predicted C2
-intrusions first, soonest first, then the rest by horizontal distance.  Relative positions and
+intrusions first, soonest first; then other approaching aircraft by how close their CPA comes
+(just-resolved conflicts, which a resolver must keep watching); then diverging ones by distance.  Relative positions and
 velocities determine these, but a small MLP would have to learn a division to get them.
 """
 
@@ -97,9 +98,15 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
         hd = sim.hdist_m
         if kind == "cpa":
             t_cpa, miss_h, miss_z, pred = _cpa_blocks(sim, air, lookahead_s)
-            # Two tiers: predicted C2 intrusions by time to CPA, then the rest by distance
-            # (absent aircraft have hd = inf and stay last).
-            key = np.where(pred & np.isfinite(hd), t_cpa - 2.0 * lookahead_s, hd)
+            # Three tiers (absent aircraft have hd = inf and stay last): predicted C2 intrusions
+            # by time to CPA; other approaching aircraft by how close their CPA comes
+            # (max(miss_h/R_C2, |miss_z|/H_C2) >= 1: just-resolved conflicts first, which a
+            # resolver must keep watching); then diverging ones by distance.
+            closeness = np.minimum(np.maximum(miss_h / air.c2_radius_m,
+                                              np.abs(miss_z) / air.c2_half_height_m), 999.0)
+            key = np.where(t_cpa > 0.0, closeness, 1000.0 + hd / air.c1_radius_m)
+            key = np.where(pred, t_cpa / lookahead_s - 10.0, key)
+            key = np.where(np.isfinite(hd), key, np.inf)
         else:
             key = hd
         order = np.argsort(key, axis=-1, kind="stable")[..., :kk]      # [B, M, kk]
