@@ -180,10 +180,14 @@ class TrainingConfig:
                      "ppo_minibatches", "num_collectors"):
             _require(_positive_int(getattr(self, name)),
                      f"training.{name} must be a positive integer, got {getattr(self, name)!r}")
-        for name in ("max_slots", "max_updates"):
-            value = getattr(self, name)
-            _require(value is None or _positive_int(value),
-                     f"training.{name} must be a positive integer or null, got {value!r}")
+        _require(self.max_slots is None or _positive_int(self.max_slots),
+                 f"training.max_slots must be a positive integer or null, got "
+                 f"{self.max_slots!r}")
+        # 0 updates: only the imitation phase (or a warm start) makes the policy.
+        _require(self.max_updates is None or (isinstance(self.max_updates, int)
+                                              and self.max_updates >= 0),
+                 f"training.max_updates must be an integer >= 0 or null, got "
+                 f"{self.max_updates!r}")
         _require(self.max_wall_time_s is None or self.max_wall_time_s > 0,
                  f"training.max_wall_time_s must be positive or null, got {self.max_wall_time_s!r}")
         for name in ("lr_actor", "lr_critic", "max_grad_norm", "clip_epsilon", "reward_scale"):

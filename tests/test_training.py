@@ -529,3 +529,14 @@ def test_imitation_env_poisson_traffic_leaves_training_config_alone():
     assert cfg.sim.traffic.mode == "training"
     with pytest.raises(ValueError, match="imitation.traffic"):
         ImitationConfig(traffic="metro").validate()
+
+
+def test_imitation_only_run_with_zero_rl_updates(tmp_path):
+    cfg = tiny_config(tmp_path, max_updates=0)
+    cfg.training.imitation = ImitationConfig(rounds=1, expert="nominal", steps_per_round=10,
+                                             epochs=1)
+    summary = train(cfg)
+    assert summary["counters"]["updates"] == 0
+    actor, config = load_actor(summary["final_checkpoint"])
+    assert config["training"]["imitation"]["rounds"] == 1
+    assert [s for s, _ in csv_rows(tmp_path, "imitation_loss")] == [0]
