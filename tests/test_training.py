@@ -411,6 +411,10 @@ def test_export_policy_is_small_and_evaluates(tmp_path):
     for k, v in net.state_dict().items():
         assert torch.equal(actor.state_dict()[k], v)
     assert cfg["model"]["layer"] == "gcn"
+    labelled = export_policy(src, tmp_path / "gcn-x_seed0.pt", variant="x")
+    from marl_atc.baselines import load_learned_policy
+    assert load_learned_policy(labelled)[0].name == "GCN-x"
+    assert load_learned_policy(dst)[0].name == "GCN"
 
 
 # --------------------------------------------------------------------------- imitation phase

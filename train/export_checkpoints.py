@@ -1,8 +1,10 @@
 """Copy every final.pt of a training sweep as a small evaluation-only checkpoint.
 
     python train/export_checkpoints.py multirun/paper-grid results/paper-grid/checkpoints
+    python train/export_checkpoints.py runs/variants/x results/variants/checkpoints --variant x
 
-Each copy is named ``<layer>_seed<seed>.pt`` from its stored config, holds the actor, critic,
+Each copy is named ``<layer>_seed<seed>.pt`` (``<layer>-<variant>_seed<seed>.pt`` for a variant
+other than "paper") from its stored config (``--variant`` relabels it first), holds the actor, critic,
 config and counters (no optimiser/RNG state: it evaluates but cannot resume), and is written
 atomically (``marl_atc.training.checkpoint.export_policy``).
 """
@@ -18,6 +20,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description="export a sweep's final.pt files")
     parser.add_argument("sweep_dir")
     parser.add_argument("out_dir")
+    parser.add_argument("--variant", default=None,
+                        help="store this variant name in the copies (method GAT-<variant>)")
     args = parser.parse_args()
     found = sorted(Path(args.sweep_dir).rglob("final.pt"))
     if not found:
@@ -25,11 +29,13 @@ def main() -> None:
         sys.exit(2)
     for src in found:
         cfg = load_checkpoint(src)["config"]
-        dst = Path(args.out_dir) / f"{cfg['model']['layer']}_seed{cfg['seed']}.pt"
+        variant = args.variant or cfg.get("variant") or "paper"
+        stem = cfg["model"]["layer"] + ("" if variant == "paper" else f"-{variant}")
+        dst = Path(args.out_dir) / f"{stem}_seed{cfg['seed']}.pt"
         if dst.exists():
             print(f"error: {dst} exists (two runs with the same layer and seed?)", file=sys.stderr)
             sys.exit(2)
-        export_policy(src, dst)
+        export_policy(src, dst, variant=args.variant)
         print(f"{src} -> {dst} ({dst.stat().st_size / 1e6:.2f} MB)")
 
 

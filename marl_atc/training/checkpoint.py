@@ -92,15 +92,20 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     return state
 
 
-def export_policy(src: str | os.PathLike, dst: str | os.PathLike) -> Path:
+def export_policy(src: str | os.PathLike, dst: str | os.PathLike, variant: str | None = None
+                  ) -> Path:
     """Write a small, evaluation-only copy of checkpoint ``src`` to ``dst`` (atomically).
 
     Keeps the networks, the config, the counters and the actor spec; drops the optimiser moments
     and RNG states (two thirds of the file), so the copy evaluates (``load_actor``) but cannot
-    resume training.  Marked with ``"exported_from"``.
+    resume training.  Marked with ``"exported_from"``.  ``variant`` relabels the stored
+    ``config["variant"]`` (the method name in evaluation tables), e.g. for an exploratory run
+    configured by command-line overrides rather than a ``variant=`` config.
     """
     state = load_checkpoint(src)
     small = {**state, "optimizer": {}, "rng": {}, "exported_from": str(src)}
+    if variant is not None:
+        small["config"] = {**state["config"], "variant": str(variant)}
     return save_checkpoint(dst, small)
 
 
