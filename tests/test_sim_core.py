@@ -393,3 +393,53 @@ def test_adjacency_arrays_are_not_live_views():
     for _ in range(400):
         sim.step(noop(sim))
     assert np.array_equal(c2, kept)
+
+
+def test_predicted_separation_potential_against_loop_and_in_reward():
+    """Φ's predicted-separation term equals a per-pair loop; a head-on pair 60 km apart at the
+    same level has the full −c; turning away pays through the shaping at once."""
+    from marl_atc.sim.config import RewardConfig
+
+    rew = RewardConfig(predicted_conflict_potential=2.0, predicted_margin=2.0)
+    sim = scenario_sim([ac(0, 0, 90.0), ac(60_000, 0, 270.0), ac(0, 40_000, 180.0, z=9000.0)],
+                       reward=rew)
+    air = sim.config.airspace
+
+    def loop_phi(i):
+        worst = 0.0
+        for j in np.flatnonzero(sim.present[0]):
+            if j == i:
+                continue
+            hi, hj = math.radians(sim.heading_deg[0, i]), math.radians(sim.heading_deg[0, j])
+            dx, dy = sim.x_m[0, j] - sim.x_m[0, i], sim.y_m[0, j] - sim.y_m[0, i]
+            dz = sim.z_m[0, j] - sim.z_m[0, i]
+            dvx = sim.speed_mps[0, j] * math.sin(hj) - sim.speed_mps[0, i] * math.sin(hi)
+            dvy = sim.speed_mps[0, j] * math.cos(hj) - sim.speed_mps[0, i] * math.cos(hi)
+            dvz = sim.vz_mps[0, j] - sim.vz_mps[0, i]
+            vv = dvx ** 2 + dvy ** 2
+            t = 0.0 if vv == 0 else min(max(-(dx * dvx + dy * dvy) / vv, 0.0), 300.0)
+            if t <= 0:
+                continue
+            close = max(math.hypot(dx + t * dvx, dy + t * dvy) / air.c2_radius_m,
+                        abs(dz + t * dvz) / air.c2_half_height_m)
+            worst = max(worst, min(max(1 - close / 2.0, 0.0), 1.0))
+        return -2.0 * worst
+
+    def goal_phi(i):
+        z, sp, h = (d[0, i] for d in sim.diffs())
+        return -0.1 * float(goal_distance_steps(z, sp, h, air))
+
+    # no aircraft has a C1 neighbour (30 km / 1200 m): Φ = goal term + separation term
+    assert sim.phi[0, 0] == pytest.approx(-2.0)       # at its goal, head-on threat in full
+    for i in range(3):
+        assert sim.phi[0, i] == pytest.approx(goal_phi(i) + loop_phi(i), abs=1e-9)
+    acts = noop(sim)
+    acts[0, 0] = 6                                   # turn right, away from the head-on line
+    res = sim.step(acts)
+    assert not sim.any_c1[0, :3].any()
+    for i in range(3):
+        assert sim.phi[0, i] == pytest.approx(goal_phi(i) + loop_phi(i), abs=1e-9)
+    assert loop_phi(0) > -2.0                        # the predicted miss widened
+    assert res.reward[0, 0] == pytest.approx(0.99 * sim.phi[0, 0] - (-2.0), abs=1e-9)
+    with pytest.raises(ValueError, match="predicted_conflict_potential"):
+        RewardConfig(predicted_conflict_potential=-1.0).validate()

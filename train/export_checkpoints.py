@@ -4,9 +4,9 @@
     python train/export_checkpoints.py runs/variants/x results/variants/checkpoints --variant x
 
 Each copy is named ``<layer>_seed<seed>.pt`` (``<layer>-<variant>_seed<seed>.pt`` for a variant
-other than "paper") from its stored config (``--variant`` relabels it first), holds the actor, critic,
-config and counters (no optimiser/RNG state: it evaluates but cannot resume), and is written
-atomically (``marl_atc.training.checkpoint.export_policy``).
+other than "paper") from its stored config (``--variant`` relabels it first), holds the
+actor, critic, config and counters (no optimiser/RNG state: it evaluates but cannot resume),
+and is written atomically (``marl_atc.training.checkpoint.export_policy``).
 """
 
 import argparse

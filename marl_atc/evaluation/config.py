@@ -28,7 +28,8 @@ class EvalConfig:
     ``checkpoints``; they are grouped by method - the graph layer and variant stored in each
     checkpoint ("GAT", "GCN", "GAT-<variant>") - and its stored ``density``.
     ``learned_density="checkpoint"`` evaluates each group at its stored density (if listed in
-    ``densities``); ``"all"`` evaluates every method's checkpoints at every density.  Baselines fly every density with B = len(seeds).
+    ``densities``); ``"all"`` evaluates every method's checkpoints at every density.  Baselines
+    fly every density with B = len(seeds).
     """
 
     sweep_dir: str | None = None

@@ -87,14 +87,23 @@ class RewardConfig:
     # goal term there: under "zero", entering a neighbour's C1 lifts Φ from -k·(goal distance) to
     # 0, a shaping bonus for approaching traffic (and a penalty for leaving it).
     c1_potential: str = "zero"
+    # Predicted-separation potential ("beat it" variant; 0 = SPEC): Φ gains
+    # −c·max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2)/margin, 0, 1) over the neighbours j
+    # still approaching (straight-line CPA within cpa_lookahead_s).  A maneuver that widens a
+    # predicted miss is rewarded at once instead of only when C2 is (not) entered later.
+    predicted_conflict_potential: float = 0.0
+    predicted_margin: float = 2.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
         _require(self.c1_potential in C1_POTENTIALS,
                  f"reward.c1_potential must be one of {C1_POTENTIALS}, got {self.c1_potential!r}")
         _require(0.0 < self.gamma <= 1.0, f"reward.gamma must be in (0, 1], got {self.gamma!r}")
+        _require(self.predicted_conflict_potential >= 0 and self.predicted_margin > 0,
+                 "reward.predicted_conflict_potential must be >= 0 and reward.predicted_margin "
+                 "> 0")
         for name in ("goal_reward", "conflict_penalty", "crash_penalty", "goal_potential_k",
-                     "conflict_potential_b"):
+                     "conflict_potential_b", "predicted_conflict_potential", "predicted_margin"):
             _require(math.isfinite(getattr(self, name)), f"reward.{name} must be finite")
 
 

@@ -183,6 +183,7 @@ class _Consts:
         self.crash_penalty, self.gamma = a(rew.crash_penalty), a(rew.gamma)
         self.neg_k, self.b = a(-rew.goal_potential_k), a(rew.conflict_potential_b)
         self.c1_zero = rew.c1_potential == "zero"
+        self.sep_potential = rew.predicted_conflict_potential > 0
         self.inf_bm = np.full(b * m, np.inf)
 
 
@@ -754,7 +755,22 @@ class BatchedAirspace:
         if self._any_c2:
             near = self._near
             phi = np.where(near < c.one, c.b * (near - c.one), phi)
+        if c.sep_potential:
+            phi = phi + self._separation_potential()
         return np.where(self.controllable, phi, c.zero)
+
+    def _separation_potential(self) -> np.ndarray:
+        """``reward.separation_potential`` over the present pairs (dense ``[B, M, M]``; only
+        computed when ``reward.predicted_conflict_potential > 0``)."""
+        from .observation import cpa_blocks
+        from .reward import separation_potential
+
+        cfg = self.config
+        p = self.present
+        valid = p[:, :, None] & p[:, None, :] & ~np.eye(self.n_slots, dtype=bool)
+        with np.errstate(invalid="ignore", divide="ignore"):   # empty slots hold stale values
+            t, miss_h, miss_z, _ = cpa_blocks(self, cfg.airspace, cfg.cpa_lookahead_s)
+            return separation_potential(t, miss_h, miss_z, valid, cfg.airspace, cfg.reward)
 
     def action_mask(self) -> np.ndarray:
         """``[B, M, 7]`` bool: all actions for controllable aircraft (and empty slots, so a

@@ -14,8 +14,9 @@ intruder (``CPA_FEATURES``) - the closest point of approach of the straight-line
 within ``SimConfig.cpa_lookahead_s``: time to it / lookahead, horizontal miss / R_C2 and vertical
 separation there / H_C2 (both clipped to ±4) - and orders intruders by threat: predicted C2
 intrusions first, soonest first; then other approaching aircraft by how close their CPA comes
-(just-resolved conflicts, which a resolver must keep watching); then diverging ones by distance.  Relative positions and
-velocities determine these, but a small MLP would have to learn a division to get them.
+(just-resolved conflicts, which a resolver must keep watching); then diverging ones by
+distance.  Relative positions and velocities determine these, but a small MLP would have to
+learn a division to get them.
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def own_features(sim, air: AirspaceConfig) -> np.ndarray:
     return np.moveaxis(feats, 0, -1)
 
 
-def _cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
+def cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     """Dense pairwise CPA of the straight-line extrapolation, each ``[B, M, M]``:
     ``(t_cpa_s, miss_h_m, miss_z_m, predicted_c2)`` (row = own aircraft, column = intruder)."""
     h = np.deg2rad(sim.heading_deg)
@@ -97,7 +98,7 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
     if kk > 0:
         hd = sim.hdist_m
         if kind == "cpa":
-            t_cpa, miss_h, miss_z, pred = _cpa_blocks(sim, air, lookahead_s)
+            t_cpa, miss_h, miss_z, pred = cpa_blocks(sim, air, lookahead_s)
             # Three tiers (absent aircraft have hd = inf and stay last): predicted C2 intrusions
             # by time to CPA; other approaching aircraft by how close their CPA comes
             # (max(miss_h/R_C2, |miss_z|/H_C2) >= 1: just-resolved conflicts first, which a

@@ -38,6 +38,22 @@ def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray, any_c1: np.nd
     return np.where(controllable, phi, 0.0)
 
 
+def separation_potential(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np.ndarray,
+                         valid_pair: np.ndarray, air: AirspaceConfig, rew: RewardConfig
+                         ) -> np.ndarray:
+    """The predicted-separation term of Φ, ``[B, M]`` from pairwise ``[B, M, M]`` CPA arrays
+    (row = own aircraft): ``−c·max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2)/margin, 0, 1)``
+    over valid pairs still approaching (``t_cpa > 0``); 0 without any.  ``c`` =
+    ``rew.predicted_conflict_potential`` (0 turns it off), ``margin`` = ``rew.predicted_margin``.
+    """
+    closeness = np.maximum(miss_h_m / air.c2_radius_m, np.abs(miss_z_m) / air.c2_half_height_m)
+    threat = np.clip(1.0 - closeness / rew.predicted_margin, 0.0, 1.0)
+    threat = np.where(valid_pair & (t_cpa_s > 0.0), threat, 0.0)
+    if threat.shape[-1] == 0:
+        return np.zeros(threat.shape[:-1])
+    return -rew.predicted_conflict_potential * threat.max(axis=-1)
+
+
 def step_reward(crashed: np.ndarray, in_c2: np.ndarray, goal: np.ndarray, was_controllable:
                 np.ndarray, phi_before: np.ndarray, phi_after: np.ndarray,
                 rew: RewardConfig, any_crash: bool | None = None) -> np.ndarray:

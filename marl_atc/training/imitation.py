@@ -10,10 +10,11 @@ Procedure (Ross et al., 2011, DAgger), over ``rounds`` rounds:
 
 1. Collect ``steps_per_round`` decision steps of ``B`` airspaces (``imitation.n_airspaces``,
    default ``training.n_airspaces``) of the run's training scenario or, with
-   ``imitation.traffic="poisson"``, of evaluation-like Poisson traffic (:func:`imitation_env`).  Round 0 flies the expert; later rounds fly the
-   current student (argmax), so the data covers the states the student itself reaches.  In
-   every round a fraction ``explore_eps`` of the executed actions is replaced by uniform random
-   ones.  The *label* is always the expert's action in the visited state.
+   ``imitation.traffic="poisson"``, of evaluation-like Poisson traffic (:func:`imitation_env`).
+   Round 0 flies the expert; later rounds fly the current student (argmax), so the data covers
+   the states the student itself reaches. In every round a fraction ``explore_eps`` of the
+   executed actions is replaced by uniform random ones. The *label* is always the expert's
+   action in the visited state.
 2. Fit the actor on all data so far: masked cross-entropy over present, controllable aircraft
    (an uncontrollable aircraft's only action carries no information), ``epochs`` passes of
    Adam over minibatches of ``minibatch_steps`` airspace-steps (each keeps its whole graph).
