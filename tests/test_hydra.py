@@ -97,3 +97,38 @@ def test_joblib_sweep_of_two_tiny_jobs(tmp_path):
         assert state["config"]["model"]["layer"] == layer
         assert state["config"]["run_dir"] == str(sweep / name)
         assert (sweep / name / "train" / "scalars" / "loss_objective.csv").is_file()
+
+
+VARIANTS = sorted(p.stem for p in (CONF / "variant").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_every_variant_composes_and_names_itself(variant):
+    """Each "beat it" variant is a named config: it composes on the grid's training config, its
+    label is its file name, and every value passes validation except the existence of a
+    warm-start checkpoint of a seed that was not trained."""
+    cfg = compose_train("training=grid", f"variant={variant}")
+    assert cfg.variant == variant
+    if cfg.training.init_from:
+        assert "seed0" in compose_train("training=grid", f"variant={variant}",
+                                        "seed=0").training.init_from
+        cfg.training.init_from = None
+    cfg.validate()
+
+
+def test_paper_variant_is_the_plain_config():
+    assert compose_train("training=grid", "variant=paper") == compose_train("training=grid")
+
+
+def test_variant_equals_the_overrides_of_its_exploratory_run():
+    """dagger_cpa6 was first run with command-line overrides (results/variants/COMMANDS.md);
+    the named config composes to the same settings."""
+    named = compose_train("training=grid", "variant=dagger_cpa6")
+    cli = compose_train(
+        "training=grid", "training.max_updates=1", "training.critic_warmup_updates=1",
+        "training.imitation.rounds=4", "training.imitation.steps_per_round=720",
+        "training.imitation.epochs=6", "training.imitation.traffic=poisson",
+        "training.imitation.episode_s=7200", "training.imitation.n_airspaces=8",
+        "sim.intruder_features=cpa", "sim.n_intruders=6")
+    cli.variant = named.variant
+    assert named == cli

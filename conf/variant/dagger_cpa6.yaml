@@ -1,0 +1,19 @@
+# @package _global_
+# DAgger from MVP on evaluation-like Poisson traffic (1x, 2-hour episodes, other seeds than any
+# evaluation) with 6 intruders' CPA features.  Use with training=grid.
+variant: dagger_cpa6
+training:
+  max_updates: 1
+  critic_warmup_updates: 1
+  imitation:
+    rounds: 4
+    expert: mvp
+    steps_per_round: 720
+    epochs: 6
+    traffic: poisson
+    density: 1.0
+    episode_s: 7200.0
+    n_airspaces: 8
+sim:
+  n_intruders: 6
+  intruder_features: cpa
