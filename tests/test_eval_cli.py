@@ -184,3 +184,19 @@ def test_merge_of_split_jobs_equals_one_job(tmp_path):
         merge_results([a, a], tmp_path / "dup")
     with pytest.raises(FileExistsError):
         merge_results([a, b], tmp_path / "merged")
+
+
+def test_expert_agreement_script(tmp_path):
+    """eval/expert_agreement.py runs on a checkpoint and reports shares in [0, 1]; a missing
+    checkpoint is a clear error (exit 2)."""
+    ck = make_checkpoint(tmp_path / "ck.pt")
+    script = SCRIPT.parent / "expert_agreement.py"
+    proc = subprocess.run([sys.executable, str(script), str(ck), "--hours", "0.1",
+                           "--airspaces", "2"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "agreement on resolution steps" in proc.stdout
+    share = float(proc.stdout.split("resolution steps:")[1].split()[0])
+    assert 0.0 <= share <= 1.0
+    bad = subprocess.run([sys.executable, str(script), str(tmp_path / "nope.pt")],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "not found" in bad.stderr

@@ -1,0 +1,78 @@
+"""How often a learned policy takes the expert's action, in states the expert itself reaches.
+
+    python eval/expert_agreement.py CHECKPOINT [--expert mvp] [--hours 1] [--airspaces 4]
+        [--density 1.0] [--seed 123]
+
+Flies ``--airspaces`` Poisson airspaces of ``--hours`` hours with the expert (the states are the
+expert's), and reports, over present and controllable aircraft: the share of steps where the
+policy's greedy action equals the expert's; the share of *resolution* steps (the expert's action
+differs from the nominal controller's, i.e. the expert is resolving or holding for a conflict)
+and the agreement on them; the policy's deviations from nominal where the expert flies
+nominally; and the confusion matrix on resolution steps (rows: expert action, columns: policy).
+Used in docs/variants.md to explain why imitation students solve fewer conflicts than MVP.
+"""
+
+import argparse
+import sys
+
+import numpy as np
+import torch
+
+from marl_atc.baselines import make_policy
+from marl_atc.rl import AirspaceGraphEnv
+from marl_atc.sim import SimConfig
+from marl_atc.training.checkpoint import load_actor
+from marl_atc.training.imitation import LABEL_KEY, NOMINAL_KEY, WEIGHT_KEY, collect_round
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint")
+    parser.add_argument("--expert", default="mvp")
+    parser.add_argument("--hours", type=float, default=1.0)
+    parser.add_argument("--airspaces", type=int, default=4)
+    parser.add_argument("--density", type=float, default=1.0)
+    parser.add_argument("--seed", type=int, default=123)
+    args = parser.parse_args()
+    try:
+        actor, conf = load_actor(args.checkpoint)
+    except (FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    sim_conf = conf.get("sim") or {}
+    cfg = SimConfig(n_intruders=int(sim_conf.get("n_intruders", 0)),
+                    intruder_features=str(sim_conf.get("intruder_features", "basic")),
+                    cpa_lookahead_s=float(sim_conf.get("cpa_lookahead_s", 300.0)))
+    cfg.traffic.mode, cfg.traffic.density = "poisson", args.density
+    cfg.traffic.duration_s = args.hours * 3600.0
+    env = AirspaceGraphEnv(cfg, n_airspaces=args.airspaces, seed=args.seed)
+    steps = int(round(cfg.traffic.duration_s / cfg.airspace.decision_dt_s))
+    with torch.no_grad():
+        d = collect_round(env, make_policy(args.expert), None, steps, 0.0,
+                          np.random.default_rng(args.seed))
+        logits = actor(d["observation"], d["mask"], d["adj_all"], d["adj_c1"], d["adj_c2"])
+        logits = logits.masked_fill(~d["action_mask"], torch.finfo(logits.dtype).min)
+    pred, label = logits.argmax(-1), d[LABEL_KEY[1]]
+    weight, nominal = d[WEIGHT_KEY[1]], d[NOMINAL_KEY[1]]
+    resolve = weight & (label != nominal)
+    calm = weight & (label == nominal)
+
+    def share(num, den):
+        return float(num.sum()) / max(1, int(den.sum()))
+
+    print(f"{args.checkpoint}: {int(weight.sum())} aircraft-steps flown by {args.expert}")
+    print(f"  agreement, all steps:            {share((pred == label) & weight, weight):.3f}")
+    print(f"  resolution steps:                {share(resolve, weight):.3f} of all")
+    print(f"  agreement on resolution steps:   {share((pred == label) & resolve, resolve):.3f}")
+    print(f"  deviations where expert nominal: {share((pred != nominal) & calm, calm):.3f}")
+    cm = torch.zeros(7, 7, dtype=torch.long)
+    for a in range(7):
+        for b in range(7):
+            cm[a, b] = int(((label == a) & (pred == b) & resolve).sum())
+    print("  confusion on resolution steps (rows: expert 0-6, columns: policy 0-6):")
+    for a in range(7):
+        print("   ", " ".join(f"{int(v):6d}" for v in cm[a]))
+
+
+if __name__ == "__main__":
+    main()
