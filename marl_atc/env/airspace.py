@@ -99,7 +99,9 @@ Per aircraft per step (SPEC §5; paper eq. 6–9): ``r = R(s, a, s') + γ·Φ(s'
   nearest C2 intruder (eq. 9 with c1 = b/2R_C2, c2 = b/2H_C2, b = 1) when one is in its C2;
   0 otherwise, while uncontrollable, and after exit or crash.  ``shaping=False`` drops ``F``.
   ``c1_potential="goal"`` keeps the goal term while a neighbour is in C1 only (the SPEC's 0
-  there pays a bonus for approaching traffic).
+  there pays a bonus for approaching traffic).  ``predicted_conflict_potential=c > 0`` adds
+  ``−c·max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2)/predicted_margin, 0, 1)`` over
+  neighbours still approaching (straight-line CPA within ``cpa_lookahead_s``).
 * A crash gives ``−100 − Φ(s)`` (Φ after it is 0); an exit ``R − Φ(s)``.
 * An aircraft that was uncontrollable at the start of the step gets 0, unless it crashed.
   A newly entered aircraft gets 0 in its first dicts.
@@ -136,8 +138,8 @@ raise ``ValueError``).  The common ones, with defaults:
   ``c2_half_height_m=600``, ``crash_distance_m=100``, ``uncontrollable_permanent=False``,
   ``radius_m=150000``: geometry and separation.
 * ``gamma=0.99``, ``shaping=True``, ``goal_potential_k=0.1``, ``conflict_potential_b=1.0``,
-  ``goal_reward=1``, ``conflict_penalty=-1``, ``crash_penalty=-100``, ``c1_potential="zero"``:
-  reward.
+  ``goal_reward=1``, ``conflict_penalty=-1``, ``crash_penalty=-100``, ``c1_potential="zero"``,
+  ``predicted_conflict_potential=0``, ``predicted_margin=2``: reward.
 
 Seeding: ``reset(seed=s)`` re-seeds the simulator (traffic draws and the uncontrollable pick);
 the same seed and actions give the same trajectory.  ``reset(seed=None)`` continues the current
@@ -146,7 +148,8 @@ generator.  ``options`` is accepted and ignored.
 ## Version History
 
 * v0: initial release (marl_atc 0.1.0).  Later additions that leave the defaults unchanged:
-  ``intruder_features="cpa"`` and ``c1_potential="goal"`` (opt-in, for the "beat it" variants).
+  ``intruder_features="cpa"``, ``c1_potential="goal"`` and ``predicted_conflict_potential``
+  (opt-in, for the "beat it" variants of ``docs/variants.md``).
 """
 
 from __future__ import annotations
