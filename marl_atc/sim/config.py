@@ -176,8 +176,9 @@ class SimConfig:
         _require(self.initial_slots >= 2, "initial_slots must be >= 2")
         _require(self.n_intruders >= 0, f"n_intruders must be >= 0, got {self.n_intruders!r}")
         _require(self.cpa_lookahead_s > 0, "cpa_lookahead_s must be positive")
-        _require(self.intruder_features in ("basic", "cpa"),
-                 f"intruder_features must be 'basic' or 'cpa', got {self.intruder_features!r}")
+        _require(self.intruder_features in ("basic", "cpa", "cpa_goal"),
+                 f"intruder_features must be 'basic', 'cpa' or 'cpa_goal', got "
+                 f"{self.intruder_features!r}")
 
     @property
     def step_limit(self) -> int:

@@ -28,14 +28,16 @@ from .config import AirspaceConfig
 OWN_FEATURES = ("x", "y", "z", "sin_h", "cos_h", "s", "z_diff", "s_diff", "h_diff")
 INTRUDER_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist", "valid")
 CPA_FEATURES = ("t_cpa", "miss_h", "miss_z")
-INTRUDER_KINDS = ("basic", "cpa")
+GOAL_CPA_FEATURES = ("goal_miss_h", "goal_miss_z")
+INTRUDER_KINDS = ("basic", "cpa", "cpa_goal")
 
 
 def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
-    """Names of one intruder's features for ``kind`` ("basic" or "cpa")."""
+    """Names of one intruder's features for ``kind`` ("basic", "cpa" or "cpa_goal")."""
     if kind not in INTRUDER_KINDS:
         raise ValueError(f"intruder_features must be one of {INTRUDER_KINDS}, got {kind!r}")
-    return INTRUDER_FEATURES + (CPA_FEATURES if kind == "cpa" else ())
+    extra = {"basic": (), "cpa": CPA_FEATURES, "cpa_goal": CPA_FEATURES + GOAL_CPA_FEATURES}
+    return INTRUDER_FEATURES + extra[kind]
 
 
 def obs_dim(n_intruders: int, kind: str = "basic") -> int:
@@ -86,9 +88,28 @@ def cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     return t, miss_h, miss_z, pred
 
 
+def goal_cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
+    """Like :func:`cpa_blocks`, but the own aircraft (row) flies its *desired* heading and
+    speed at its desired altitude: ``(miss_h_m, miss_z_m)`` ``[B, M, M]``, the closest approach
+    it would have if it returned to its goal now (the intruder keeps its current velocity)."""
+    h = np.deg2rad(sim.heading_deg)
+    hd = np.deg2rad(sim.desired_heading_deg)
+    own_v = (sim.desired_speed_mps * np.sin(hd), sim.desired_speed_mps * np.cos(hd))
+    oth_v = (sim.speed_mps * np.sin(h), sim.speed_mps * np.cos(h))
+    rp = [p[:, None, :] - p[:, :, None] for p in (sim.x_m, sim.y_m)]
+    rv = [vo[:, None, :] - vi[:, :, None] for vo, vi in zip(oth_v, own_v, strict=True)]
+    vv = rv[0] ** 2 + rv[1] ** 2
+    t = -(rp[0] * rv[0] + rp[1] * rv[1]) / np.where(vv > 0, vv, 1.0)
+    t = np.clip(np.where(vv > 0, t, 0.0), 0.0, lookahead_s)
+    miss_h = np.hypot(rp[0] + t * rv[0], rp[1] + t * rv[1])
+    miss_z = sim.z_m[:, None, :] + t * sim.vz_mps[:, None, :] - sim.desired_alt_m[:, :, None]
+    return miss_h, miss_z
+
+
 def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
                       lookahead_s: float = 300.0) -> np.ndarray:
-    """``[B, M, K·F]`` features of each aircraft's K intruders (F = 7, or 10 for ``"cpa"``)."""
+    """``[B, M, K·F]`` features of each aircraft's K intruders (F = 7; 10 for ``"cpa"``; 12 for
+    ``"cpa_goal"``)."""
     names = intruder_feature_names(kind)
     b, m = sim.present.shape
     if k == 0:
@@ -97,7 +118,7 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
     out = np.zeros((b, m, k, len(names)))
     if kk > 0:
         hd = sim.hdist_m
-        if kind == "cpa":
+        if kind != "basic":
             t_cpa, miss_h, miss_z, pred = cpa_blocks(sim, air, lookahead_s)
             # Three tiers (absent aircraft have hd = inf and stay last): predicted C2 intrusions
             # by time to CPA; other approaching aircraft by how close their CPA comes
@@ -125,13 +146,17 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
                 rel(sim.z_m) / air.c1_half_height_m, rel(sim.speed_mps * np.sin(h)) / vmax2,
                 rel(sim.speed_mps * np.cos(h)) / vmax2,
                 np.where(valid, dist, 0.0) / air.c1_radius_m, valid.astype(float)]
-        if kind == "cpa":
+        if kind != "basic":
             def pick(block):
                 return np.take_along_axis(block, order, axis=-1)
 
             cols += [pick(t_cpa) / lookahead_s,
                      np.clip(pick(miss_h) / air.c2_radius_m, 0.0, 4.0),
                      np.clip(pick(miss_z) / air.c2_half_height_m, -4.0, 4.0)]
+        if kind == "cpa_goal":
+            g_h, g_z = goal_cpa_blocks(sim, air, lookahead_s)
+            cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, 4.0),
+                     np.clip(pick(g_z) / air.c2_half_height_m, -4.0, 4.0)]
         block = np.stack(cols, axis=-1)
         out[:, :, :kk] = np.where(valid[..., None], block, 0.0)
     return out.reshape(b, m, k * len(names))
