@@ -11,7 +11,7 @@
 | Agents (possible)  | training 30 (`max_total`); poisson: bound (below); scenario: its size |
 | Action Shape       | `Discrete(7)`                                                        |
 | Action Values      | 0 none, 1/2 climb/descend 100 m, 3/4 speed ±5 m/s, 5/6 turn left/right 5° |
-| Observation Shape  | `(9 + F·K,)`, K = `n_intruders` (default 0: `(9,)`), F = 7 or 10 (cpa) |
+| Observation Shape  | `(9 + F·K,)`, K = `n_intruders` (default 0: `(9,)`), F = 7/10/12    |
 | Observation Values | `Box(-inf, inf)`, float32; normalised, mostly within [−1, 1]         |
 | State Shape        | `(len(possible_agents) · 11,)`                                       |
 | State Values       | `Box(-inf, inf)`, float32                                            |
@@ -63,7 +63,10 @@ Per aircraft, from :mod:`marl_atc.sim.observation` (float32):
   approach within ``cpa_lookahead_s`` (300 s) over that lookahead, the horizontal miss there over
   ``R_C2`` and the vertical separation there over ``H_C2`` (both clipped to ±4) - and the K
   intruders are ordered by threat: predicted C2 intrusions first (soonest first), then other
-  approaching aircraft by how close their CPA comes, then diverging ones by distance.
+  approaching aircraft by how close their CPA comes, then diverging ones by distance;
+* with ``intruder_features="cpa_goal"``, 2 more (12 each): the horizontal miss / R_C2 and the
+  vertical separation / H_C2 at the closest approach the aircraft would have if it flew its
+  desired heading, speed and altitude from now on (clipped to ±4).
 
 The observation returned together with ``terminated=True`` is the aircraft's final own state
 (outside the circle after an exit) with an all-zero intruder block; its value is 0, so learners
@@ -129,8 +132,8 @@ raise ``ValueError``).  The common ones, with defaults:
   ``duration_s=86400``) or ``"scenario"``.
 * ``scenario=None``: a list of aircraft dicts or a YAML/CSV path (see
   :mod:`marl_atc.sim.scenario`); giving it selects ``traffic="scenario"``.
-* ``n_intruders=0``: K nearest intruders in each observation; ``intruder_features="basic"`` or
-  ``"cpa"``.
+* ``n_intruders=0``: K nearest intruders in each observation; ``intruder_features="basic"``,
+  ``"cpa"`` or ``"cpa_goal"``.
 * ``step_limit=1000`` (alias ``max_cycles``): truncation in training/scenario mode (poisson mode
   rejects it: set ``duration_s``).
 * ``min_warning_time_s=120``, ``desired_heading_offset_max_deg=30``: traffic generation.
@@ -148,7 +151,8 @@ generator.  ``options`` is accepted and ignored.
 ## Version History
 
 * v0: initial release (marl_atc 0.1.0).  Later additions that leave the defaults unchanged:
-  ``intruder_features="cpa"``, ``c1_potential="goal"`` and ``predicted_conflict_potential``
+  ``intruder_features="cpa"``/``"cpa_goal"``, ``c1_potential="goal"`` and
+  ``predicted_conflict_potential``
   (opt-in, for the "beat it" variants of ``docs/variants.md``).
 """
 

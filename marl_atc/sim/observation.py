@@ -16,7 +16,10 @@ separation there / H_C2 (both clipped to ±4) - and orders intruders by threat: 
 intrusions first, soonest first; then other approaching aircraft by how close their CPA comes
 (just-resolved conflicts, which a resolver must keep watching); then diverging ones by
 distance.  Relative positions and velocities determine these, but a small MLP would have to
-learn a division to get them.
+learn a division to get them.  ``kind="cpa_goal"`` adds 2 more (``GOAL_CPA_FEATURES``): the
+horizontal miss / R_C2 and vertical separation / H_C2 at the closest approach the aircraft would
+have if it flew its desired heading, speed and altitude from now on - whether returning to the
+goal is safe, which a resolver otherwise decides from memory.
 """
 
 from __future__ import annotations
