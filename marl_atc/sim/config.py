@@ -18,6 +18,8 @@ def _require(cond: bool, message: str) -> None:
 
 
 C1_POTENTIALS = ("zero", "goal")
+#: ``SimConfig.intruder_features`` choices (see ``marl_atc.sim.observation``).
+INTRUDER_KINDS = ("basic", "cpa", "cpa_goal")
 
 
 @dataclass
@@ -176,8 +178,8 @@ class SimConfig:
         _require(self.initial_slots >= 2, "initial_slots must be >= 2")
         _require(self.n_intruders >= 0, f"n_intruders must be >= 0, got {self.n_intruders!r}")
         _require(self.cpa_lookahead_s > 0, "cpa_lookahead_s must be positive")
-        _require(self.intruder_features in ("basic", "cpa", "cpa_goal"),
-                 f"intruder_features must be 'basic', 'cpa' or 'cpa_goal', got "
+        _require(self.intruder_features in INTRUDER_KINDS,
+                 f"intruder_features must be one of {INTRUDER_KINDS}, got "
                  f"{self.intruder_features!r}")
 
     @property

@@ -26,13 +26,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import AirspaceConfig
+from .config import INTRUDER_KINDS, AirspaceConfig
 
 OWN_FEATURES = ("x", "y", "z", "sin_h", "cos_h", "s", "z_diff", "s_diff", "h_diff")
 INTRUDER_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist", "valid")
 CPA_FEATURES = ("t_cpa", "miss_h", "miss_z")
 GOAL_CPA_FEATURES = ("goal_miss_h", "goal_miss_z")
-INTRUDER_KINDS = ("basic", "cpa", "cpa_goal")
 
 
 def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
@@ -74,6 +73,17 @@ def own_features(sim, air: AirspaceConfig) -> np.ndarray:
     return np.moveaxis(feats, 0, -1)
 
 
+def _horizontal_cpa(rp, rv, lookahead_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Time of the horizontal closest approach, clipped to ``[0, lookahead_s]``, and the miss
+    distance there, from ``rp``/``rv`` = (east, north[, up]) relative positions/velocities
+    ``[B, M, M]`` each.  (``geometry.cpa_time_and_distance`` is the same solve on stacked
+    ``[..., D]`` arrays; the pairwise blocks here stay component-wise.)"""
+    vv = rv[0] ** 2 + rv[1] ** 2
+    t = -(rp[0] * rv[0] + rp[1] * rv[1]) / np.where(vv > 0, vv, 1.0)
+    t = np.clip(np.where(vv > 0, t, 0.0), 0.0, lookahead_s)
+    return t, np.hypot(rp[0] + t * rv[0], rp[1] + t * rv[1])
+
+
 def cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     """Dense pairwise CPA of the straight-line extrapolation, each ``[B, M, M]``:
     ``(t_cpa_s, miss_h_m, miss_z_m, predicted_c2)`` (row = own aircraft, column = intruder)."""
@@ -82,10 +92,7 @@ def cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     vel = (sim.speed_mps * np.sin(h), sim.speed_mps * np.cos(h), sim.vz_mps)
     rp = [p[:, None, :] - p[:, :, None] for p in pos]
     rv = [v[:, None, :] - v[:, :, None] for v in vel]
-    vv = rv[0] ** 2 + rv[1] ** 2
-    t = -(rp[0] * rv[0] + rp[1] * rv[1]) / np.where(vv > 0, vv, 1.0)
-    t = np.clip(np.where(vv > 0, t, 0.0), 0.0, lookahead_s)
-    miss_h = np.hypot(rp[0] + t * rv[0], rp[1] + t * rv[1])
+    t, miss_h = _horizontal_cpa(rp, rv, lookahead_s)
     miss_z = rp[2] + t * rv[2]
     pred = (miss_h < air.c2_radius_m) & (np.abs(miss_z) < air.c2_half_height_m)
     return t, miss_h, miss_z, pred
@@ -101,10 +108,7 @@ def goal_cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     oth_v = (sim.speed_mps * np.sin(h), sim.speed_mps * np.cos(h))
     rp = [p[:, None, :] - p[:, :, None] for p in (sim.x_m, sim.y_m)]
     rv = [vo[:, None, :] - vi[:, :, None] for vo, vi in zip(oth_v, own_v, strict=True)]
-    vv = rv[0] ** 2 + rv[1] ** 2
-    t = -(rp[0] * rv[0] + rp[1] * rv[1]) / np.where(vv > 0, vv, 1.0)
-    t = np.clip(np.where(vv > 0, t, 0.0), 0.0, lookahead_s)
-    miss_h = np.hypot(rp[0] + t * rv[0], rp[1] + t * rv[1])
+    t, miss_h = _horizontal_cpa(rp, rv, lookahead_s)
     miss_z = sim.z_m[:, None, :] + t * sim.vz_mps[:, None, :] - sim.desired_alt_m[:, :, None]
     return miss_h, miss_z
 
