@@ -78,8 +78,10 @@ class LearnedPolicy:
                  intruder_features: str = "basic", cpa_lookahead_s: float = 300.0):
         self.net = actor_net.to(device).eval()
         self.n_intruders = int(n_intruders)
+        self.intruder_features = str(intruder_features)
+        self.cpa_lookahead_s = float(cpa_lookahead_s)
         # Everything the observation depends on: policies with equal keys share one computation.
-        self.obs_key = (self.n_intruders, str(intruder_features), float(cpa_lookahead_s))
+        self.obs_key = (self.n_intruders, self.intruder_features, self.cpa_lookahead_s)
         self.sample = bool(sample)
         self.name = name
         self.device = device
@@ -112,9 +114,14 @@ class LearnedPolicy:
         np.put_along_axis(out, sel["slots"].cpu().numpy(), actions.cpu().numpy(), axis=1)
         return out
 
+    def inputs(self, sim: BatchedAirspace) -> dict[str, torch.Tensor]:
+        """:func:`policy_inputs` with this net's observation settings."""
+        return policy_inputs(sim, self.n_intruders, self.device, self.intruder_features,
+                             self.cpa_lookahead_s)
+
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
-        inputs = policy_inputs(sim, *self.obs_key[:1], self.device, *self.obs_key[1:])
-        return self.act_inputs(inputs, np.arange(sim.n_airspaces), self._gens, sim.n_slots)
+        return self.act_inputs(self.inputs(sim), np.arange(sim.n_airspaces), self._gens,
+                               sim.n_slots)
 
 
 class GroupedPolicy:
@@ -142,13 +149,12 @@ class GroupedPolicy:
 
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
         out = np.zeros((sim.n_airspaces, sim.n_slots), np.int64)
-        cache: dict[int, dict[str, torch.Tensor]] = {}
+        cache: dict[tuple, dict[str, torch.Tensor]] = {}
         for k, (p, rows) in enumerate(zip(self.policies, self.groups, strict=True)):
             if isinstance(p, LearnedPolicy):
-                key = p.obs_key
-                if key not in cache:
-                    cache[key] = policy_inputs(sim, key[0], p.device, *key[1:])
-                out[rows] = p.act_inputs(cache[key], rows, self._gens[k], sim.n_slots)
+                if p.obs_key not in cache:
+                    cache[p.obs_key] = p.inputs(sim)
+                out[rows] = p.act_inputs(cache[p.obs_key], rows, self._gens[k], sim.n_slots)
             else:
                 out[rows] = p.act(sim, rng)[rows]
         return out
