@@ -68,18 +68,18 @@ def imitation_env(cfg, seed: int):
     (slots as for the evaluation day, ``default_max_slots``)."""
     import dataclasses
 
-    from marl_atc.rl import AirspaceGraphEnv
+    from marl_atc.training.builders import build_env
 
     im = cfg.training.imitation
     sim = cfg.sim
-    max_slots = cfg.training.max_slots
+    training = dataclasses.replace(cfg.training,
+                                   n_airspaces=im.n_airspaces or cfg.training.n_airspaces)
     if im.traffic == "poisson":
         traffic = dataclasses.replace(sim.traffic, mode="poisson", density=float(im.density),
                                       duration_s=float(im.episode_s))
         sim = dataclasses.replace(sim, traffic=traffic)
-        max_slots = None
-    return AirspaceGraphEnv(sim, n_airspaces=im.n_airspaces or cfg.training.n_airspaces,
-                            max_slots=max_slots, device=cfg.device, seed=seed)
+        training = dataclasses.replace(training, max_slots=None)
+    return build_env(dataclasses.replace(cfg, sim=sim, training=training), seed)
 
 
 def _compact(rec: TensorDict, present: np.ndarray) -> TensorDict:
