@@ -13,6 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from marl_atc.baselines.registry import variant_suffix
 from marl_atc.training.checkpoint import export_policy, load_checkpoint
 
 
@@ -29,8 +30,9 @@ def main() -> None:
         sys.exit(2)
     for src in found:
         cfg = load_checkpoint(src)["config"]
-        variant = args.variant or cfg.get("variant") or "paper"
-        stem = cfg["model"]["layer"] + ("" if variant == "paper" else f"-{variant}")
+        if args.variant:
+            cfg = {**cfg, "variant": args.variant}
+        stem = cfg["model"]["layer"] + variant_suffix(cfg)
         dst = Path(args.out_dir) / f"{stem}_seed{cfg['seed']}.pt"
         if dst.exists():
             print(f"error: {dst} exists (two runs with the same layer and seed?)", file=sys.stderr)

@@ -11,19 +11,24 @@ from .mvp import MVPConfig, MVPPolicy
 from .simple import NominalPolicy, NoopPolicy, RandomPolicy
 
 __all__ = ["BASELINES", "PAPER_VARIANT", "learned_method_name", "load_learned_policy",
-           "make_policy"]
+           "make_policy", "variant_suffix"]
 
 #: ``TrainConfig.variant`` of the paper-faithful model; methods of other variants carry their
 #: name ("GAT-cpa_dagger").
 PAPER_VARIANT = "paper"
 
 
+def variant_suffix(config: dict[str, Any]) -> str:
+    """``"-<variant>"`` for a stored training config of a variant, ``""`` for the paper's."""
+    variant = config.get("variant") or PAPER_VARIANT
+    return "" if variant == PAPER_VARIANT else f"-{variant}"
+
+
 def learned_method_name(config: dict[str, Any]) -> str:
     """Result-table name of a checkpoint from its stored training config: the upper-cased
     graph layer, suffixed with ``-<variant>`` unless it is the paper-faithful one."""
     layer = str((config.get("model") or {}).get("layer", "learned")).upper()
-    variant = config.get("variant") or PAPER_VARIANT
-    return layer if variant == PAPER_VARIANT else f"{layer}-{variant}"
+    return layer + variant_suffix(config)
 
 
 #: Baseline name → factory(**options).
