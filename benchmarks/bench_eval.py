@@ -53,41 +53,38 @@ def cell(hours: float) -> tuple[float, float, dict]:
                                                   / len(runs))}
 
 
+def _timed_day(name: str, flight, hours: float, target_key: str, note, settings: dict
+               ) -> Result:
+    """Fly ``flight(hours)`` → ``(cpu, wall, info)`` and report it scaled to 24 h;
+    ``note(cpu, info)`` gives the note's first part.  A failure becomes a skipped row naming
+    the exception."""
+    try:
+        cpu, wall, info = flight(hours)
+    except Exception as exc:  # noqa: BLE001
+        return skipped(SECTION, name, f"{type(exc).__name__}: {exc}")
+    scale = 24.0 / hours
+    target, met = check_target(target_key, cpu * scale)
+    return Result(
+        section=SECTION, name=name, value=cpu * scale, unit="s (CPU)", cpu_s=cpu,
+        wall_s=wall, value_wall=wall * scale, target=target, target_met=met,
+        note=note(cpu, info) + (f"; first {hours:g} h scaled x{scale:g}" if scale != 1 else ""),
+        settings={"layer": "gat", "density": 1.0, "hours_flown": hours, **settings})
+
+
 def run(quick: bool) -> list[Result]:
     missing = [m for m in ("marl_atc.evaluation", "marl_atc.baselines.learned", "marl_atc.models")
                if try_import(m)[0] is None]
     if missing:
         return [skipped(SECTION, "evaluation", f"not importable: {', '.join(missing)}")]
-    results = []
-    hours = 2.0 if quick else 24.0
-    name = "24-h 1x day, GAT policy (B=1)"
-    try:
-        cpu, wall, info = single_day(hours)
-        scale = 24.0 / hours
-        target, met = check_target("eval_day_gat", cpu * scale)
-        results.append(Result(
-            section=SECTION, name=name, value=cpu * scale, unit="s (CPU)", cpu_s=cpu,
-            wall_s=wall, value_wall=wall * scale, target=target, target_met=met,
-            note=(f"{1e3 * cpu / info['steps']:.2f} ms CPU per step, "
-                  f"{info['mean_aircraft']:.1f} aircraft on average"
-                  + (f"; first {hours:g} h scaled x{scale:g}" if scale != 1 else "")),
-            settings={"layer": "gat", "density": 1.0, "hours_flown": hours,
-                      "policy": "untrained GraphNet, greedy", "n_intruders": 0}))
-    except Exception as exc:  # noqa: BLE001
-        results.append(skipped(SECTION, name, f"{type(exc).__name__}: {exc}"))
-    hours = 0.5 if quick else 24.0
-    name = "25-run cell (5 nets x 5 seeds, one batch)"
-    try:
-        cpu, wall, info = cell(hours)
-        scale = 24.0 / hours
-        target, met = check_target("eval_cell_25", cpu * scale)
-        results.append(Result(
-            section=SECTION, name=name, value=cpu * scale, unit="s (CPU)", cpu_s=cpu,
-            wall_s=wall, value_wall=wall * scale, target=target, target_met=met,
-            note=(f"{info['mean_aircraft']:.1f} aircraft per airspace on average"
-                  + (f"; first {hours:g} h scaled x{scale:g}" if scale != 1 else "")),
-            settings={"layer": "gat", "density": 1.0, "hours_flown": hours, "n_airspaces": 25,
-                      "policy": "5 untrained GraphNets, greedy"}))
-    except Exception as exc:  # noqa: BLE001
-        results.append(skipped(SECTION, name, f"{type(exc).__name__}: {exc}"))
-    return results
+    return [
+        _timed_day("24-h 1x day, GAT policy (B=1)", single_day, 2.0 if quick else 24.0,
+                   "eval_day_gat",
+                   lambda cpu, info: (f"{1e3 * cpu / info['steps']:.2f} ms CPU per step, "
+                                      f"{info['mean_aircraft']:.1f} aircraft on average"),
+                   {"policy": "untrained GraphNet, greedy", "n_intruders": 0}),
+        _timed_day("25-run cell (5 nets x 5 seeds, one batch)", cell, 0.5 if quick else 24.0,
+                   "eval_cell_25",
+                   lambda cpu, info: (f"{info['mean_aircraft']:.1f} aircraft per airspace "
+                                      "on average"),
+                   {"n_airspaces": 25, "policy": "5 untrained GraphNets, greedy"}),
+    ]
