@@ -22,10 +22,11 @@ def _policy(tag: int = 0):
 
     from marl_atc.baselines.learned import LearnedPolicy
     from marl_atc.models import make_actor_net
-    from marl_atc.sim import obs_dim
+    from marl_atc.sim import ObsSpec
 
     torch.manual_seed(tag)
-    return LearnedPolicy(make_actor_net(obs_dim(0), "gat"), n_intruders=0, tag=tag)
+    obs = ObsSpec()
+    return LearnedPolicy(make_actor_net(obs.dim, "gat"), obs, tag=tag)
 
 
 def single_day(hours: float, seed: int = 0) -> tuple[float, float, dict]:

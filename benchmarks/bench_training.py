@@ -42,8 +42,8 @@ def episode_length(n_airspaces: int = 64, seed: int = 0) -> tuple[float, float]:
 
 
 def end_to_end(layer: str, updates: int, seed: int = 0) -> tuple[float, float, dict]:
-    from marl_atc.configs import TrainConfig
     from marl_atc.training import train
+    from marl_atc.training.config import TrainConfig
 
     cfg = TrainConfig(seed=seed)
     cfg.model.layer = layer
@@ -69,7 +69,6 @@ def phases(layer: str, updates: int, seed: int = 0) -> dict[str, float]:
     """CPU seconds per update spent in collection, GAE and the gradient update."""
     import torch
 
-    from marl_atc.configs import TrainConfig
     from marl_atc.rl import keys as K
     from marl_atc.training.builders import (
         build_collector,
@@ -78,6 +77,7 @@ def phases(layer: str, updates: int, seed: int = 0) -> dict[str, float]:
         build_modules,
         build_optimizer,
     )
+    from marl_atc.training.config import TrainConfig
     from marl_atc.training.losses import compute_advantage, update
 
     cfg = TrainConfig(seed=seed)

@@ -1,4 +1,4 @@
-# Training job (schema: marl_atc.configs.TrainConfig, registered as `train_schema`).
+# Training job (schema: marl_atc.training.config.TrainConfig, registered as `train_schema`).
 #   python train/train.py                                   # GAT, paper settings
 #   python train/train.py model=gcn density=1.5 seed=3
 #   python train/train.py -m model=gat,gcn density=1.0,1.5 seed=0,1,2,3,4 hydra/launcher=parallel

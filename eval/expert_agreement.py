@@ -19,9 +19,9 @@ import numpy as np
 import torch
 
 from marl_atc.baselines import make_policy
+from marl_atc.baselines.checkpoint import load_actor, obs_spec_from_config
 from marl_atc.rl import AirspaceGraphEnv
 from marl_atc.sim import SimConfig
-from marl_atc.training.checkpoint import load_actor
 from marl_atc.training.imitation import LABEL_KEY, NOMINAL_KEY, WEIGHT_KEY, collect_round
 
 
@@ -39,13 +39,11 @@ def main() -> None:
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
-    sim_conf = conf.get("sim") or {}
-    cfg = SimConfig(n_intruders=int(sim_conf.get("n_intruders", 0)),
-                    intruder_features=str(sim_conf.get("intruder_features", "basic")),
-                    cpa_lookahead_s=float(sim_conf.get("cpa_lookahead_s", 300.0)))
+    cfg = SimConfig()
     cfg.traffic.mode, cfg.traffic.density = "poisson", args.density
     cfg.traffic.duration_s = args.hours * 3600.0
-    env = AirspaceGraphEnv(cfg, n_airspaces=args.airspaces, seed=args.seed)
+    env = AirspaceGraphEnv(cfg, n_airspaces=args.airspaces, seed=args.seed,
+                           obs=obs_spec_from_config(conf))
     steps = int(round(cfg.traffic.duration_s / cfg.airspace.decision_dt_s))
     with torch.no_grad():
         d = collect_round(env, make_policy(args.expert), None, steps, 0.0,

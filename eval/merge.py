@@ -1,7 +1,8 @@
 """Merge evaluation jobs:  python eval/merge.py OUT_DIR IN_DIR [IN_DIR ...] [--overwrite]
 
 Recomputes summary.csv / summary.md / box plots from the union of the inputs' runs.csv (see
-``marl_atc.evaluation.merge``).
+``marl_atc.evaluation.merge``).  To redraw only the box plots of a results directory, use
+``eval/plot.py``.
 """
 
 import argparse

@@ -24,7 +24,7 @@ from marl_atc.rl import (
     AirspaceGraphEnv,
     PettingZooGraphAdapter,
 )
-from marl_atc.sim import SimConfig, TrafficConfig
+from marl_atc.sim import ObsSpec, SimConfig, TrafficConfig
 
 
 class WalkersEnv(ParallelEnv):
@@ -197,9 +197,10 @@ def _assert_same(td_n, td_a, ids_n, ids_a, keys, prefix=()):
 
 def test_adapter_specs_on_our_env():
     marl_atc = pytest.importorskip("marl_atc")
-    adapter = PettingZooGraphAdapter(marl_atc.parallel_env(n_intruders=1), max_slots=20, seed=0)
+    obs = ObsSpec(n_intruders=1)
+    adapter = PettingZooGraphAdapter(marl_atc.parallel_env(obs=obs), max_slots=20, seed=0)
     check_env_specs(adapter)
-    native = AirspaceGraphEnv(SimConfig(n_intruders=1), n_airspaces=1)
+    native = AirspaceGraphEnv(SimConfig(), n_airspaces=1, obs=obs)
     assert native.full_done_spec == adapter.full_done_spec
     assert native.full_action_spec == adapter.full_action_spec
     assert native.full_reward_spec == adapter.full_reward_spec
@@ -210,10 +211,10 @@ def test_adapter_specs_on_our_env():
                                          (dict(max_total=4, step_limit=400), "terminated")])
 def test_adapter_matches_native_env(traffic, end):
     marl_atc = pytest.importorskip("marl_atc")
-    cfg = SimConfig(traffic=TrafficConfig(**traffic), n_intruders=2)
-    native = AirspaceGraphEnv(cfg, n_airspaces=1, seed=3)
+    cfg, obs = SimConfig(traffic=TrafficConfig(**traffic)), ObsSpec(n_intruders=2)
+    native = AirspaceGraphEnv(cfg, n_airspaces=1, seed=3, obs=obs)
     m = native.n_slots
-    adapter = PettingZooGraphAdapter(marl_atc.parallel_env(config=cfg), max_slots=m,
+    adapter = PettingZooGraphAdapter(marl_atc.parallel_env(config=cfg, obs=obs), max_slots=m,
                                      adjacency_fn=_geometric_adjacency(m), seed=3)
     state_keys = [OBS_KEY, MASK_KEY, ACTION_MASK_KEY, *ADJ_KEYS]
     td_n, td_a = native.reset(), adapter.reset()

@@ -21,7 +21,7 @@ from marl_atc.baselines import (
 )
 from marl_atc.baselines.mvp import conflict_matrix, nearest_action
 from marl_atc.models import GraphNet, ModelConfig
-from marl_atc.sim import BatchedAirspace, SimConfig, obs_dim
+from marl_atc.sim import BatchedAirspace, ObsSpec, SimConfig, obs_dim
 from marl_atc.sim.core import OUTCOME_EXIT
 from marl_atc.sim.reward import at_goal
 
@@ -180,7 +180,7 @@ def _actor(k=0, layer="gat", seed=0):
 
 def test_learned_policy_actions_valid_and_greedy():
     sim = _conflicted_sim()
-    pol = LearnedPolicy(_actor(), 0)
+    pol = LearnedPolicy(_actor(), ObsSpec())
     pol.reset(sim, [0, 1])
     a = pol.act(sim)
     assert a.shape == (2, sim.n_slots) and a.dtype == np.int64
@@ -192,8 +192,8 @@ def test_learned_policy_actions_valid_and_greedy():
 def test_learned_sampling_seeded_per_run():
     sim = _conflicted_sim(b=3)
     net = _actor(k=2)
-    p1 = LearnedPolicy(net, 2, sample=True)
-    p2 = LearnedPolicy(net, 2, sample=True)
+    p1 = LearnedPolicy(net, ObsSpec(n_intruders=2), sample=True)
+    p2 = LearnedPolicy(net, ObsSpec(n_intruders=2), sample=True)
     p1.reset(sim, [5, 6, 7])
     p2.reset(sim, [5, 6, 7])
     draws1 = [p1.act(sim) for _ in range(5)]
@@ -207,11 +207,11 @@ def test_learned_sampling_seeded_per_run():
 def test_grouped_policy_equals_separate_policies():
     sim = _conflicted_sim(b=4)
     nets = [_actor(seed=1), _actor(seed=2)]
-    grouped = GroupedPolicy([LearnedPolicy(n, 0) for n in nets], [[0, 1], [2, 3]])
+    grouped = GroupedPolicy([LearnedPolicy(n, ObsSpec()) for n in nets], [[0, 1], [2, 3]])
     grouped.reset(sim, [0, 1, 0, 1])
     a = grouped.act(sim)
     for k, rows in enumerate(([0, 1], [2, 3])):
-        single = LearnedPolicy(nets[k], 0)
+        single = LearnedPolicy(nets[k], ObsSpec())
         single.reset(sim, [0, 1, 0, 1])
         np.testing.assert_array_equal(a[rows], single.act(sim)[rows])
 
@@ -227,12 +227,67 @@ def test_make_policy_from_checkpoint(tmp_path):
         "rng": {}, "config": cfg, "counters": {}, "actor_spec": {"obs_dim": obs_dim(3),
                                                                  "n_actions": 7}})
     pol = make_policy(str(path))
-    assert isinstance(pol, LearnedPolicy) and pol.name == "GCN" and pol.n_intruders == 3
+    # A legacy-layout config (the settings inside "sim", no intruder_features) reads as basic.
+    assert isinstance(pol, LearnedPolicy) and pol.name == "GCN"
+    assert pol.obs == ObsSpec(n_intruders=3)
     sim = _conflicted_sim()
-    ref = LearnedPolicy(net, 3)
+    ref = LearnedPolicy(net, ObsSpec(n_intruders=3))
     np.testing.assert_array_equal(pol.act(sim), ref.act(sim))
     with pytest.raises(FileNotFoundError):
         make_policy(str(tmp_path / "missing.pt"))
+
+
+def _legacy_checkpoint(path, config, obs_dim_=9):
+    from marl_atc.training.checkpoint import save_checkpoint
+
+    net = GraphNet(obs_dim_, 7, "gat")
+    return save_checkpoint(path, {
+        "format_version": 1, "actor": net.state_dict(), "critic": {}, "optimizer": {},
+        "rng": {}, "config": {"model": {"layer": "gat"}, **config}, "counters": {},
+        "actor_spec": {"obs_dim": obs_dim_, "n_actions": 7}})
+
+
+@pytest.mark.parametrize("config, expected", [
+    # Current layout: the settings under "obs".
+    ({"obs": {"n_intruders": 2, "intruder_features": "cpa", "cpa_lookahead_s": 200.0},
+      "sim": {"cpa_lookahead_s": 300.0}}, ObsSpec(2, "cpa", 200.0)),
+    # Legacy layouts (the committed checkpoints): inside "sim", the oldest without a feature set.
+    ({"sim": {"n_intruders": 6, "intruder_features": "cpa_goal", "cpa_lookahead_s": 300.0}},
+     ObsSpec(6, "cpa_goal")),
+    ({"sim": {"n_intruders": 2, "cpa_lookahead_s": 300.0}}, ObsSpec(2, "basic")),
+    ({"sim": {"n_intruders": None}}, ObsSpec()),
+    ({}, ObsSpec()),
+])
+def test_obs_spec_from_config_reads_both_layouts(config, expected):
+    from marl_atc.baselines.checkpoint import obs_spec_from_config
+
+    assert obs_spec_from_config(config) == expected
+
+
+def test_checkpoint_observation_settings_are_checked(tmp_path):
+    from marl_atc.baselines.checkpoint import load_actor
+
+    bad = _legacy_checkpoint(tmp_path / "bad.pt", {"obs": {"intruder_features": "fancy"}})
+    with pytest.raises(ValueError, match="bad.pt.*intruder_features.*fancy"):
+        load_actor(bad)
+    wide = _legacy_checkpoint(tmp_path / "wide.pt", {"sim": {"n_intruders": 2}})
+    with pytest.raises(ValueError, match="wide.pt.*23 features.*takes 9"):
+        load_actor(wide)
+
+
+def test_committed_checkpoints_read_their_observation_settings():
+    """Every checkpoint under results/ (all of the legacy layout) loads, and its ObsSpec has
+    the width of its actor's input."""
+    from pathlib import Path
+
+    from marl_atc.baselines.checkpoint import load_checkpoint, obs_spec_from_config
+
+    paths = sorted((Path(__file__).resolve().parents[1] / "results").rglob("*.pt"))
+    if not paths:
+        pytest.skip("no committed checkpoints")
+    for path in paths:
+        state = load_checkpoint(path)
+        assert obs_spec_from_config(state["config"]).dim == state["actor_spec"]["obs_dim"], path
 
 
 def test_learned_policy_compaction_matches_full_slots():
@@ -250,7 +305,7 @@ def test_learned_policy_compaction_matches_full_slots():
     sim.reset(seed=2)
     for layer in ("gat", "gcn"):
         net = make_actor_net(9 + 7 * 2, layer=layer)
-        policy = LearnedPolicy(net, n_intruders=2)
+        policy = LearnedPolicy(net, ObsSpec(n_intruders=2))
         acts = policy.act(sim)
         obs = torch.from_numpy(observations(sim, cfg.airspace, 2))
         adj = [torch.from_numpy(a.copy()) for a in sim.adjacency()]

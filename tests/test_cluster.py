@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from marl_atc.training import load_checkpoint
+from marl_atc.baselines.checkpoint import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN = ROOT / "train" / "train.py"
@@ -129,9 +129,9 @@ def test_ray_collector_workers_receive_updated_weights(tmp_path):
     ray = pytest.importorskip("ray")
     import torch
 
-    from marl_atc.configs import TrainConfig, TrainingConfig
     from marl_atc.rl import keys as K
     from marl_atc.training.builders import build_collector, build_env, build_modules
+    from marl_atc.training.config import TrainConfig, TrainingConfig
 
     cfg = TrainConfig(run_dir=str(tmp_path))
     cfg.training = TrainingConfig(n_airspaces=2, steps_per_batch=4, collector_backend="ray",

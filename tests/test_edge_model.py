@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 import torch
 
-from marl_atc.configs import TrainConfig, TrainingConfig
 from marl_atc.models import (
     EDGE_FEATURES,
     MODEL_LAYERS,
@@ -28,6 +27,7 @@ from marl_atc.models import (
 )
 from marl_atc.sim.config import AirspaceConfig
 from marl_atc.sim.observation import cpa_blocks, own_features
+from marl_atc.training.config import TrainConfig, TrainingConfig
 
 AIR = AirspaceConfig()
 LOOKAHEAD_S = 300.0
@@ -171,7 +171,7 @@ def test_edge_features_read_only_own_features_and_custom_constants():
     full = torch.cat([own, torch.randn(2, 5, 14, dtype=own.dtype)], dim=-1)   # + intruders
     torch.testing.assert_close(edge_features(full), edge_features(own))
     # Other constants: the un-normalisation follows them (a bigger airspace scales offsets).
-    big = edge_features(own, radius_m=2 * AIR.radius_m)
+    big = edge_features(own, AirspaceConfig(radius_m=2 * AIR.radius_m))
     i = EDGE_FEATURES.index("dx")
     inside = edge_features(own)[..., i].abs() < 4      # both unclipped after doubling
     torch.testing.assert_close(big[..., i][inside], 2 * edge_features(own)[..., i][inside])
@@ -329,10 +329,41 @@ def test_shape_and_argument_errors():
     with pytest.raises(ValueError):
         net(obs, mask, adjs[0][..., :4], *adjs[1:])
     for bad in (dict(obs_dim=8), dict(layer="gat"), dict(gat_heads=3), dict(att_dim=0),
-                dict(lookahead_s=0.0)):
+                dict(lookahead_s=0.0), dict(airspace=AirspaceConfig(c2_radius_m=-1.0))):
         kw = {"obs_dim": OBS_DIM, **bad}
         with pytest.raises(ValueError):
             EdgeGraphNet(kw.pop("obs_dim"), 7, **kw)
+    # A stored config's plain dict is refused with a hint rather than failing mid-forward.
+    with pytest.raises(TypeError, match="AirspaceConfig"):
+        EdgeGraphNet(OBS_DIM, 7, {"radius_m": 1.0})
+
+
+def test_net_uses_its_airspace_and_keeps_a_copy():
+    """The net's edge features follow the airspace it was built with, and only that one."""
+    air = AirspaceConfig(radius_m=120_000.0, c2_radius_m=8_000.0)
+    net = make_net(compact=False, airspace=air, lookahead_s=200.0)
+    air.radius_m = 1.0                                      # the caller's later edit is ignored
+    assert net.airspace.radius_m == 120_000.0 and net.airspace.c2_radius_m == 8_000.0
+    assert net.lookahead_s == 200.0
+    obs, mask, *adjs = make_inputs()
+    default = make_net(compact=False)                       # same seed: same weights
+    assert all(torch.equal(a, b) for a, b in zip(net.state_dict().values(),
+                                                 default.state_dict().values(), strict=True))
+    assert not torch.allclose(net(obs, mask, *adjs), default(obs, mask, *adjs))
+    x = torch.where(mask.unsqueeze(-1), obs, torch.zeros(()))
+    ref = AirspaceConfig(radius_m=120_000.0, c2_radius_m=8_000.0)
+    torch.testing.assert_close(net._dense_forward(obs, mask, tuple(adjs)),
+                               _forward_with_edges(net, x, mask, adjs,
+                                                   edge_features(x, ref, lookahead_s=200.0)))
+
+
+def _forward_with_edges(net, x, mask, adjs, edge):
+    """``EdgeGraphNet._dense_forward`` with the edge features given (zeroed observations)."""
+    e = net.embed(x)
+    h = e
+    for layer, adj in zip(net.graph_layers, adjs, strict=True):
+        h = h + layer(e, edge, adj, mask)
+    return net.head(torch.relu(h)).masked_fill(~mask.unsqueeze(-1), 0.0)
 
 
 def test_parameter_count_comparable_to_gat():
@@ -350,14 +381,15 @@ def test_config_and_factory_select_the_net():
     cfg.validate()
     torch.manual_seed(3)
     net = build_net(OBS_DIM, 7, cfg)
-    assert isinstance(net, EdgeGraphNet) and net.geometry["lookahead_s"] == 120.0
+    assert isinstance(net, EdgeGraphNet) and net.lookahead_s == 120.0
+    assert net.airspace == AirspaceConfig()
     assert net.graph_layers[0].att_dim == 8 and net.head[0].out_features == 16
     torch.manual_seed(3)
     same = EdgeGraphNet.from_config(OBS_DIM, 7, cfg)
     inputs = make_inputs()
     torch.testing.assert_close(net(*inputs), same(*inputs))
     air = AirspaceConfig(radius_m=100_000.0)
-    assert build_net(OBS_DIM, 1, cfg, airspace=air).geometry["radius_m"] == 100_000.0
+    assert build_net(OBS_DIM, 1, cfg, airspace=air).airspace == air
     for layer in ("gat", "gcn"):
         assert type(build_net(OBS_DIM, 7, ModelConfig(layer=layer))) is GraphNet
     for bad in (dict(layer="edge"), dict(layer="edge_gat", gat_heads=3),
@@ -369,10 +401,35 @@ def test_config_and_factory_select_the_net():
             assert "edge_gat" in str(info.value) and "gcn" in str(info.value)
 
 
+#: A committed edge_gat checkpoint (cited in its results' summary).
+EDGE_CHECKPOINT = (Path(__file__).resolve().parents[1] / "results" / "learned-avoidance"
+                   / "screens" / "checkpoints" / "edge_gat-edge_dagger_k0_seed0.pt")
+
+
+@pytest.mark.skipif(not EDGE_CHECKPOINT.is_file(), reason="committed checkpoint not present")
+def test_committed_checkpoint_loads_with_its_airspace():
+    """The constants are not in the state_dict: the loaded net must get the airspace the run was
+    trained in (the stored ``sim.airspace``) and the stored model's lookahead."""
+    from marl_atc.baselines.checkpoint import load_actor, load_checkpoint
+
+    actor, config = load_actor(EDGE_CHECKPOINT)
+    assert isinstance(actor, EdgeGraphNet)
+    assert actor.airspace == AirspaceConfig(**config["sim"]["airspace"])
+    assert actor.lookahead_s == config["model"]["edge_lookahead_s"]
+    rebuilt = build_net(actor.obs_dim, actor.out_dim, ModelConfig(**config["model"]),
+                        AirspaceConfig(**config["sim"]["airspace"]))
+    rebuilt.load_state_dict(load_checkpoint(EDGE_CHECKPOINT)["actor"])
+    inputs = make_inputs(obs_dim=actor.obs_dim)
+    with torch.no_grad():
+        out = actor(*inputs)
+        torch.testing.assert_close(rebuilt.eval()(*inputs), out, atol=0, rtol=0)
+    assert torch.isfinite(out).all()
+
+
 def test_hydra_model_group_has_edge_gat():
     from hydra import compose, initialize_config_dir
 
-    from marl_atc.configs import register_configs, train_config_from_hydra
+    from marl_atc.training.config import register_configs, train_config_from_hydra
 
     register_configs()
     conf = Path(__file__).resolve().parents[1] / "conf"
@@ -386,7 +443,8 @@ def test_hydra_model_group_has_edge_gat():
 
 
 def test_tiny_training_run_with_edge_gat(tmp_path):
-    from marl_atc.training import load_actor, load_checkpoint, train
+    from marl_atc.baselines.checkpoint import load_actor, load_checkpoint
+    from marl_atc.training import train
 
     cfg = TrainConfig(run_dir=str(tmp_path))
     cfg.model = ModelConfig(layer="edge_gat")

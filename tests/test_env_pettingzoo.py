@@ -16,7 +16,7 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 import marl_atc
 from marl_atc.env import ENV_ID, INFO_KEYS, AirspaceParallelEnv, max_agents, parallel_env
-from marl_atc.sim import SimConfig
+from marl_atc.sim import ObsSpec, SimConfig
 
 # Head-on at the same level, 30 km apart: they enter each other's C2 after ~9 steps and, with
 # no action, crash at ~65 s.
@@ -101,26 +101,33 @@ def test_registered_with_pettingzoo_registry():
 
 def test_flat_overrides_reach_the_sub_configs_and_leave_config_untouched():
     base = SimConfig()
-    env = parallel_env(config=base, density=1.5, traffic="poisson", n_intruders=3,
+    env = parallel_env(config=base, density=1.5, traffic="poisson", obs=ObsSpec(n_intruders=3),
                        c2_radius_m=9000, gamma=0.9)
     cfg = env.config
-    assert (cfg.traffic.mode, cfg.traffic.density, cfg.n_intruders) == ("poisson", 1.5, 3)
+    assert (cfg.traffic.mode, cfg.traffic.density, env.obs.n_intruders) == ("poisson", 1.5, 3)
     assert (cfg.airspace.c2_radius_m, cfg.reward.gamma) == (9000.0, 0.9)
-    assert base.traffic.mode == "training" and base.n_intruders == 0
+    assert base.traffic.mode == "training"
     assert env.observation_space("aircraft_0").shape == (9 + 7 * 3,)
+    # The plain-data form (RLlib's env_config, pettingzoo.make) builds the same spec.
+    assert parallel_env(obs={"n_intruders": 3}).obs == env.obs
+    assert parallel_env().obs == ObsSpec()
     assert parallel_env(scenario=HEAD_ON).config.traffic.mode == "scenario"
 
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"densty": 1}, "densty.*density"),
-    ({"n_intruder": 2}, "n_intruders"),
+    ({"n_intruders": 2}, r"obs=ObsSpec\(n_intruders="),       # the pre-ObsSpec keyword
+    ({"intruder_features": "cpa"}, r"obs=ObsSpec\(intruder_features="),
+    ({"obs": {"n_intruder": 2}}, "n_intruder"),
+    ({"obs": 2}, "ObsSpec"),
     ({"density": -1.0}, "density"),
-    ({"n_intruders": -1}, "n_intruders"),
+    ({"obs": {"n_intruders": -1}}, "n_intruders"),
+    ({"obs": {"intruder_features": "fancy"}}, "intruder_features.*fancy"),
     ({"c2_radius_m": 0.0}, "c2_radius_m"),
     ({"c1_radius_m": -5.0}, "c1_radius_m"),
     ({"traffic": "rush_hour"}, "mode"),
     ({"density": "high"}, "density"),
-    ({"n_intruders": 2.5}, "n_intruders"),
+    ({"obs": {"n_intruders": 2.5}}, "n_intruders"),
     ({"traffic": "poisson", "step_limit": 10}, "duration_s"),
     ({"traffic": "training", "scenario": HEAD_ON}, "scenario"),
     ({"render_mode": "ascii"}, "render_mode"),
@@ -132,7 +139,7 @@ def test_invalid_arguments_raise_clear_errors(kwargs, match):
 
 
 def test_spaces_and_possible_agents():
-    env = parallel_env(n_intruders=2)
+    env = parallel_env(obs=ObsSpec(n_intruders=2))
     assert env.possible_agents == [f"aircraft_{k}" for k in range(30)]
     obs_space = env.observation_space("aircraft_5")
     assert obs_space.dtype == np.float32 and obs_space.shape == (23,)
@@ -163,7 +170,7 @@ def test_poisson_cap_bounds_the_queue_and_is_stable():
 
 # --------------------------------------------------------------------------- PettingZoo's own
 @pytest.mark.parametrize("kwargs", [{}, {"traffic": "poisson", "duration_s": 3600.0},
-                                    {"scenario": HEAD_ON, "n_intruders": 2}])
+                                    {"scenario": HEAD_ON, "obs": ObsSpec(n_intruders=2)}])
 def test_parallel_api(kwargs):
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("always")
@@ -172,14 +179,14 @@ def test_parallel_api(kwargs):
 
 
 def test_aec_api():
-    api_test(parallel_to_aec(parallel_env(n_intruders=3)), num_cycles=200)
+    api_test(parallel_to_aec(parallel_env(obs=ObsSpec(n_intruders=3))), num_cycles=200)
 
 
 @pytest.mark.parametrize("kind", ["basic", "cpa", "cpa_goal"])
 def test_api_and_state_tests_see_finite_bounds(kind):
     """The observation and state spaces have finite bounds: PettingZoo's api and state tests do
     not warn about infinite ones (and their containment checks pass)."""
-    kwargs = {"n_intruders": 3, "intruder_features": kind}
+    kwargs = {"obs": ObsSpec(n_intruders=3, intruder_features=kind)}
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("always")
         api_test(parallel_to_aec(parallel_env(**kwargs)), num_cycles=200)
@@ -193,8 +200,8 @@ def test_api_and_state_tests_see_finite_bounds(kind):
 def test_every_observation_of_a_dense_day_lies_in_the_declared_space(kind):
     """A random-policy hour of 3x Poisson traffic (crowded sectors, conflicts, exits):
     every observation, final ones included, and every state lie inside the declared spaces."""
-    env = parallel_env(traffic="poisson", density=3.0, duration_s=3600.0, n_intruders=4,
-                       intruder_features=kind)
+    env = parallel_env(traffic="poisson", density=3.0, duration_s=3600.0,
+                       obs=ObsSpec(n_intruders=4, intruder_features=kind))
     space, state_space = env.observation_space("aircraft_0"), env.state_space
     rng = np.random.default_rng(0)
     obs, infos = env.reset(seed=0)
@@ -218,15 +225,15 @@ def test_every_observation_of_a_dense_day_lies_in_the_declared_space(kind):
 # --------------------------------------------------------------------------- seeding
 def test_multi_step_determinism():
     # PettingZoo's parallel_seed_test compares a single step only (docs/model.md §11).
-    a = run_episode(parallel_env(n_intruders=2), seed=7, n_steps=500)
-    b = run_episode(parallel_env(n_intruders=2), seed=7, n_steps=500)
+    a = run_episode(parallel_env(obs=ObsSpec(n_intruders=2)), seed=7, n_steps=500)
+    b = run_episode(parallel_env(obs=ObsSpec(n_intruders=2)), seed=7, n_steps=500)
     assert len(a) == 501
     assert same_trajectory(a, b)
     # Another seed differs (prefixes suffice: the traffic differs from the reset on).
-    c = run_episode(parallel_env(n_intruders=2), seed=8, n_steps=50)
+    c = run_episode(parallel_env(obs=ObsSpec(n_intruders=2)), seed=8, n_steps=50)
     assert not same_trajectory(a[:51], c)
     # Re-seeding a used env reproduces it too.
-    env = parallel_env(n_intruders=2)
+    env = parallel_env(obs=ObsSpec(n_intruders=2))
     run_episode(env, seed=1, n_steps=50)
     assert same_trajectory(run_episode(env, seed=7, n_steps=150), a[:151])
 
@@ -391,7 +398,8 @@ def _write_scenarios(tmp_path):
 
 def test_user_scenario_replays_identically_from_list_yaml_and_csv(tmp_path):
     yaml_path, csv_path = _write_scenarios(tmp_path)
-    trajectories = [run_episode(parallel_env(scenario=src, n_intruders=1), seed=5, n_steps=200)
+    obs = ObsSpec(n_intruders=1)
+    trajectories = [run_episode(parallel_env(scenario=src, obs=obs), seed=5, n_steps=200)
                     for src in (HEAD_ON, str(yaml_path), csv_path, HEAD_ON)]
     assert all(same_trajectory(trajectories[0], t) for t in trajectories[1:])
     obs0, info0 = trajectories[0][0]
@@ -402,7 +410,8 @@ def test_user_scenario_replays_identically_from_list_yaml_and_csv(tmp_path):
 # --------------------------------------------------------------------------- the day loop
 def test_day_loop_until_agents_empty():
     """The evaluation-day loop (2 h instead of 24 h to stay fast) with masked random actions."""
-    env = parallel_env(traffic="poisson", density=1.5, duration_s=7200.0, n_intruders=2)
+    env = parallel_env(traffic="poisson", density=1.5, duration_s=7200.0,
+                       obs=ObsSpec(n_intruders=2))
     obs_space = env.observation_space(env.possible_agents[0])
     rng = np.random.default_rng(0)
     obs, infos = env.reset(seed=11)

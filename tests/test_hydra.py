@@ -11,8 +11,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 
-from marl_atc.configs import TrainConfig, register_configs, train_config_from_hydra
-from marl_atc.training import load_checkpoint
+from marl_atc.baselines.checkpoint import load_checkpoint
+from marl_atc.training.config import TrainConfig, register_configs, train_config_from_hydra
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
@@ -54,6 +54,9 @@ def test_group_choices_and_density():
 @pytest.mark.parametrize("override, named", [
     ("trainig.lr_actor=1", "trainig.lr_actor"),
     ("model.layr=gat", "model.layr"),
+    ("obs.n_intruder=2", "obs.n_intruder"),
+    # The observation settings left the sim node: the old spelling fails by name.
+    ("sim.n_intruders=2", "sim.n_intruders"),
 ])
 def test_misspelt_key_fails_at_compose(override, named):
     with pytest.raises(ConfigCompositionException) as err:
@@ -72,8 +75,27 @@ def test_semantic_error_is_reported_before_training():
         compose_train("training.algorithm=sac")
 
 
+def test_obs_group_composes_to_an_obs_spec():
+    """``obs.*`` sets the run's ObsSpec (the schema's frozen node is writable), validated on
+    conversion with the bad value named."""
+    from marl_atc.sim import ObsSpec
+
+    assert compose_train().obs == ObsSpec()
+    cfg = compose_train("obs.n_intruders=2", "obs.intruder_features=cpa",
+                        "obs.cpa_lookahead_s=240")
+    assert cfg.obs == ObsSpec(n_intruders=2, intruder_features="cpa", cpa_lookahead_s=240.0)
+    assert cfg.sim.cpa_lookahead_s == 300.0                 # the core's horizon is its own
+    assert compose_train("training=grid", "variant=dagger_cpa6_goal").obs == ObsSpec(
+        n_intruders=6, intruder_features="cpa_goal")
+    with pytest.raises(ValueError, match="obs.intruder_features.*fancy"):
+        compose_train("obs.intruder_features=fancy")
+    with pytest.raises(ValueError, match="obs.n_intruders.*-1"):
+        compose_train("obs.n_intruders=-1")
+
+
 @pytest.mark.parametrize("override", ["training.n_airspaces=abc", "seed=zero",
-                                      "model.hidden_dims=[64,x]", "resume=maybe"])
+                                      "model.hidden_dims=[64,x]", "resume=maybe",
+                                      "obs.n_intruders=abc"])
 def test_wrong_type_fails_at_compose(override):
     with pytest.raises(ConfigCompositionException) as err:
         compose_train(override)
@@ -161,7 +183,7 @@ def test_variant_equals_the_overrides_of_its_exploratory_run():
         "training.imitation.rounds=4", "training.imitation.steps_per_round=720",
         "training.imitation.epochs=6", "training.imitation.traffic=poisson",
         "training.imitation.episode_s=7200", "training.imitation.n_airspaces=8",
-        "sim.intruder_features=cpa", "sim.n_intruders=6")
+        "obs.intruder_features=cpa", "obs.n_intruders=6")
     cli.variant = named.variant
     assert named == cli
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from marl_atc.sim import BatchedAirspace, SimConfig
+from marl_atc.sim import BatchedAirspace, ObsSpec, SimConfig
 from marl_atc.sim.observation import intruder_feature_names, obs_dim, observations
 
 
@@ -97,13 +97,13 @@ def test_cpa_features_rank_a_predicted_intrusion_first():
                 "speed_mps": 230.0, "desired_alt_m": 8000.0, "desired_speed_mps": 230.0,
                 "desired_heading_deg": heading}
 
-    cfg = SimConfig(n_intruders=1, intruder_features="cpa")
+    cfg = SimConfig()
     cfg.traffic.mode = "scenario"
     cfg.traffic.scenario = [ac(0, 0, 90.0), ac(0, 15_000, 90.0), ac(60_000, 0, 270.0)]
     sim = BatchedAirspace(cfg, n_airspaces=1)
     sim.reset(seed=0)
     basic = observations(sim, cfg.airspace, 1)[0, 0, 9:]
-    cpa = observations(sim, cfg.airspace, 1, "cpa", cfg.cpa_lookahead_s)[0, 0, 9:]
+    cpa = ObsSpec(n_intruders=1, intruder_features="cpa").compute(sim)[0, 0, 9:]
     assert basic[1] == pytest.approx(0.5)                       # nearest: the parallel one
     assert cpa[0] == pytest.approx(2.0) and cpa[1] == pytest.approx(0.0)   # the head-on one
     assert cpa[7] == pytest.approx(60_000 / 460 / 300)          # t_cpa / lookahead
@@ -113,5 +113,46 @@ def test_cpa_features_rank_a_predicted_intrusion_first():
 def test_unknown_intruder_feature_set_is_rejected():
     with pytest.raises(ValueError, match="intruder_features"):
         obs_dim(2, "fancy")
-    with pytest.raises(ValueError, match="intruder_features"):
-        SimConfig(intruder_features="fancy").validate()
+    with pytest.raises(ValueError, match="intruder_features.*fancy"):
+        ObsSpec(intruder_features="fancy")
+
+
+@pytest.mark.parametrize("kind", ["basic", "cpa", "cpa_goal"])
+def test_obs_spec_is_the_observation_functions_with_its_settings(kind):
+    """``ObsSpec`` computes exactly :func:`observations` with its three settings, and its width,
+    names and bounds agree with it."""
+    sim = busy_sim()
+    spec = ObsSpec(n_intruders=3, intruder_features=kind, cpa_lookahead_s=240.0)
+    obs = spec.compute(sim)
+    np.testing.assert_array_equal(obs, observations(sim, sim.config.airspace, 3, kind, 240.0))
+    assert obs.shape[-1] == spec.dim == obs_dim(3, kind) == len(spec.feature_names)
+    assert len(set(spec.feature_names)) == spec.dim
+    assert spec.feature_names[9] == "intruder0_dx"
+    low, high = spec.bounds(sim.config.airspace)
+    assert low.shape == high.shape == (spec.dim,)
+    present = obs[sim.present]
+    assert ((present >= low) & (present <= high)).all()
+
+
+def test_obs_spec_plain_data_and_validation():
+    spec = ObsSpec(n_intruders=np.int64(2), intruder_features="cpa", cpa_lookahead_s=300)
+    assert spec == ObsSpec(2, "cpa") and hash(spec) == hash(ObsSpec(2, "cpa"))
+    assert type(spec.n_intruders) is int and type(spec.cpa_lookahead_s) is float
+    assert spec.to_dict() == {"n_intruders": 2, "intruder_features": "cpa",
+                              "cpa_lookahead_s": 300.0}
+    assert ObsSpec.from_dict(spec.to_dict()) == spec
+    assert ObsSpec.from_dict({}) == ObsSpec() == ObsSpec.of(None)
+    assert ObsSpec.of({"n_intruders": 2, "intruder_features": "cpa"}) == spec
+    with pytest.raises(ValueError, match="unknown observation setting.*n_intruder'"):
+        ObsSpec.from_dict({"n_intruder": 2})
+    for bad, named in ((dict(n_intruders=-1), "n_intruders.*-1"),
+                       (dict(n_intruders=1.5), "n_intruders.*1.5"),
+                       (dict(n_intruders=True), "n_intruders"),
+                       (dict(cpa_lookahead_s=0.0), "cpa_lookahead_s"),
+                       (dict(cpa_lookahead_s=float("inf")), "cpa_lookahead_s")):
+        with pytest.raises(ValueError, match=named):
+            ObsSpec(**bad)
+    with pytest.raises(TypeError, match="ObsSpec"):
+        ObsSpec.of(3)
+    with pytest.raises(AttributeError):
+        spec.n_intruders = 4                                   # frozen

@@ -26,9 +26,10 @@ import pytest
 import torch
 
 import marl_atc
-from marl_atc.configs import TrainConfig, TrainingConfig
+from marl_atc.baselines.checkpoint import load_checkpoint
 from marl_atc.env.airspace import AGENT_PREFIX
-from marl_atc.training import load_checkpoint, train
+from marl_atc.training import train
+from marl_atc.training.config import TrainConfig, TrainingConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 EVAL_SCRIPT = ROOT / "eval" / "evaluate.py"

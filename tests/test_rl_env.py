@@ -24,7 +24,7 @@ from marl_atc.rl import (
     AirspaceGraphEnv,
     default_max_slots,
 )
-from marl_atc.sim import AirspaceConfig, BatchedAirspace, SimConfig, TrafficConfig
+from marl_atc.sim import AirspaceConfig, BatchedAirspace, ObsSpec, SimConfig, TrafficConfig
 
 
 def _cfg(**traffic) -> SimConfig:
@@ -69,12 +69,12 @@ def test_observation_spec_is_bounded_and_holds_a_dense_hour(kind):
 
     from marl_atc.env import parallel_env
 
-    cfg = SimConfig(traffic=TrafficConfig(mode="poisson", density=3.0, duration_s=3600.0),
-                    n_intruders=4, intruder_features=kind)
-    env = AirspaceGraphEnv(config=cfg, n_airspaces=2, seed=0)
+    cfg = SimConfig(traffic=TrafficConfig(mode="poisson", density=3.0, duration_s=3600.0))
+    obs = ObsSpec(n_intruders=4, intruder_features=kind)
+    env = AirspaceGraphEnv(config=cfg, n_airspaces=2, seed=0, obs=obs)
     spec = env.observation_spec[OBS_KEY]
     assert isinstance(spec, Bounded)
-    space = parallel_env(cfg).observation_space("aircraft_0")
+    space = parallel_env(cfg, obs=obs).observation_space("aircraft_0")
     assert torch.equal(spec.space.low[0, 0], torch.from_numpy(space.low))
     assert torch.equal(spec.space.high[0, 0], torch.from_numpy(space.high))
     gen = torch.Generator().manual_seed(0)
@@ -88,7 +88,7 @@ def test_observation_spec_is_bounded_and_holds_a_dense_hour(kind):
 
 def test_rollout_shapes_and_dtypes():
     b, t = 3, 6
-    env = AirspaceGraphEnv(n_airspaces=b, seed=1, config=SimConfig(n_intruders=2))
+    env = AirspaceGraphEnv(n_airspaces=b, seed=1, obs=ObsSpec(n_intruders=2))
     m, f = env.n_slots, env.obs_dim
     assert m == 20 and f == 9 + 7 * 2
     td = env.rollout(t)
@@ -239,13 +239,13 @@ def test_batched_equals_single_airspaces():
 
 
 def test_same_seed_same_rollout_and_seed_matters():
-    cfg = SimConfig(n_intruders=1)
-    a = _run(AirspaceGraphEnv(cfg, n_airspaces=2, seed=21), 40)
-    b = _run(AirspaceGraphEnv(cfg, n_airspaces=2, seed=21), 40)
-    c = _run(AirspaceGraphEnv(cfg, n_airspaces=2, seed=22), 40)
+    cfg, obs = SimConfig(), ObsSpec(n_intruders=1)
+    a = _run(AirspaceGraphEnv(cfg, n_airspaces=2, seed=21, obs=obs), 40)
+    b = _run(AirspaceGraphEnv(cfg, n_airspaces=2, seed=21, obs=obs), 40)
+    c = _run(AirspaceGraphEnv(cfg, n_airspaces=2, seed=22, obs=obs), 40)
     assert (a == b).all()
     assert not (a[OBS_KEY] == c[OBS_KEY]).all()
-    env = AirspaceGraphEnv(cfg, n_airspaces=2)
+    env = AirspaceGraphEnv(cfg, n_airspaces=2, obs=obs)
     env.set_seed(21)
     assert (_run(env, 40) == a).all()
 

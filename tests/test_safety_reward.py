@@ -9,7 +9,7 @@ from reference import loop_predicted_depth
 
 from marl_atc.sim import BatchedAirspace, SimConfig
 from marl_atc.sim.config import RewardConfig
-from marl_atc.sim.reward import at_goal, predicted_threat, safety_cost, step_reward
+from marl_atc.sim.reward import at_goal, compute, predicted_threat, safety_cost
 
 SAFETY = dict(los_penalty=-100.0, intrusion_penalty=-10.0, predicted_penalty=-3.0)
 
@@ -69,7 +69,7 @@ def test_core_safety_reward_against_loop(permanent, grow):
     """Two sims fly the same seeded traffic and actions, one with the paper's reward and one with
     the safety terms: the difference of their rewards, per aircraft present at the step's start
     (controllable or not) and not crashed, is the safety cost written out per pair; a crash
-    pays the crash penalty alone; ``reward.step_reward`` gives the same rewards.  ``grow``:
+    pays the crash penalty alone; ``reward.compute`` gives the same rewards.  ``grow``:
     dense Poisson traffic from 2 slots, so the slots grow during steps."""
     rew_kw = dict(crash_penalty=-500.0)
     sims = []
@@ -122,8 +122,9 @@ def test_core_safety_reward_against_loop(permanent, grow):
                 seen["pred"] += pred > 0
                 seen["uncontrollable"] += (not r1.was_controllable[b, i]) and cost[b, i] < 0
         in_c2 = safe.nearest_c2_norm < 1.0
-        ref = step_reward(r1.crashed, in_c2, goal, r1.was_controllable, phi_before, safe.phi,
-                          safe.config.reward, safety=cost, was_present=r1.was_present)
+        ref = compute(goal, in_c2, r1.was_controllable, phi_before, safe.phi,
+                      safe.config.reward, crashed=r1.crashed, safety=cost,
+                      was_present=r1.was_present)
         np.testing.assert_allclose(r1.reward, ref, atol=1e-9)
         if safe.done.any():
             for s in sims:

@@ -13,11 +13,12 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from marl_atc.configs import ImitationConfig, TrainConfig, TrainingConfig
+from marl_atc.baselines.checkpoint import REQUIRED_KEYS, load_actor, load_checkpoint
 from marl_atc.models import ModelConfig
 from marl_atc.rl import keys as K
+from marl_atc.sim import ObsSpec
 from marl_atc.training import checkpoint as ckpt
-from marl_atc.training import load_actor, load_checkpoint, save_checkpoint, train
+from marl_atc.training import save_checkpoint, train
 from marl_atc.training.builders import (
     ADVANTAGE_KEY,
     NET_IN_KEYS,
@@ -30,6 +31,7 @@ from marl_atc.training.builders import (
     build_modules,
     wrap_policy,
 )
+from marl_atc.training.config import ImitationConfig, TrainConfig, TrainingConfig
 from marl_atc.training.loggers import read_csv_scalar
 from marl_atc.training.losses import compute_advantage, masked_normalize
 
@@ -63,9 +65,10 @@ def test_tiny_run_writes_checkpoints_and_log(tmp_path):
     assert (tmp_path / "last.pt").is_file() and (tmp_path / "final.pt").is_file()
     state = load_checkpoint(tmp_path / "final.pt")
     assert state["format_version"] == 1
-    assert set(ckpt.REQUIRED_KEYS) <= set(state)
+    assert set(REQUIRED_KEYS) <= set(state)
     assert state["counters"]["updates"] == 2
-    assert state["config"]["sim"]["n_intruders"] == 0
+    assert state["config"]["obs"] == ObsSpec().to_dict()
+    assert "n_intruders" not in state["config"]["sim"]
     assert state["config"]["density"] == state["config"]["sim"]["traffic"]["density"]
     actor, config = load_actor(tmp_path / "final.pt")
     assert not actor.training and config["model"]["layer"] == "gat"
@@ -123,7 +126,7 @@ def test_init_from_warm_starts_networks_not_counters(tmp_path):
             assert torch.allclose(after[net][k], v, atol=1e-9), (net, k)
     # Observation widening (K = 0 -> 1): old input columns kept, the new ones start at zero.
     wide = tiny_config(tmp_path / "w", init_from=str(src), lr_actor=1e-12, lr_critic=1e-12)
-    wide.sim.n_intruders = 1
+    wide.obs = ObsSpec(n_intruders=1)
     train(wide)
     w_src = before["actor"]["embed.0.weight"]
     w_new = load_checkpoint(tmp_path / "w" / "final.pt")["actor"]["embed.0.weight"]
@@ -393,8 +396,9 @@ def test_export_policy_is_small_and_evaluates(tmp_path):
     """An exported checkpoint loads as an actor with the same weights, without the optimiser."""
     import torch
 
+    from marl_atc.baselines.checkpoint import load_actor
     from marl_atc.models import make_actor_net
-    from marl_atc.training.checkpoint import export_policy, load_actor, save_checkpoint
+    from marl_atc.training.checkpoint import export_policy, save_checkpoint
 
     net = make_actor_net(9, layer="gcn")
     opt = torch.optim.Adam(net.parameters())

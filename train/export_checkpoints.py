@@ -13,8 +13,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from marl_atc.baselines.checkpoint import load_checkpoint
 from marl_atc.baselines.registry import variant_suffix
-from marl_atc.training.checkpoint import export_policy, load_checkpoint
+from marl_atc.training.checkpoint import export_policy
 
 
 def main() -> None:

@@ -55,7 +55,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def env_config(args: argparse.Namespace) -> dict:
     """Keyword arguments of ``marl_atc.parallel_env``."""
-    cfg = {"traffic": args.traffic, "n_intruders": args.n_intruders}
+    # ObsSpec.to_dict() form: env_config stays plain data (parallel_env accepts either).
+    cfg = {"traffic": args.traffic, "obs": {"n_intruders": args.n_intruders}}
     if args.traffic == "poisson":
         cfg.update(density=args.density, duration_s=args.duration_s)
     elif args.step_limit is not None:

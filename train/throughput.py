@@ -19,8 +19,8 @@ from pathlib import Path
 def measure(layer: str, updates: int, n_airspaces: int, steps: int, threads: int,
             device: str) -> dict[str, float]:
     """Run ``updates`` updates; return mean aircraft- and airspace-steps/s (first one dropped)."""
-    from marl_atc.configs import TrainConfig, TrainingConfig
     from marl_atc.training import train
+    from marl_atc.training.config import TrainConfig, TrainingConfig
     from marl_atc.training.loggers import read_csv_scalar
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,9 +1,9 @@
 """Command-line entry point: ``python train/train.py [overrides]`` (config ``conf/train.yaml``).
 
-Hydra composes and type-checks the config against the ``marl_atc.configs`` schemas; the result is
-converted to a plain, validated ``TrainConfig`` dataclass (keys appended with ``+key=`` that the
-schema lacks are rejected) and handed to :func:`marl_atc.training.train`, so
-the library never depends on Hydra.  The job's output directory is the run directory.
+Hydra composes and type-checks the config against the ``marl_atc.training.config`` schemas; the
+result is converted to a plain, validated ``TrainConfig`` dataclass (keys appended with ``+key=``
+that the schema lacks are rejected) and handed to :func:`marl_atc.training.train`, so the library
+never depends on Hydra.  The job's output directory is the run directory.
 
 An invalid config, or a run directory already holding ``last.pt`` without ``resume=true``, ends
 with one line ``error: ...`` and exit status 2, leaving no run directory behind (checked before
@@ -15,7 +15,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from marl_atc.configs import register_configs
+from marl_atc.training.config import register_configs
 
 register_configs()
 

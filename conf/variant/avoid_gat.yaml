@@ -12,6 +12,6 @@ defaults:
 variant: avoid_gat
 training:
   init_from: results/best-variant/checkpoints/gat-dagger_cpa6_goal_seed${seed}.pt
-sim:
+obs:
   n_intruders: 6
   intruder_features: cpa_goal

@@ -3,6 +3,6 @@
 defaults:
   - dagger_k0
 variant: dagger_cpa4
-sim:
+obs:
   n_intruders: 4
   intruder_features: cpa

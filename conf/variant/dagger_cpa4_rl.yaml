@@ -8,8 +8,9 @@ training:
   critic_warmup_updates: 300
   lr_actor: 1.0e-4
 sim:
-  n_intruders: 4
-  intruder_features: cpa
   reward:
     conflict_penalty: -10.0
     c1_potential: goal
+obs:
+  n_intruders: 4
+  intruder_features: cpa

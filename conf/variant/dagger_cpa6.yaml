@@ -14,6 +14,6 @@ training:
     density: 1.0
     episode_s: 7200.0
     n_airspaces: 8
-sim:
+obs:
   n_intruders: 6
   intruder_features: cpa

@@ -8,11 +8,12 @@ training:
   critic_warmup_updates: 300
   lr_actor: 1.0e-4
 sim:
-  n_intruders: 6
-  intruder_features: cpa
   traffic:
     max_concurrent: 20
     max_total: 60
   reward:
     conflict_penalty: -10.0
     c1_potential: goal
+obs:
+  n_intruders: 6
+  intruder_features: cpa

@@ -4,5 +4,5 @@
 defaults:
   - ft_cp10
 variant: ft_k2_cp10
-sim:
+obs:
   n_intruders: 2

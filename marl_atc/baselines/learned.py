@@ -1,8 +1,8 @@
 """Trained actors as policies on the batched core.
 
-:class:`LearnedPolicy` wraps one actor ``GraphNet``: observations from
-:func:`marl_atc.sim.observation.observations` (K = the checkpoint's ``n_intruders``), adjacency
-from ``sim.adjacency()``, logits under ``torch.inference_mode()``, masked by
+:class:`LearnedPolicy` wraps one actor ``GraphNet`` and the
+:class:`~marl_atc.sim.obs_spec.ObsSpec` it was trained on: observations from ``obs.compute(sim)``,
+adjacency from ``sim.adjacency()``, logits under ``torch.inference_mode()``, masked by
 ``sim.action_mask()``; greedy (argmax) by default, or sampled (``sample=True``) with Gumbel noise
 from a ``torch.Generator`` per run (seeded from the run's evaluation seed and a per-policy tag,
 so a run's draws do not depend on the other runs in its batch).
@@ -10,7 +10,8 @@ so a run's draws do not depend on the other runs in its batch).
 :class:`GroupedPolicy` flies several actors in one batch of airspaces — the evaluation protocol
 puts the 5 checkpoints × 5 seeds of a (method, density) cell into one ``BatchedAirspace`` of 25
 airspaces, rows ``[c·S, (c+1)·S)`` belonging to checkpoint c.  Observations and adjacency are
-computed once per step (per distinct K) for the whole batch; each net then runs on its own rows.
+computed once per step (per distinct ``ObsSpec``) for the whole batch; each net then runs on its
+own rows.
 """
 
 from __future__ import annotations
@@ -21,17 +22,17 @@ import numpy as np
 import torch
 
 from marl_atc.sim.core import BatchedAirspace
-from marl_atc.sim.observation import observations
+from marl_atc.sim.obs_spec import ObsSpec
 
 from .base import POLICY_STREAM, RngLike
 
 __all__ = ["GroupedPolicy", "LearnedPolicy", "policy_inputs"]
 
 
-def policy_inputs(sim: BatchedAirspace, n_intruders: int, device: str | torch.device = "cpu",
-                  intruder_features: str = "basic", cpa_lookahead_s: float = 300.0
+def policy_inputs(sim: BatchedAirspace, obs: ObsSpec, device: str | torch.device = "cpu"
                   ) -> dict[str, torch.Tensor]:
-    """Network inputs of every airspace, compacted to the present aircraft.
+    """Network inputs of every airspace under the observation settings ``obs``, compacted to
+    the present aircraft.
 
     The core's slot count only grows (it doubles when traffic needs it), so most slots are
     empty most of the day; the nets are permutation-equivariant and padding-invariant
@@ -43,12 +44,11 @@ def policy_inputs(sim: BatchedAirspace, n_intruders: int, device: str | torch.de
     n_keep = max(1, int(present.sum(axis=1).max()))
     slots = np.argsort(~present, axis=1, kind="stable")[:, :n_keep]          # present first
     rows = np.arange(sim.n_airspaces)[:, None]
-    obs = observations(sim, sim.config.airspace, n_intruders, intruder_features,
-                       cpa_lookahead_s)[rows, slots]
+    features = obs.compute(sim)[rows, slots]
     pair = (rows[:, :, None], slots[:, :, None], slots[:, None, :])
     a_all, a_c1, a_c2 = (a[pair] for a in sim.adjacency())
     as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
-    return {"obs": as_t(obs), "mask": as_t(present[rows, slots]), "adj_all": as_t(a_all),
+    return {"obs": as_t(features), "mask": as_t(present[rows, slots]), "adj_all": as_t(a_all),
             "adj_c1": as_t(a_c1), "adj_c2": as_t(a_c2),
             "action_mask": as_t(sim.action_mask()[rows, slots]), "slots": as_t(slots)}
 
@@ -66,22 +66,20 @@ class LearnedPolicy:
     Args:
         actor_net: ``GraphNet``-like module, ``forward(obs, mask, adj_all, adj_c1, adj_c2)``
             → ``[..., M, 7]`` logits.
-        n_intruders: K of the observation the net was trained on.
-        intruder_features, cpa_lookahead_s: its intruder feature set (``SimConfig``).
+        obs: the observation settings the net was trained on (its input width is
+            ``obs.dim``); policies with equal specs share one observation computation.
         sample: sample from the masked softmax instead of taking the argmax.
         name: label in result tables.
         tag: mixed into the per-run sampling seeds (distinct per checkpoint of a cell).
     """
 
-    def __init__(self, actor_net: torch.nn.Module, n_intruders: int, sample: bool = False,
-                 name: str = "learned", device: str | torch.device = "cpu", tag: int = 0,
-                 intruder_features: str = "basic", cpa_lookahead_s: float = 300.0):
+    def __init__(self, actor_net: torch.nn.Module, obs: ObsSpec, sample: bool = False,
+                 name: str = "learned", device: str | torch.device = "cpu", tag: int = 0):
+        if not isinstance(obs, ObsSpec):
+            raise TypeError(f"obs must be an ObsSpec (the net's observation settings), got "
+                            f"{type(obs).__name__}")
         self.net = actor_net.to(device).eval()
-        self.n_intruders = int(n_intruders)
-        self.intruder_features = str(intruder_features)
-        self.cpa_lookahead_s = float(cpa_lookahead_s)
-        # Everything the observation depends on: policies with equal keys share one computation.
-        self.obs_key = (self.n_intruders, self.intruder_features, self.cpa_lookahead_s)
+        self.obs = obs
         self.sample = bool(sample)
         self.name = name
         self.device = device
@@ -123,8 +121,7 @@ class LearnedPolicy:
 
     def inputs(self, sim: BatchedAirspace) -> dict[str, torch.Tensor]:
         """:func:`policy_inputs` with this net's observation settings."""
-        return policy_inputs(sim, self.n_intruders, self.device, self.intruder_features,
-                             self.cpa_lookahead_s)
+        return policy_inputs(sim, self.obs, self.device)
 
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
         return self.act_inputs(self.inputs(sim), np.arange(sim.n_airspaces), self._gens,
@@ -157,22 +154,23 @@ class GroupedPolicy:
 
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
         out = np.zeros((sim.n_airspaces, sim.n_slots), np.int64)
-        cache: dict[tuple, dict[str, torch.Tensor]] = {}
+        cache: dict[ObsSpec, dict[str, torch.Tensor]] = {}
         stacked = {k for stack in self._stacks for k in stack.members}
         for stack in self._stacks:
             first = self.policies[stack.members[0]]
-            if first.obs_key not in cache:
-                cache[first.obs_key] = first.inputs(sim)
-            for k, sel, logits in stack.logits(cache[first.obs_key], self.groups):
+            # An ObsSpec is hashable and everything the observation depends on.
+            if first.obs not in cache:
+                cache[first.obs] = first.inputs(sim)
+            for k, sel, logits in stack.logits(cache[first.obs], self.groups):
                 out[self.groups[k]] = self.policies[k].choose(sel, logits, self.groups[k],
                                                               self._gens[k], sim.n_slots)
         for k, (p, rows) in enumerate(zip(self.policies, self.groups, strict=True)):
             if k in stacked:
                 continue
             if isinstance(p, LearnedPolicy):
-                if p.obs_key not in cache:
-                    cache[p.obs_key] = p.inputs(sim)
-                out[rows] = p.act_inputs(cache[p.obs_key], rows, self._gens[k], sim.n_slots)
+                if p.obs not in cache:
+                    cache[p.obs] = p.inputs(sim)
+                out[rows] = p.act_inputs(cache[p.obs], rows, self._gens[k], sim.n_slots)
             else:
                 out[rows] = p.act(sim, rng)[rows]
         return out
@@ -213,7 +211,7 @@ def _stack_learned(policies: list, groups: list[np.ndarray]) -> list[_StackedNet
     for k, p in enumerate(policies):
         if isinstance(p, LearnedPolicy):
             shapes = tuple((n, tuple(v.shape)) for n, v in p.net.state_dict().items())
-            key = (type(p.net), shapes, p.obs_key, len(groups[k]), str(p.device))
+            key = (type(p.net), shapes, p.obs, len(groups[k]), str(p.device))
             buckets.setdefault(key, []).append(k)
     return [_StackedNets(ks, [policies[k].net for k in ks]) for ks in buckets.values()
             if stackable([policies[k].net for k in ks])]

@@ -52,6 +52,13 @@ import numpy as np
 
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.dynamics import N_ACTIONS
+from marl_atc.sim.kinematics import (
+    extrapolate,
+    horizontal_speed,
+    horizontal_tcpa,
+    pair_delta,
+    velocity_3d,
+)
 
 from .base import RngLike
 from .simple import sim_nominal_actions
@@ -61,6 +68,8 @@ __all__ = ["MVP_MODES", "MVPConfig", "MVPPolicy", "conflict_matrix", "detect_con
 
 MVP_MODES = ("both", "horizontal", "vertical")
 _BIG = 1e9
+#: |v_r|² (m²/s²) at or below which a pair counts as keeping its horizontal distance (t_cpa = 0).
+_MIN_REL_SPEED_SQ = 1e-9
 
 
 @dataclass
@@ -117,11 +126,9 @@ class PairGeometry:
 
 
 def velocities(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """East, north, up velocity ``[B, M]`` (speed is the 3-D magnitude, docs/model.md §1)."""
-    h = np.deg2rad(sim.heading_deg)
-    vz = sim.vz_mps
-    vh = np.sqrt(np.maximum(sim.speed_mps ** 2 - vz ** 2, 0.0))
-    return vh * np.sin(h), vh * np.cos(h), vz
+    """East, north, up velocity ``[B, M]`` (speed is the 3-D magnitude, docs/model.md §1):
+    ``kinematics.velocity_3d``, BlueSky's convention (horizontal speed √(v² − v_z²))."""
+    return velocity_3d(sim.speed_mps, sim.heading_deg, sim.vz_mps)
 
 
 def present_pairs(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -139,14 +146,14 @@ def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = 300.0) -> PairGe
     r, hh = air.c2_radius_m, air.c2_half_height_m
     vx, vy, vz = velocities(sim)
     b, i, j = present_pairs(sim)
-    dx, dy, dz = (sim.x_m[b, j] - sim.x_m[b, i], sim.y_m[b, j] - sim.y_m[b, i],
-                  sim.z_m[b, j] - sim.z_m[b, i])
-    dvx, dvy, dvz = vx[b, j] - vx[b, i], vy[b, j] - vy[b, i], vz[b, j] - vz[b, i]
-    # Horizontal interval.
-    vr2 = dvx * dvx + dvy * dvy
-    moving = vr2 > 1e-9
+    own, other = (b, i), (b, j)
+    dx, dy, dz = (pair_delta(q, own, other) for q in (sim.x_m, sim.y_m, sim.z_m))
+    dvx, dvy, dvz = (pair_delta(q, own, other) for q in (vx, vy, vz))
+    # Horizontal interval: BlueSky's t_cpa is not clipped (a CPA in the past is negative), and
+    # the squared miss distance comes from |d|² − t_cpa²·|v_r|².
+    tcpa, vr2 = horizontal_tcpa(dx, dy, dvx, dvy, _MIN_REL_SPEED_SQ)
+    moving = vr2 > _MIN_REL_SPEED_SQ
     vr2s = np.where(moving, vr2, 1.0)
-    tcpa = np.where(moving, -(dx * dvx + dy * dvy) / vr2s, 0.0)
     dist2 = dx * dx + dy * dy
     dcpa2 = np.maximum(dist2 - tcpa * tcpa * vr2, 0.0)
     hor = np.where(moving, dcpa2 < r * r, dist2 < r * r)
@@ -193,7 +200,7 @@ def mvp_velocity_change(sim: BatchedAirspace, geo: PairGeometry, cfg: MVPConfig)
     h_p = cfg.margin * air.c2_half_height_m
     # Horizontal.
     dist = np.maximum(np.hypot(dx, dy), 1e-6)
-    dcx, dcy = dx + dvx * tcpa, dy + dvy * tcpa
+    dcx, dcy = extrapolate(dx, dvx, tcpa), extrapolate(dy, dvy, tcpa)
     miss = np.hypot(dcx, dcy)
     headon = miss <= cfg.headon_miss_m
     dcx = np.where(headon, dy / dist * cfg.headon_miss_m, dcx)
@@ -233,7 +240,7 @@ def action_velocity_changes(sim: BatchedAirspace, b: np.ndarray, m: np.ndarray
     air = sim.config.airspace
     vz = sim.vz_mps[b, m]
     s = sim.speed_mps[b, m]
-    vh = np.sqrt(np.maximum(s ** 2 - vz ** 2, 0.0))
+    vh = horizontal_speed(s, vz)
     h = np.deg2rad(sim.heading_deg[b, m])
     step = np.deg2rad(air.heading_step_deg)
     ux, uy = np.sin(h), np.cos(h)

@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from .checkpoint import load_actor, obs_spec_from_config
 from .hybrid import HybridPolicy
 from .learned import LearnedPolicy
 from .mvp import MVPConfig, MVPPolicy
@@ -48,21 +49,16 @@ BASELINES = {
 def load_learned_policy(path: str | os.PathLike, sample: bool = False, device: str = "cpu",
                         tag: int = 0, name: str | None = None
                         ) -> tuple[LearnedPolicy, dict[str, Any]]:
-    """Load a checkpoint's actor as a :class:`LearnedPolicy`; returns ``(policy, config)``.
+    """Load a checkpoint's actor as a :class:`LearnedPolicy` observing what it was trained on
+    (:func:`~.checkpoint.obs_spec_from_config`); returns ``(policy, config)``.
 
     The method name defaults to :func:`learned_method_name` (``"GAT"``, ``"GCN-cpa_dagger"``).
-    Raises ``FileNotFoundError`` / ``ValueError`` (from ``load_actor``) for a missing or
-    corrupt checkpoint.
+    Raises ``FileNotFoundError`` / ``ValueError`` (from :func:`~.checkpoint.load_actor`) for a
+    missing or corrupt checkpoint.
     """
-    from marl_atc.training.checkpoint import load_actor
-
     net, config = load_actor(path, device=device)
-    sim_cfg = config.get("sim") or {}
-    n_intruders = int(sim_cfg.get("n_intruders", 0) or 0)
-    return LearnedPolicy(net, n_intruders, sample=sample, name=name or learned_method_name(config),
-                         device=device, tag=tag,
-                         intruder_features=str(sim_cfg.get("intruder_features", "basic")),
-                         cpa_lookahead_s=float(sim_cfg.get("cpa_lookahead_s", 300.0))), config
+    return LearnedPolicy(net, obs_spec_from_config(config), sample=sample,
+                         name=name or learned_method_name(config), device=device, tag=tag), config
 
 
 def make_policy(name_or_checkpoint: str | os.PathLike, *, sample: bool = False,

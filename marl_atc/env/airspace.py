@@ -11,7 +11,7 @@
 | Agents (possible)  | training 30 (`max_total`); poisson: bound (below); scenario: its size |
 | Action Shape       | `Discrete(7)`                                                        |
 | Action Values      | 0 none, 1/2 climb/descend 100 m, 3/4 speed ±5 m/s, 5/6 turn left/right 5° |
-| Observation Shape  | `(9 + F·K,)`, K = `n_intruders` (default 0: `(9,)`), F = 7/10/12    |
+| Observation Shape  | `(9 + F·K,)`, K = `obs.n_intruders` (default 0: `(9,)`), F = 7/10/12 |
 | Observation Values | `Box(low, high)`, float32, finite per-feature bounds ("Observation")  |
 | State Shape        | `(len(possible_agents) · 11,)`                                       |
 | State Values       | `Box(low, high)`, float32: own-feature bounds, flags in [0, 1]       |
@@ -51,20 +51,23 @@ Agent ``aircraft_<k>`` is the k-th aircraft to enter in the current episode (the
 
 ## Observation
 
-Per aircraft, from :mod:`marl_atc.sim.observation` (float32):
+Per aircraft, from :mod:`marl_atc.sim.observation` (float32), as the ``obs`` argument
+(:class:`marl_atc.sim.ObsSpec`) sets it:
 
 * own state (9): ``x / R``, ``y / R``, ``(z − z_mid) / z_half``, ``sin h``, ``cos h``,
   ``(s − s_mid) / s_half``, ``z_diff / z_range``, ``s_diff / s_range``, ``h_diff / 180°``
   (``*_diff`` = desired − current, heading wrapped to (−180°, 180°]);
-* K nearest intruders by horizontal distance (7 each): relative east/north/up position over the
-  C1 size (30 km, 1200 m), relative east/north velocity over ``2·v_max``, horizontal distance over
-  ``R_C1`` and a validity flag (all zero when fewer than K other aircraft are present);
-* with ``intruder_features="cpa"``, 3 more per intruder (10 each) - time to the closest point of
-  approach within ``cpa_lookahead_s`` (300 s) over that lookahead, the horizontal miss there over
-  ``R_C2`` and the vertical separation there over ``H_C2`` (both clipped to ±4) - and the K
-  intruders are ordered by threat: predicted C2 intrusions first (soonest first), then other
-  approaching aircraft by how close their CPA comes, then diverging ones by distance;
-* with ``intruder_features="cpa_goal"``, 2 more (12 each): the horizontal miss / R_C2 and the
+* ``obs.n_intruders = K`` nearest intruders by horizontal distance (7 each): relative
+  east/north/up position over the C1 size (30 km, 1200 m), relative east/north velocity over
+  ``2·v_max``, horizontal distance over ``R_C1`` and a validity flag (all zero when fewer than K
+  other aircraft are present);
+* with ``obs.intruder_features="cpa"``, 3 more per intruder (10 each) - time to the closest
+  point of approach within ``obs.cpa_lookahead_s`` (300 s) over that lookahead, the horizontal
+  miss there over ``R_C2`` and the vertical separation there over ``H_C2`` (both clipped to
+  ±4) - and the K intruders are ordered by threat: predicted C2 intrusions first (soonest
+  first), then other approaching aircraft by how close their CPA comes, then diverging ones by
+  distance;
+* with ``obs.intruder_features="cpa_goal"``, 2 more (12 each): the horizontal miss / R_C2 and the
   vertical separation / H_C2 at the closest approach the aircraft would have if it flew its
   desired heading, speed and altitude from now on (clipped to ±4).
 
@@ -73,7 +76,7 @@ The observation returned together with ``terminated=True`` is the aircraft's fin
 must not bootstrap from it.  A truncated aircraft's observation is complete (bootstrap from it).
 
 ``observation_space`` is ``Box(low, high)`` with the finite per-feature bounds of
-:func:`marl_atc.sim.observation.observation_bounds` (derived from the airspace config): ±1 for
+``obs.bounds(airspace)`` (:func:`marl_atc.sim.observation.observation_bounds`): ±1 for
 the own features except ``x / R``, ``y / R`` in ±(1 + v_max·dt / R) (≈ ±1.0083, the final
 observation after an exit); intruder positions and distance within ``2R / R_C1`` (10), vertical
 offset within ``(z_max − z_min) / H_C1`` (≈ 3.33), velocities ±1, flags and the CPA time in
@@ -112,7 +115,7 @@ Per aircraft per step (docs/model.md §5; paper eq. 6–9): ``r = R(s, a, s') + 
   ``c1_potential="goal"`` keeps the goal term while a neighbour is in C1 only (the specification's 0
   there pays a bonus for approaching traffic).  ``predicted_conflict_potential=c > 0`` adds
   ``−c·max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2)/predicted_margin, 0, 1)`` over
-  neighbours still approaching (straight-line CPA within ``cpa_lookahead_s``).
+  neighbours still approaching (straight-line CPA within the simulator's ``cpa_lookahead_s``).
 * A crash gives ``−100 − Φ(s)`` (Φ after it is 0); an exit ``R − Φ(s)``.
 * An aircraft that was uncontrollable at the start of the step gets 0, unless it crashed (or
   a safety term below is on).  A newly entered aircraft gets 0 in its first dicts.
@@ -140,11 +143,16 @@ Per aircraft per step (docs/model.md §5; paper eq. 6–9): ``r = R(s, a, s') + 
 
 ## Arguments
 
-``parallel_env(config=None, render_mode=None, **overrides)``.  ``config`` is a
+``parallel_env(config=None, render_mode=None, obs=None, **overrides)``.  ``config`` is a
 :class:`marl_atc.sim.SimConfig` (copied, never mutated); any field of it or of its sub-configs may
 be overridden by bare name (unknown names raise ``TypeError`` with close matches; invalid values
-raise ``ValueError``).  The common ones, with defaults:
+raise ``ValueError``).  ``obs`` says what each aircraft observes.  The common ones, with defaults:
 
+* ``obs=None``: a :class:`marl_atc.sim.ObsSpec` (None: ``ObsSpec()``) or its ``to_dict()``
+  form (a mapping, for plain-data channels such as ``pettingzoo.make(..., obs={...})`` or
+  RLlib's ``env_config``): ``n_intruders=0`` (K nearest intruders in each observation),
+  ``intruder_features="basic"`` (``"cpa"``, ``"cpa_goal"``) and ``cpa_lookahead_s=300`` (the
+  CPA features' horizon).  ``env.obs`` holds it.
 * ``render_mode=None``: ``"rgb_array"`` (``render()`` returns an ``H×W×3`` uint8 frame) or
   ``"human"`` (a matplotlib window, redrawn every step).
 * ``traffic="training"``: ``"training"`` (≤ ``max_concurrent=10`` at once, ``max_total=30``
@@ -152,8 +160,6 @@ raise ``ValueError``).  The common ones, with defaults:
   ``duration_s=86400``) or ``"scenario"``.
 * ``scenario=None``: a list of aircraft dicts or a YAML/CSV path (see
   :mod:`marl_atc.sim.scenario`); giving it selects ``traffic="scenario"``.
-* ``n_intruders=0``: K nearest intruders in each observation; ``intruder_features="basic"``,
-  ``"cpa"`` or ``"cpa_goal"``.
 * ``step_limit=1000`` (alias ``max_cycles``): truncation in training/scenario mode (poisson mode
   rejects it: set ``duration_s``).
 * ``min_warning_time_s=120``, ``desired_heading_offset_max_deg=30``: traffic generation.
@@ -164,6 +170,8 @@ raise ``ValueError``).  The common ones, with defaults:
   ``goal_reward=1``, ``conflict_penalty=-1``, ``crash_penalty=-100``, ``c1_potential="zero"``,
   ``predicted_conflict_potential=0``, ``predicted_margin=2``, ``los_penalty=0``,
   ``intrusion_penalty=0``, ``predicted_penalty=0``: reward.
+* ``cpa_lookahead_s=300``: the simulator's CPA horizon (the predicted-separation reward terms and
+  the IPR metric's predicted conflicts); the observation's is ``obs.cpa_lookahead_s``.
 
 Seeding: ``reset(seed=s)`` re-seeds the simulator (traffic draws and the uncontrollable pick);
 the same seed and actions give the same trajectory.  ``reset(seed=None)`` continues the current
@@ -176,12 +184,19 @@ generator.  ``options`` is accepted and ignored.
   ``predicted_conflict_potential``
   (opt-in, for the "beat it" variants of ``docs/variants.md``); the safety terms
   ``los_penalty``, ``intrusion_penalty``, ``predicted_penalty`` (opt-in).
+* v0, observation argument: the flat keywords ``n_intruders=`` and ``intruder_features=`` became
+  one argument, ``obs=ObsSpec(n_intruders=..., intruder_features=..., cpa_lookahead_s=...)``
+  (or its dict form), with the observation's own CPA lookahead (the flat ``cpa_lookahead_s=``
+  used to set the observation's and the simulator's at once; it now sets the simulator's
+  only).  Defaults, observations, spaces and trajectories are unchanged, so the id stays v0;
+  code passing the old keywords gets a ``TypeError`` that names ``obs=``.
 """
 
 from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium
@@ -192,14 +207,8 @@ from pettingzoo import ParallelEnv
 from ..sim.config import SimConfig
 from ..sim.core import BatchedAirspace, StepResult
 from ..sim.dynamics import N_ACTIONS
-from ..sim.observation import (
-    OWN_FEATURES,
-    obs_dim,
-    observation_bounds,
-    observations,
-    own_feature_bounds,
-    own_features,
-)
+from ..sim.obs_spec import ObsSpec
+from ..sim.observation import OWN_FEATURES, own_feature_bounds, own_features
 from ..sim.scenario import load_scenario
 from .options import build_config
 
@@ -255,20 +264,18 @@ class AirspaceParallelEnv(ParallelEnv):
                 "render_fps": 10, "is_parallelizable": True}
 
     def __init__(self, config: SimConfig | None = None, render_mode: str | None = None,
-                 **overrides: Any):
+                 obs: ObsSpec | Mapping[str, Any] | None = None, **overrides: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of "
                              f"{self.metadata['render_modes']}, got {render_mode!r}")
+        self.obs = ObsSpec.of(obs)
         self.config = build_config(config, **overrides)
         self.render_mode = render_mode
         self.sim = BatchedAirspace(self.config, n_airspaces=1)
-        self.n_intruders = self.config.n_intruders
         self.possible_agents = [agent_name(k) for k in range(max_agents(self.config))]
         self._possible = frozenset(self.possible_agents)
-        width = obs_dim(self.n_intruders, self.config.intruder_features)
-        low, high = observation_bounds(self.config.airspace, self.n_intruders,
-                                       self.config.intruder_features)
-        self._obs_space = spaces.Box(low, high, (width,), np.float32)
+        low, high = self.obs.bounds(self.config.airspace)
+        self._obs_space = spaces.Box(low, high, (self.obs.dim,), np.float32)
         self._act_space = spaces.Discrete(N_ACTIONS)
         own_lo, own_hi = own_feature_bounds(self.config.airspace)
         n_rows = len(self.possible_agents)
@@ -289,8 +296,8 @@ class AirspaceParallelEnv(ParallelEnv):
                              f"0 <= k < {len(self.possible_agents)}")
 
     def observation_space(self, agent: str) -> spaces.Box:
-        """The (shared) observation space: ``Box(low, high, (9 + F·K,), float32)`` with the
-        finite bounds of :func:`marl_atc.sim.observation.observation_bounds`."""
+        """The (shared) observation space: ``Box(low, high, (obs.dim,), float32)`` with the
+        finite bounds ``obs.bounds(airspace)``."""
         self._check_possible(agent)
         return self._obs_space
 
@@ -323,9 +330,7 @@ class AirspaceParallelEnv(ParallelEnv):
 
     def _observe(self, sim) -> np.ndarray:
         """``[M, obs_dim]`` observations of airspace 0 of ``sim`` (the core or a final view)."""
-        c = self.config
-        return observations(sim, c.airspace, self.n_intruders, c.intruder_features,
-                            c.cpa_lookahead_s)[0]
+        return self.obs.compute(sim)[0]
 
     def _info(self, slot: int, mask_row: np.ndarray) -> dict[str, Any]:
         sim = self.sim
@@ -525,14 +530,16 @@ class AirspaceParallelEnv(ParallelEnv):
 
 
 def parallel_env(config: SimConfig | None = None, render_mode: str | None = None,
+                 obs: ObsSpec | Mapping[str, Any] | None = None,
                  **overrides: Any) -> AirspaceParallelEnv:
     """Build the airspace ``ParallelEnv``; arguments as in the module docstring."""
-    return AirspaceParallelEnv(config=config, render_mode=render_mode, **overrides)
+    return AirspaceParallelEnv(config=config, render_mode=render_mode, obs=obs, **overrides)
 
 
 def aec_env(config: SimConfig | None = None, render_mode: str | None = None,
-            **overrides: Any):
+            obs: ObsSpec | Mapping[str, Any] | None = None, **overrides: Any):
     """The same environment through PettingZoo's ``parallel_to_aec`` (turn-based AEC API)."""
     from pettingzoo.utils.conversions import parallel_to_aec
 
-    return parallel_to_aec(parallel_env(config=config, render_mode=render_mode, **overrides))
+    return parallel_to_aec(parallel_env(config=config, render_mode=render_mode, obs=obs,
+                                        **overrides))

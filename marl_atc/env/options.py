@@ -8,6 +8,10 @@ are unique across the sub-configs, so the mapping is unambiguous.  A few conveni
   sub-config; the same holds for ``airspace=`` and ``reward=``);
 * ``scenario=<list | path>`` alone implies ``traffic.mode="scenario"``;
 * ``max_cycles`` is an alias of ``step_limit`` (PettingZoo's ``make`` passes that name).
+
+What an aircraft observes is not a ``SimConfig`` field: it is the environment's ``obs`` argument
+(:class:`marl_atc.sim.ObsSpec`); ``n_intruders=`` and ``intruder_features=`` here raise a
+``TypeError`` that says so.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numbers
 from typing import Any
 
 from ..sim.config import AirspaceConfig, RewardConfig, SimConfig, TrafficConfig
+from ..sim.obs_spec import ObsSpec
 
 _SUBCONFIGS: dict[str, type] = {"airspace": AirspaceConfig, "reward": RewardConfig,
                                 "traffic": TrafficConfig}
@@ -71,11 +76,20 @@ def _coerce(name: str, field: dataclasses.Field, value: Any) -> Any:
     return value
 
 
+#: Observation settings: fields of ``ObsSpec`` (``obs=``), not flat keywords.
+_OBS_FIELDS = tuple(f.name for f in dataclasses.fields(ObsSpec))
+
+
 def _unknown(name: str) -> TypeError:
-    close = difflib.get_close_matches(name, FLAT_KWARGS + ("config", "render_mode"), n=3)
+    obs_close = difflib.get_close_matches(name, _OBS_FIELDS, n=1)
+    if obs_close and obs_close[0] not in _FIELDS:
+        return TypeError(f"parallel_env() got an unknown keyword argument {name!r}: the "
+                         f"observation settings go in obs=ObsSpec({obs_close[0]}=...) "
+                         f"(marl_atc.sim.ObsSpec)")
+    close = difflib.get_close_matches(name, FLAT_KWARGS + ("config", "render_mode", "obs"), n=3)
     hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
     return TypeError(f"parallel_env() got an unknown keyword argument {name!r}{hint} "
-                     "(valid: config, render_mode and any SimConfig / sub-config field name)")
+                     "(valid: config, render_mode, obs and any SimConfig / sub-config field name)")
 
 
 def build_config(config: SimConfig | None = None, **overrides: Any) -> SimConfig:

@@ -285,11 +285,18 @@ def _savefig(fig, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def box_plots(rows: Sequence[dict], out_dir: Path) -> list[Path]:
+def box_plots(rows: Sequence[dict], out_dir: Path, metrics: Sequence[str] | None = None
+              ) -> list[Path]:
     """``plots/box_<metric>.png``: one box per (method, density), grouped by method.
 
     The colour encodes the density (legend), the same for every box, median and outlier of that
-    density; titles and axis labels are :data:`METRIC_LABELS`."""
+    density; titles and axis labels are :data:`METRIC_LABELS`.  ``metrics``: the metrics to
+    plot, in that order (default: every metric of ``METRICS``); an unknown name raises
+    ``ValueError``.  Returns the paths written."""
+    metrics = list(METRICS) if metrics is None else list(metrics)
+    unknown = [m for m in metrics if m not in METRICS]
+    if unknown:
+        raise ValueError(f"unknown metrics {unknown}; valid: {list(METRICS)}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -301,7 +308,7 @@ def box_plots(rows: Sequence[dict], out_dir: Path) -> list[Path]:
     width = 0.8 / max(len(densities), 1)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     paths = []
-    for metric in METRICS:
+    for metric in metrics:
         fig, ax = plt.subplots(figsize=(max(4.0, 1.4 * len(methods) + 1.5), 3.6))
         for k, d in enumerate(densities):
             data, pos = [], []

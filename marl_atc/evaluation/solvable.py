@@ -65,6 +65,7 @@ import numpy as np
 
 from marl_atc.sim.config import AirspaceConfig
 from marl_atc.sim.core import BatchedAirspace
+from marl_atc.sim.kinematics import extrapolate, horizontal_velocity, pair_delta
 
 __all__ = ["LOS_EVENT_DTYPE", "ConflictLog", "escape_steps", "horizontal_escape_steps",
            "max_horizontal_deviation_m", "max_vertical_gain_m", "trapped_step",
@@ -137,7 +138,7 @@ def _first_trapped(limits: tuple[np.ndarray, np.ndarray], dt: float, rel_xy: np.
     h_lim, v_lim = limits
     out = np.full(dz.shape, -1, np.int64)
     for s in range(h_lim.size - 1, -1, -1):       # the last write is the first trapped step
-        pos = rel_xy + rel_vxy * (s * dt)
+        pos = extrapolate(rel_xy, rel_vxy, s * dt)
         trapped = (np.hypot(pos[..., 0], pos[..., 1]) < h_lim[s]) & (dz < v_lim[s])
         out[trapped] = s
     return out
@@ -222,12 +223,13 @@ class ConflictLog:
         others[np.arange(bn.size), sn] = False
         k, j = np.nonzero(others)
         b, i = bn[k], sn[k]
-        h_i, h_j = np.deg2rad(sim.heading_deg[b, i]), np.deg2rad(sim.heading_deg[b, j])
-        v_i, v_j = sim.speed_mps[b, i], sim.speed_mps[b, j]
-        rel = np.stack([sim.x_m[b, j] - sim.x_m[b, i], sim.y_m[b, j] - sim.y_m[b, i]], axis=-1)
-        rel_v = np.stack([v_j * np.sin(h_j) - v_i * np.sin(h_i),
-                          v_j * np.cos(h_j) - v_i * np.cos(h_i)], axis=-1)
-        s = _first_trapped(self._limits, dt, rel, rel_v, np.abs(sim.z_m[b, j] - sim.z_m[b, i]))
+        own, other = (b, i), (b, j)
+        vx, vy = horizontal_velocity(sim.speed_mps, sim.heading_deg)
+        rel = np.stack([pair_delta(sim.x_m, own, other), pair_delta(sim.y_m, own, other)],
+                       axis=-1)
+        rel_v = np.stack([pair_delta(vx, own, other), pair_delta(vy, own, other)], axis=-1)
+        s = _first_trapped(self._limits, dt, rel, rel_v,
+                           np.abs(pair_delta(sim.z_m, own, other)))
         t0 = now[b]
         trap = np.where(s >= 0, t0 + s * dt, np.nan)
         for a, c in ((i, j), (j, i)):

@@ -11,8 +11,8 @@ both see it.
 **Edge features** (:func:`edge_features`, ``EDGE_FEATURES``), ``[..., M, M, E]`` with E = 10,
 entry ``[..., i, j, :]`` = ``j`` relative to the receiver ``i`` (``j - i``), computed from the 9
 own features that open every observation (``marl_atc.sim.observation.OWN_FEATURES``) after
-un-normalising them with the same airspace constants the observation uses (defaults:
-``AirspaceConfig``):
+un-normalising them with the constants of the ``AirspaceConfig`` the observation was made with
+(default ``AirspaceConfig()``):
 
 ======== ================================================================ ===========
 name     meaning                                                          range
@@ -63,6 +63,7 @@ out_dim]`` like ``GraphNet``, and like it, it runs on the present aircraft only 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -84,18 +85,10 @@ EDGE_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist_h", "t_cpa", "miss_h", "s
 #: Clip of miss_h / R_C2 and sep_z / H_C2 (the observation's CPA features use the same bound).
 _MISS_CLIP = 4.0
 
-_AIR = AirspaceConfig()
 _IX = {name: OWN_FEATURES.index(name) for name in ("x", "y", "z", "sin_h", "cos_h", "s")}
 
 
-def edge_features(own: Tensor, *, radius_m: float = _AIR.radius_m,
-                  alt_min_m: float = _AIR.alt_min_m, alt_max_m: float = _AIR.alt_max_m,
-                  speed_min_mps: float = _AIR.speed_min_mps,
-                  speed_max_mps: float = _AIR.speed_max_mps,
-                  c1_radius_m: float = _AIR.c1_radius_m,
-                  c1_half_height_m: float = _AIR.c1_half_height_m,
-                  c2_radius_m: float = _AIR.c2_radius_m,
-                  c2_half_height_m: float = _AIR.c2_half_height_m,
+def edge_features(own: Tensor, airspace: AirspaceConfig | None = None, *,
                   lookahead_s: float = SimConfig.cpa_lookahead_s) -> Tensor:
     """Relative geometry of every ordered pair, ``[..., M, M, len(EDGE_FEATURES)]``.
 
@@ -103,13 +96,22 @@ def edge_features(own: Tensor, *, radius_m: float = _AIR.radius_m,
         own: ``[..., M, F >= 9]`` observations; only the own features (the first 9, normalised
             as in ``marl_atc.sim.observation.own_features``) are read.  Must be finite (zero the
             padded rows first).
-        radius_m ... c2_half_height_m: the airspace constants of that normalisation and of the
-            separation volumes (defaults: ``AirspaceConfig``).
+        airspace: the airspace whose constants normalised the observation (radius, altitude
+            and speed envelope) and whose separation volumes C1 / C2 scale the features
+            (default ``AirspaceConfig()``).
         lookahead_s: horizon T of the closest-approach time.
 
     Returns:
         ``e [..., M, M, E]``: ``e[..., i, j]`` describes ``j`` relative to receiver ``i``.
     """
+    air = airspace if airspace is not None else AirspaceConfig()
+    # float(): a config read from YAML may hold ints; the arithmetic below is written for floats.
+    radius_m, alt_min_m, alt_max_m = (float(air.radius_m), float(air.alt_min_m),
+                                      float(air.alt_max_m))
+    speed_min_mps, speed_max_mps = float(air.speed_min_mps), float(air.speed_max_mps)
+    c1_radius_m, c1_half_height_m = float(air.c1_radius_m), float(air.c1_half_height_m)
+    c2_radius_m, c2_half_height_m = float(air.c2_radius_m), float(air.c2_half_height_m)
+    lookahead_s = float(lookahead_s)
     alt_mid_m = 0.5 * (alt_min_m + alt_max_m)
     alt_half_m = 0.5 * (alt_max_m - alt_min_m)
     spd_mid_mps = 0.5 * (speed_min_mps + speed_max_mps)
@@ -126,7 +128,7 @@ def edge_features(own: Tensor, *, radius_m: float = _AIR.radius_m,
 
     dx_m, dy_m, dz_m = rel(x_m), rel(y_m), rel(z_m)
     dvx_mps, dvy_mps = rel(vx_mps), rel(vy_mps)
-    # Horizontal CPA of the straight-line extrapolation (as in sim.observation._horizontal_cpa).
+    # Horizontal CPA of the straight-line extrapolation (the torch twin of sim.kinematics.horizontal_cpa).
     # The double where keeps value and gradient finite for pairs with equal velocities.
     vv = dvx_mps.square() + dvy_mps.square()
     moving = vv > 0
@@ -267,34 +269,32 @@ class EdgeGraphNet(nn.Module):
     Args:
         obs_dim: per-aircraft observation width ``F`` (>= 9: the own features come first).
         out_dim: per-aircraft output width (7 actor logits, 1 critic value).
+        airspace: the airspace whose constants normalise the observation and size the
+            separation volumes (default ``AirspaceConfig()``); must match the simulator's.  The
+            net keeps a copy (:attr:`airspace`), so later edits of the caller's config do not
+            change it.  The constants are not in the ``state_dict``: a checkpoint's net is
+            rebuilt with the airspace it is given.
         layer: must be ``"edge_gat"`` (kept for ``GraphNet``'s constructor style).
         hidden_dims: embedding MLP widths; the last is the graph-layer width (default 64, 128).
         head_dim: hidden width of the output head (default 64).
         gat_heads: attention heads, concatenated; must divide ``hidden_dims[-1]``.
         gat_negative_slope: LeakyReLU slope inside the attention score.
         att_dim: hidden width of the attention-score MLP (shared by the heads).
-        lookahead_s: horizon of the closest-approach time feature.
-        radius_m ... c2_half_height_m: airspace constants of the observation's normalisation and
-            of the separation volumes (defaults: ``AirspaceConfig``); must match the simulator.
+        lookahead_s: horizon of the closest-approach time feature (``ModelConfig.edge_lookahead_s``;
+            a model setting, not an airspace constant).
         compact: run on the present aircraft only (:func:`marl_atc.models.compact.compacted`,
             as ``GraphNet``); same outputs up to float rounding.  Skipped under ``torch.vmap``.
 
     Raises:
-        ValueError: invalid sizes or names (see ``ModelConfig.validate``).
+        TypeError: ``airspace`` is not an ``AirspaceConfig``.
+        ValueError: invalid sizes, names or airspace (see ``ModelConfig.validate``,
+            ``AirspaceConfig.validate``).
     """
 
-    def __init__(self, obs_dim: int, out_dim: int, layer: str = EDGE_GAT_LAYER,
-                 hidden_dims: Sequence[int] = (64, 128), head_dim: int = 64,
-                 gat_heads: int = 4, gat_negative_slope: float = 0.2, att_dim: int = 16,
-                 lookahead_s: float = SimConfig.cpa_lookahead_s,
-                 radius_m: float = _AIR.radius_m, alt_min_m: float = _AIR.alt_min_m,
-                 alt_max_m: float = _AIR.alt_max_m,
-                 speed_min_mps: float = _AIR.speed_min_mps,
-                 speed_max_mps: float = _AIR.speed_max_mps,
-                 c1_radius_m: float = _AIR.c1_radius_m,
-                 c1_half_height_m: float = _AIR.c1_half_height_m,
-                 c2_radius_m: float = _AIR.c2_radius_m,
-                 c2_half_height_m: float = _AIR.c2_half_height_m,
+    def __init__(self, obs_dim: int, out_dim: int, airspace: AirspaceConfig | None = None, *,
+                 layer: str = EDGE_GAT_LAYER, hidden_dims: Sequence[int] = (64, 128),
+                 head_dim: int = 64, gat_heads: int = 4, gat_negative_slope: float = 0.2,
+                 att_dim: int = 16, lookahead_s: float = SimConfig.cpa_lookahead_s,
                  compact: bool = True) -> None:
         super().__init__()
         self.compact = compact
@@ -310,15 +310,18 @@ class EdgeGraphNet(nn.Module):
         if obs_dim < len(OWN_FEATURES):
             raise ValueError(f"EdgeGraphNet needs the {len(OWN_FEATURES)} own features first, "
                              f"got obs_dim={obs_dim}")
+        if airspace is None:
+            airspace = AirspaceConfig()
+        elif not isinstance(airspace, AirspaceConfig):
+            # A stored config's ``sim.airspace`` is a plain dict; say how to turn it into one.
+            raise TypeError(f"EdgeGraphNet airspace must be an AirspaceConfig (or None), got "
+                            f"{type(airspace).__name__}; build one with AirspaceConfig(**d)")
+        airspace.validate()
         self.obs_dim, self.out_dim, self.layer = obs_dim, out_dim, layer
-        #: Keyword arguments of :func:`edge_features` (plain floats, not in the state_dict).
-        self.geometry: dict[str, float] = {k: float(v) for k, v in {
-            "radius_m": radius_m, "alt_min_m": alt_min_m, "alt_max_m": alt_max_m,
-            "speed_min_mps": speed_min_mps, "speed_max_mps": speed_max_mps,
-            "c1_radius_m": c1_radius_m, "c1_half_height_m": c1_half_height_m,
-            "c2_radius_m": c2_radius_m, "c2_half_height_m": c2_half_height_m,
-            "lookahead_s": lookahead_s,
-        }.items()}
+        #: The airspace of :func:`edge_features` (a private copy; not in the state_dict).
+        self.airspace: AirspaceConfig = dataclasses.replace(airspace)
+        #: Horizon of the closest-approach feature, seconds (not in the state_dict).
+        self.lookahead_s: float = float(lookahead_s)
 
         embed: list[nn.Module] = []
         width = obs_dim
@@ -347,14 +350,8 @@ class EdgeGraphNet(nn.Module):
                       ) -> dict[str, Any]:
         """Constructor keyword arguments for ``cfg`` and ``airspace``."""
         air = airspace if airspace is not None else AirspaceConfig()
-        return {
-            **cfg.net_kwargs(), "att_dim": cfg.edge_att_dim,
-            "lookahead_s": float(cfg.edge_lookahead_s),
-            "radius_m": air.radius_m, "alt_min_m": air.alt_min_m, "alt_max_m": air.alt_max_m,
-            "speed_min_mps": air.speed_min_mps, "speed_max_mps": air.speed_max_mps,
-            "c1_radius_m": air.c1_radius_m, "c1_half_height_m": air.c1_half_height_m,
-            "c2_radius_m": air.c2_radius_m, "c2_half_height_m": air.c2_half_height_m,
-        }
+        return {**cfg.net_kwargs(), "airspace": air, "att_dim": cfg.edge_att_dim,
+                "lookahead_s": float(cfg.edge_lookahead_s)}
 
     def forward(self, observation: Tensor, mask: Tensor, adj_all: Tensor, adj_c1: Tensor,
                 adj_c2: Tensor) -> Tensor:
@@ -376,7 +373,7 @@ class EdgeGraphNet(nn.Module):
         # where (not multiply) so NaN/inf in padding neither propagates nor poisons gradients.
         x = torch.where(keep, observation, torch.zeros((), dtype=observation.dtype,
                                                       device=observation.device))
-        edge = edge_features(x, **self.geometry)                            # [..., M, M, E]
+        edge = edge_features(x, self.airspace, lookahead_s=self.lookahead_s)  # [..., M, M, E]
         e = self.embed(x)
         h = e
         for layer, adj in zip(self.graph_layers, adjs, strict=True):

@@ -26,8 +26,10 @@ def build_net(obs_dim: int, out_dim: int, cfg: ModelConfig,
         obs_dim: per-aircraft observation width.
         out_dim: per-aircraft output width (7 actor logits, 1 critic value).
         cfg: the model config; ``cfg.layer`` picks the class.
-        airspace: ``edge_gat`` only: the airspace whose constants normalise the observation
-            (default ``AirspaceConfig()``); ignored by ``GraphNet``.
+        airspace: ``edge_gat`` only: the airspace whose constants normalise the observation,
+            passed whole to ``EdgeGraphNet`` (default ``AirspaceConfig()``); ignored by
+            ``GraphNet``.  The net's airspace constants are not in its ``state_dict``, so a net
+            rebuilt from a checkpoint needs the airspace the run was trained in.
 
     Raises:
         ValueError: invalid ``cfg`` (see ``ModelConfig.validate``).

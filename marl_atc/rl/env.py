@@ -24,8 +24,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
-from marl_atc.sim import N_ACTIONS, BatchedAirspace, SimConfig, obs_dim, observations
-from marl_atc.sim.observation import observation_bounds
+from marl_atc.sim import N_ACTIONS, BatchedAirspace, ObsSpec, SimConfig
 from marl_atc.sim.scenario import load_scenario
 
 from .keys import CRASH_EVENTS_KEY, GROUP, N_AIRCRAFT_KEY
@@ -73,6 +72,9 @@ class AirspaceGraphEnv(EnvBase):
         max_slots: ``M``; default :func:`default_max_slots`.
         device: where the tensors are put (the core itself runs on the CPU in numpy).
         seed: an int (see :meth:`set_seed`) or ``B`` ints (see :meth:`set_seeds`).
+        obs: what each aircraft observes (default ``ObsSpec()``, the paper's 9 own features);
+            the ``("aircraft", "observation")`` width is ``obs.dim``, bounded by
+            ``obs.bounds(airspace)`` as the PettingZoo face's space.
 
     Partial resets go through the root ``"_reset"`` ``[B, 1]`` entry (TorchRL's auto-reset
     writes it from the root ``"done"``); the nested per-slot ends never reset anything.
@@ -80,8 +82,11 @@ class AirspaceGraphEnv(EnvBase):
 
     def __init__(self, config: SimConfig | None = None, n_airspaces: int = 1,
                  max_slots: int | None = None, device="cpu",
-                 seed: int | Sequence[int] | None = None):
+                 seed: int | Sequence[int] | None = None, obs: ObsSpec | None = None):
         config = config if config is not None else SimConfig()
+        obs = obs if obs is not None else ObsSpec()
+        if not isinstance(obs, ObsSpec):
+            raise TypeError(f"obs must be an ObsSpec or None, got {type(obs).__name__}")
         if max_slots is None:
             max_slots = default_max_slots(config)
         if max_slots < 2:
@@ -92,13 +97,11 @@ class AirspaceGraphEnv(EnvBase):
         self.sim = BatchedAirspace(self.sim_config, n_airspaces)
         self.n_airspaces = n_airspaces
         self.n_slots = int(max_slots)
-        self.obs_dim = obs_dim(self.sim_config.n_intruders,
-                               self.sim_config.intruder_features)
+        self.obs = obs
+        self.obs_dim = obs.dim
         specs = graph_specs((n_airspaces,), self.n_slots, self.obs_dim, N_ACTIONS, self.device,
                             root_counters=(N_AIRCRAFT_KEY, CRASH_EVENTS_KEY),
-                            obs_bounds=observation_bounds(self.sim_config.airspace,
-                                                          self.sim_config.n_intruders,
-                                                          self.sim_config.intruder_features))
+                            obs_bounds=obs.bounds(self.sim_config.airspace))
         self.observation_spec = specs["observation"]
         self.full_action_spec = specs["action"]
         self.full_reward_spec = specs["reward"]
@@ -132,10 +135,7 @@ class AirspaceGraphEnv(EnvBase):
         b, m = self.n_airspaces, self.n_slots
         a_all, a_c1, a_c2 = sim.adjacency()
         group = {
-            "observation": _t(observations(sim, self.sim_config.airspace,
-                                           self.sim_config.n_intruders,
-                                           self.sim_config.intruder_features,
-                                           self.sim_config.cpa_lookahead_s)),
+            "observation": _t(self.obs.compute(sim)),
             "mask": _t(sim.present.copy()),
             "action_mask": _t(sim.action_mask()),
             "adj_all": _t(a_all), "adj_c1": _t(a_c1), "adj_c2": _t(a_c2.copy()),

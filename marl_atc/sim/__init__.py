@@ -8,6 +8,7 @@ __all__ = ["ACTION_NAMES", "N_ACTIONS", "OUTCOME_CRASH", "OUTCOME_EXIT", "OUTCOM
            "RECORD_DTYPE", "AirspaceConfig", "BatchedAirspace", "RewardConfig", "SimConfig",
            "TrafficConfig"]
 
+from .obs_spec import ObsSpec  # noqa: E402
 from .observation import obs_dim, observations  # noqa: E402
 
-__all__ += ["obs_dim", "observations"]
+__all__ += ["ObsSpec", "obs_dim", "observations"]

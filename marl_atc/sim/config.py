@@ -1,8 +1,9 @@
 """Typed configuration of the simulation core (docs/model.md §1–5).
 
 Every number the paper leaves open lives here as a dataclass field, with the specified value as the
-default.  The dataclasses are plain (no Hydra import); ``marl_atc.configs`` registers them as
-structured-config schemas for the command-line edges.
+default.  The dataclasses are plain (no Hydra import); ``marl_atc.training.config`` registers
+them as structured-config schemas for the command-line edges.  What an observer sees (intruders,
+feature set) is not simulator configuration: it is :class:`marl_atc.sim.obs_spec.ObsSpec`.
 """
 
 from __future__ import annotations
@@ -18,8 +19,11 @@ def _require(cond: bool, message: str) -> None:
 
 
 C1_POTENTIALS = ("zero", "goal")
-#: ``SimConfig.intruder_features`` choices (see ``marl_atc.sim.observation``).
+#: ``ObsSpec.intruder_features`` choices (see ``marl_atc.sim.observation``).
 INTRUDER_KINDS = ("basic", "cpa", "cpa_goal")
+#: Default straight-line CPA horizon, seconds: the core's (``SimConfig.cpa_lookahead_s``) and
+#: the observation's (``ObsSpec.cpa_lookahead_s``).
+CPA_LOOKAHEAD_S = 300.0
 
 
 @dataclass
@@ -91,8 +95,8 @@ class RewardConfig:
     c1_potential: str = "zero"
     # Predicted-separation potential ("beat it" variant; 0 = docs/model.md): Φ gains
     # −c·max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2)/margin, 0, 1) over the neighbours j
-    # still approaching (straight-line CPA within cpa_lookahead_s).  A maneuver that widens a
-    # predicted miss is rewarded at once instead of only when C2 is (not) entered later.
+    # still approaching (straight-line CPA within SimConfig.cpa_lookahead_s).  A maneuver that
+    # widens a predicted miss is rewarded at once instead of only when C2 is (not) entered later.
     predicted_conflict_potential: float = 0.0
     predicted_margin: float = 2.0
     # Safety terms (``conf/reward/safety.yaml``; each <= 0, 0 = off, the paper's reward).  They
@@ -107,8 +111,8 @@ class RewardConfig:
     intrusion_penalty: float = 0.0
     # Each step: predicted_penalty·max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2), 0, 1), the depth
     # of the deepest predicted intrusion: straight-line CPA (horizontal t_cpa within
-    # cpa_lookahead_s, as the "cpa" observation features) of the neighbours j still approaching
-    # (t_cpa > 0); nonzero exactly when that CPA lies inside C2.
+    # SimConfig.cpa_lookahead_s, computed as the "cpa" observation features are) of the
+    # neighbours j still approaching (t_cpa > 0); nonzero exactly when that CPA lies inside C2.
     predicted_penalty: float = 0.0
 
     def validate(self) -> None:
@@ -197,14 +201,12 @@ class SimConfig:
     # Slots per airspace at start; the core grows them when traffic needs more (``grow_slots``).
     initial_slots: int = 16
     grow_slots: bool = True
-    # K nearest intruders appended to each observation (0 = the paper's bare 8-tuple).
-    n_intruders: int = 0
-    # Intruder feature set: "basic" (7 each, by distance) or "cpa" (10 each, by threat; see
-    # marl_atc.sim.observation).  The CPA uses ``cpa_lookahead_s``.
-    intruder_features: str = "basic"
     # Per-pair CPA prediction for the IPR metric (costs time; evaluation turns it on).
     track_predicted_conflicts: bool = False
-    cpa_lookahead_s: float = 300.0
+    # The core's straight-line CPA horizon: the IPR metric's predicted conflicts and the
+    # predicted-separation reward terms.  The observation's CPA features have their own,
+    # ObsSpec.cpa_lookahead_s (same default).
+    cpa_lookahead_s: float = CPA_LOOKAHEAD_S
 
     def validate(self) -> None:
         """Validate every sub-config; raise ``ValueError`` naming the problem."""
@@ -212,11 +214,7 @@ class SimConfig:
         self.reward.validate()
         self.traffic.validate()
         _require(self.initial_slots >= 2, "initial_slots must be >= 2")
-        _require(self.n_intruders >= 0, f"n_intruders must be >= 0, got {self.n_intruders!r}")
         _require(self.cpa_lookahead_s > 0, "cpa_lookahead_s must be positive")
-        _require(self.intruder_features in INTRUDER_KINDS,
-                 f"intruder_features must be one of {INTRUDER_KINDS}, got "
-                 f"{self.intruder_features!r}")
 
     @property
     def step_limit(self) -> int:

@@ -32,7 +32,15 @@ import numpy as np
 
 from .config import SimConfig
 from .dynamics import N_ACTIONS, StepMotion, fly_step, mod360_inplace, position_at, wrap180_inplace
-from .geometry import cpa_time_and_distance, pairwise_delta, segment_min_distance
+from .kinematics import (
+    cpa_time_and_distance,
+    horizontal_velocity,
+    pair_delta,
+    pairwise_delta,
+    segment_min_distance,
+)
+from .reward import RewardConstants, potential, predicted_threat, safety_cost, separation_potential
+from .reward import compute as compute_reward
 from .scenario import load_scenario
 from .traffic import SPAWN_FIELDS, SpawnQueue, poisson_queue, training_queue
 
@@ -56,8 +64,9 @@ RECORD_DTYPE = np.dtype([
 # are views of their rows.  Row order matters: ``[x, y, z]`` are gathered together for the pair
 # geometry, ``[z, heading, speed]`` and the desired values are subtracted in one pass, rows
 # ``speed, alt_cmd, heading_cmd`` take the action deltas in one pass, ``[z, heading]`` take
-# ``[alt_cmd, heading_cmd]`` in one copy, and rows 0–7 (the dynamic state) are written back in
-# one ``copyto`` per step.
+# ``[alt_cmd, heading_cmd]`` in one copy, and the dynamic state (``_DYN_SLOTS``, the first rows)
+# is written back in one ``copyto`` per step.  The code reaches these row groups only through
+# the named slices below, which check the order when the module is imported.
 _DYN_SLOTS = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "alt_cmd_m", "heading_cmd_deg",
               "vz_mps")
 _FLOAT_SLOTS = _DYN_SLOTS + ("desired_alt_m", "desired_heading_deg", "desired_speed_mps",
@@ -65,10 +74,51 @@ _FLOAT_SLOTS = _DYN_SLOTS + ("desired_alt_m", "desired_heading_deg", "desired_sp
                              "entry_heading_deg", "entry_speed_mps")
 _F = {name: k for k, name in enumerate(_FLOAT_SLOTS)}
 _INT_SLOTS = ("agent_id", "pair_id", "entry_step", "n_actions", "n_conflicts", "crash_with")
-_INT_INIT = np.array([-1, -1, 0, 0, 0, -1], np.int64)[:, None, None]
+_INT_START = {"agent_id": -1, "pair_id": -1, "entry_step": 0, "n_actions": 0, "n_conflicts": 0,
+              "crash_with": -1}     # value of an empty slot
+_INT_INIT = np.array([_INT_START[name] for name in _INT_SLOTS], np.int64)[:, None, None]
 _I = {name: k for k, name in enumerate(_INT_SLOTS)}
 _BOOL_SLOTS = ("present", "ever_in_c2", "ever_in_partner_c2")
 _B = {name: k for k, name in enumerate(_BOOL_SLOTS)}
+
+
+def _rows(index: dict[str, int], *names: str, limit: int | None = None) -> slice:
+    """The buffer rows of ``names`` (``index``: a name → row map) as one slice, so that a
+    one-pass operation on a row group is a view; raises at import time unless the rows are
+    contiguous and in the order given (and, with ``limit``, all below it), so reordering a slot
+    tuple cannot silently make the step read or write the wrong rows."""
+    lo = index[names[0]]
+    hi = lo + len(names)
+    if [index[n] for n in names] != list(range(lo, hi)) or (limit is not None and hi > limit):
+        within = f", within the first {limit}" if limit is not None else ""
+        raise AssertionError(f"state rows {names} must be contiguous and in this order{within}")
+    return slice(lo, hi)
+
+
+# The next dynamic state (``BatchedAirspace._next``) has the rows of ``_DYN_SLOTS`` only: the
+# slices marked "dyn" index it as well as the float buffer, so they must lie within ``_DYN``.
+_NDYN = len(_DYN_SLOTS)
+_DYN = _rows(_F, *_DYN_SLOTS)
+if _DYN.start != 0:
+    raise AssertionError("_FLOAT_SLOTS must start with _DYN_SLOTS")
+_XY = _rows(_F, "x_m", "y_m", limit=_NDYN)                               # dyn
+_XYZ = _rows(_F, "x_m", "y_m", "z_m", limit=_NDYN)                       # dyn
+_Z_HDG = _rows(_F, "z_m", "heading_deg", limit=_NDYN)                    # dyn
+#: rows that take the action deltas (``_Consts.action_delta``), in this order
+_CMD_SLOTS = ("speed_mps", "alt_cmd_m", "heading_cmd_deg")
+_CMD = _rows(_F, *_CMD_SLOTS, limit=_NDYN)                               # dyn
+_CMD_Z_HDG = _rows(_F, "alt_cmd_m", "heading_cmd_deg", limit=_NDYN)      # dyn, as _Z_HDG
+_ROW_Z, _ROW_HDG, _ROW_SPD = _F["z_m"], _F["heading_deg"], _F["speed_mps"]
+_ROW_ALT_CMD, _ROW_HDG_CMD, _ROW_VZ = _F["alt_cmd_m"], _F["heading_cmd_deg"], _F["vz_mps"]
+# The goal diff stack (``_diff_stack``): desired − current of (altitude, heading, speed), in
+# this order; ``_D_ALT`` … index its rows.
+_GOAL_SLOTS = (("desired_alt_m", "z_m"), ("desired_heading_deg", "heading_deg"),
+               ("desired_speed_mps", "speed_mps"))
+_DESIRED = _rows(_F, *(want for want, _ in _GOAL_SLOTS))
+_ACTUAL = _rows(_F, *(have for _, have in _GOAL_SLOTS))
+_D_ALT, _D_HDG, _D_SPD = (_F[have] - _ACTUAL.start for have in ("z_m", "heading_deg", "speed_mps"))
+# Bool rows copied into the finished records.
+_B_REC = _rows(_B, "ever_in_c2", "ever_in_partner_c2")
 # Pair state kept from step to step (cleared for leavers); in_c1/in_c2 are recomputed each step.
 _PAIR_SLOTS = ("lock", "los_ever", "predicted_ever")
 
@@ -166,28 +216,30 @@ class _Consts:
             out[:] = np.array(values)[:, None, None]
             return out
 
-        # per-action deltas of rows speed, alt_cmd, heading_cmd (the products step·(±1 or 0)
-        # of dynamics.apply_actions) and their clamps
-        sign = np.array([[0, 0, 0, 1, -1, 0, 0], [0, 1, -1, 0, 0, 0, 0],
-                         [0, 0, 0, 0, 0, -1, 1]], float)
-        step = np.array([air.speed_step_mps, air.alt_step_m, air.heading_step_deg])
+        # per-action deltas of the rows _CMD_SLOTS (the products step·(±1 or 0) of
+        # dynamics.apply_actions) and their clamps, per row name
+        sign = {"speed_mps": [0, 0, 0, 1, -1, 0, 0], "alt_cmd_m": [0, 1, -1, 0, 0, 0, 0],
+                "heading_cmd_deg": [0, 0, 0, 0, 0, -1, 1]}
+        step = {"speed_mps": air.speed_step_mps, "alt_cmd_m": air.alt_step_m,
+                "heading_cmd_deg": air.heading_step_deg}
+        lo = {"speed_mps": air.speed_min_mps, "alt_cmd_m": air.alt_min_m,
+              "heading_cmd_deg": -np.inf}
+        hi = {"speed_mps": air.speed_max_mps, "alt_cmd_m": air.alt_max_m,
+              "heading_cmd_deg": np.inf}
+        sign = np.array([sign[n] for n in _CMD_SLOTS], float)
+        step = np.array([step[n] for n in _CMD_SLOTS])
         self.action_delta = step[:, None] * sign
-        self.cmd_lo = rows([air.speed_min_mps, air.alt_min_m, -np.inf])
-        self.cmd_hi = rows([air.speed_max_mps, air.alt_max_m, np.inf])
-        # rows (altitude, heading, speed), as the diff stack
-        self.goal_tol = rows([air.goal_alt_tol_m, air.goal_heading_tol_deg,
-                              air.goal_speed_tol_mps])
-        self.goal_step = rows([air.alt_step_m, air.heading_step_deg, air.speed_step_mps])
+        self.cmd_lo = rows([lo[n] for n in _CMD_SLOTS])
+        self.cmd_hi = rows([hi[n] for n in _CMD_SLOTS])
+        # rows of the goal diff stack (_GOAL_SLOTS: altitude, heading, speed)
+        tol = {"z_m": air.goal_alt_tol_m, "heading_deg": air.goal_heading_tol_deg,
+               "speed_mps": air.goal_speed_tol_mps}
+        grid = {"z_m": air.alt_step_m, "heading_deg": air.heading_step_deg,
+                "speed_mps": air.speed_step_mps}
+        self.goal_tol = rows([tol[have] for _, have in _GOAL_SLOTS])
+        self.goal_step = rows([grid[have] for _, have in _GOAL_SLOTS])
         self.step_limit = cfg.step_limit
-        self.goal_reward, self.conflict_penalty = a(rew.goal_reward), a(rew.conflict_penalty)
-        self.crash_penalty, self.gamma = a(rew.crash_penalty), a(rew.gamma)
-        self.neg_k, self.b = a(-rew.goal_potential_k), a(rew.conflict_potential_b)
-        self.c1_zero = rew.c1_potential == "zero"
-        self.sep_potential = rew.predicted_conflict_potential > 0
-        # safety terms of R (reward.safety_cost): any on; the LoS count / CPA needed
-        self.safety = rew.safety
-        self.los_cost = rew.los_penalty != 0
-        self.predicted_cost = rew.predicted_penalty != 0
+        self.rew = RewardConstants(rew)
         self.inf_bm = np.full(b * m, np.inf)
 
 
@@ -547,8 +599,8 @@ class BatchedAirspace:
         m = self.n_slots
         s = spawned.reshape(-1).nonzero()[0]          # b·M + i of each newcomer
         bs = s // m
-        pos = self._fbuf[:2].reshape(2, -1)
-        others = self._fbuf[:2, bs]                    # [2, S, M]: everybody in its airspace
+        pos = self._fbuf[_XY].reshape(2, -1)
+        others = self._fbuf[_XY, bs]                   # [2, S, M]: everybody in its airspace
         dx = others[0] - pos[0, s, None]
         dy = others[1] - pos[1, s, None]
         close = (dx * dx + dy * dy < radius * radius) & self.present[bs]
@@ -574,8 +626,8 @@ class BatchedAirspace:
         else:
             bs = need.nonzero()[0]
             x, y, p = self.x_m[bs], self.y_m[bs], self.present[bs]
-        dx = x[:, None, :] - x[:, :, None]
-        dy = y[:, None, :] - y[:, :, None]
+        dx = pairwise_delta(x)
+        dy = pairwise_delta(y)
         close = (dx * dx + dy * dy < radius * radius) & (p[:, :, None] & p[:, None, :]) \
             & _offdiag(m)
         f = close.reshape(-1).nonzero()[0]
@@ -613,9 +665,9 @@ class BatchedAirspace:
         b, m = self.n_airspaces, self.n_slots
         self._hd_cache = self._dz_cache = self._near_cache = self._cpa_cache = None
         nl = self._neighbours(spawned, gone_any)
-        pos = self._fbuf[:3].reshape(3, -1)
-        d = pos[:, nl.col] - pos[:, nl.row]        # [x, y, z]_j − [x, y, z]_i
-        sq = d[:2] * d[:2]
+        pos = self._fbuf[_XYZ].reshape(3, -1)
+        d = pair_delta(pos, nl.row, nl.col)        # [x, y, z]_j − [x, y, z]_i
+        sq = d[:2] * d[:2]                         # rows of the _XYZ stack: x, y | z
         hd = np.sqrt(sq[0] + sq[1])
         dz = np.abs(d[2])
         nl.hd, nl.dz = hd, dz
@@ -712,16 +764,14 @@ class BatchedAirspace:
         _, f, fi, fj, bs, fji = pairs
         if f.size == 0:
             return
-        h = np.deg2rad(self.heading_deg)
         vel = np.empty((3,) + p.shape)
-        np.multiply(self.speed_mps, np.sin(h), out=vel[0])
-        np.multiply(self.speed_mps, np.cos(h), out=vel[1])
+        horizontal_velocity(self.speed_mps, self.heading_deg, out=vel[:2])
         vel[2] = self.vz_mps
         vel = vel.reshape(3, -1)
-        pos = self._fbuf[:3].reshape(3, -1)
+        pos = self._fbuf[_XYZ].reshape(3, -1)
         # [P, 3] C-contiguous, as the dense original's last axis (einsum sums the same way)
-        rel_p = np.ascontiguousarray((pos[:, fj] - pos[:, fi]).T)
-        rel_v = np.ascontiguousarray((vel[:, fj] - vel[:, fi]).T)
+        rel_p = np.ascontiguousarray(pair_delta(pos, fi, fj).T)
+        rel_v = np.ascontiguousarray(pair_delta(vel, fi, fj).T)
         _, miss = cpa_time_and_distance(rel_p, rel_v, self.config.cpa_lookahead_s)
         pred = np.hypot(miss[:, 0], miss[:, 1]) < air.c2_radius_m
         pred &= np.abs(miss[:, 2]) < air.c2_half_height_m
@@ -736,33 +786,29 @@ class BatchedAirspace:
     # ------------------------------------------------------------------ derived state
     def _diff_stack(self) -> np.ndarray:
         """``[3, B, M]`` desired − current of (altitude, heading wrapped to (−180, 180], speed)."""
-        d = self._fbuf[8:11] - self._fbuf[2:5]
-        wrap180_inplace(d[1])
+        d = self._fbuf[_DESIRED] - self._fbuf[_ACTUAL]
+        wrap180_inplace(d[_D_HDG])
         return d
 
     def diffs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(z_diff_m, s_diff_mps, h_diff_deg)`` = desired − current, each ``[B, M]``."""
         d = self._diff_stack()
-        return d[0], d[2], d[1]
+        return d[_D_ALT], d[_D_SPD], d[_D_HDG]
 
     def _potential(self, abs_diff: np.ndarray | None = None) -> np.ndarray:
-        """Φ of every slot: reward.potential of reward.goal_distance_steps (same operations;
-        ``abs_diff`` = |diffs| ``[3, B, M]``).  0 in empty slots, since ``controllable``
-        implies ``present``."""
+        """Φ of every slot, ``[B, M]``: ``reward.potential`` (with the predicted-separation term
+        when it is on) of the goal distance ``reward.goal_distance_steps``, here computed on the
+        stacked ``abs_diff`` = |diffs| ``[3, B, M]`` in one division pass (same operations).
+        0 in empty slots, since ``controllable`` implies ``present``."""
         c = self._c
         if abs_diff is None:
             abs_diff = np.abs(self._diff_stack())
         q = abs_diff / c.goal_step
-        steps = q[0] + q[2]          # |z|/100 + |s|/5 + |h|/5, in that order
-        steps += q[1]
-        steps *= c.neg_k
-        phi = np.where(self.any_c1, c.zero, steps) if c.c1_zero else steps
-        if self._any_c2:
-            near = self._near
-            phi = np.where(near < c.one, c.b * (near - c.one), phi)
-        if c.sep_potential:
-            phi = phi + self._separation_potential()
-        return np.where(self.controllable, phi, c.zero)
+        steps = q[_D_ALT] + q[_D_SPD]       # |z|/100 + |s|/5 + |h|/5, in that order
+        steps += q[_D_HDG]
+        return potential(steps, self._near if self._any_c2 else None, self.any_c1,
+                         self.controllable, c.rew,
+                         self._separation_potential() if c.rew.separation else None)
 
     def _cpa_dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(t_cpa_s, miss_h_m, miss_z_m, valid)`` ``[B, M, M]`` of the current state:
@@ -783,8 +829,6 @@ class BatchedAirspace:
     def _separation_potential(self) -> np.ndarray:
         """``reward.separation_potential`` over the present pairs (dense ``[B, M, M]``; only
         computed when ``reward.predicted_conflict_potential > 0``)."""
-        from .reward import separation_potential
-
         cfg = self.config
         t, miss_h, miss_z, valid = self._cpa_dense()
         with np.errstate(invalid="ignore", divide="ignore"):   # empty slots hold stale values
@@ -793,8 +837,6 @@ class BatchedAirspace:
     def _safety_cost(self, n_conf0: np.ndarray | None) -> np.ndarray:
         """``reward.safety_cost`` of every slot at the current state; ``n_conf0``: the
         ``n_conflicts`` at the step's start (None when ``los_penalty`` is off)."""
-        from .reward import predicted_threat, safety_cost
-
         cfg = self.config
         c = self._c
         if n_conf0 is None:
@@ -803,7 +845,7 @@ class BatchedAirspace:
             if n_conf0.shape != self.n_conflicts.shape:    # slots grew: the new ones are empty
                 n_conf0 = np.pad(n_conf0, ((0, 0), (0, self.n_slots - n_conf0.shape[1])))
             new_los = self.n_conflicts - n_conf0
-        if c.predicted_cost:
+        if c.rew.predicted_cost:
             t, miss_h, miss_z, valid = self._cpa_dense()
             with np.errstate(invalid="ignore", divide="ignore"):
                 depth = predicted_threat(t, miss_h, miss_z, valid, cfg.airspace)
@@ -830,28 +872,18 @@ class BatchedAirspace:
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> StepResult:
-        """Advance every running airspace by one decision step.
+        """Advance every running airspace by one decision step (the order of the module
+        docstring).
 
         ``actions``: int ``[B, M]`` in 0–6; entries of empty slots and uncontrollable aircraft
         are ignored.  Airspaces whose episode is over (``done``) stay frozen until reset.
         """
-        cfg = self.config
-        air = cfg.airspace
-        rew = cfg.reward
-        actions = np.asarray(actions)
-        if actions.shape != (self.n_airspaces, self.n_slots):
-            raise ValueError(f"actions must have shape {(self.n_airspaces, self.n_slots)}, got "
-                             f"{actions.shape}")
-        if actions.dtype.kind not in "iu":
-            if not np.all(np.isfinite(actions)):
-                raise ValueError("actions contain NaN or infinite values")
-            if np.any(actions != np.round(actions)):
-                raise ValueError("actions must be integers 0–6")
-            actions = actions.astype(np.int64)
+        actions = self._integer_actions(actions)
         c = self._c = self._consts()
-        n_conf0 = self.n_conflicts.copy() if c.los_cost else None
+        n_conf0 = self.n_conflicts.copy() if c.rew.los_cost else None
         done_any = np.count_nonzero(self.done) > 0
         active = ~self.done
+        # the aircraft this step flies (present in a running airspace), i.e. ``was_present``
         acting = self.present & active[:, None] if done_any else self.present.copy()
         was_controllable = acting & self.controllable
         live = np.where(was_controllable, actions, 0)
@@ -863,40 +895,20 @@ class BatchedAirspace:
         was_present = acting
         self.n_actions += live.astype(bool)
 
-        # 1. commands (dynamics.apply_actions, same numbers), written into the next state
-        nxt = self._next
-        cmd = nxt[4:7]                                  # speed, alt_cmd, heading_cmd
-        np.add(self._fbuf[4:7], c.action_delta[:, live], out=cmd)
-        np.maximum(cmd, c.cmd_lo, out=cmd)
-        np.minimum(cmd, c.cmd_hi, out=cmd)
-        alt_cmd, hdg_cmd = nxt[5], nxt[6]
-        mod360_inplace(hdg_cmd)                         # wrap_deg_360
-        np.copyto(hdg_cmd, c.zero, where=hdg_cmd >= c.c360)
-        # 2. closed-form flight (finished phases land exactly on their command)
-        motion, x1, y1, z1, h1, vz1 = fly_step(self.x_m, self.y_m, self.z_m, self.heading_deg,
-                                               alt_cmd, nxt[4], hdg_cmd, air, active=acting,
-                                               xy_m=self._fbuf[0:2], out_xy=nxt[0:2])
-        if z1 is alt_cmd and h1 is hdg_cmd:
-            np.copyto(nxt[2:4], nxt[5:7])               # [z, heading] = [alt_cmd, heading_cmd]
-        else:
-            np.copyto(nxt[2], z1)
-            np.copyto(nxt[3], h1)
-        np.copyto(nxt[7], vz1)
-        z1 = nxt[2]
-
+        # 1–2. commands and the closed-form flight, into the next state
+        motion, x1, y1, z1 = self._command_and_fly(live, acting)
         # 3. crashes along the step
         crashed = self._crashes(motion, acting, x1, y1, z1)
         any_crash = crashed is not None
         if not any_crash:
             crashed = np.zeros(acting.shape, bool)
-
-        np.copyto(self._fbuf[:8], nxt, where=acting)
+        np.copyto(self._fbuf[_DYN], self._next, where=acting)
         if done_any:
             self.step_count += active
         else:
             self.step_count += 1
 
-        # 4. exits and the step limit
+        # 4. exits and the step limit; leavers are recorded and leave their slots
         exited = np.hypot(self.x_m, self.y_m) > c.radius
         exited &= acting
         if any_crash:
@@ -907,25 +919,15 @@ class BatchedAirspace:
         limit_any = np.count_nonzero(limit) > 0
         abs_d = np.abs(self._diff_stack())
         ok = abs_d < c.goal_tol
-        goal = ok[0] & ok[1]
-        goal &= ok[2]
+        goal = ok[_D_ALT] & ok[_D_HDG]
+        goal &= ok[_D_SPD]
         gone = crashed | exited if any_crash else exited
         gone_any = np.count_nonzero(gone) > 0
         if gone_any:
-            self._record(gone, crashed, exited, goal)
-            self.n_exited += exited.sum(axis=1)
-            if any_crash:
-                self.n_crashed += crashed.sum(axis=1)
-            self.present &= ~gone
-            gb, gm = np.nonzero(gone)
-            self._pbuf[:, gb, gm, :] = False
-            self._pbuf[:, gb, :, gm] = False
-            self.in_c2[gb, gm, :] = False
-            self.in_c2[gb, :, gm] = False
-            self.agent_id[gb, gm] = -1
+            self._remove(gone, crashed, exited, goal, any_crash)
         self.freed = gone
 
-        # 5-6. newcomers, then the geometry of the new instant
+        # 5–6. newcomers, then the geometry of the new instant
         spawned = self._spawn(active & ~limit if done_any or limit_any else None)
         if spawned is None:
             spawned = np.zeros(acting.shape, bool)
@@ -936,32 +938,100 @@ class BatchedAirspace:
                 was_present, was_controllable, crashed, exited, goal = (
                     np.pad(a, pad) for a in (was_present, was_controllable, crashed, exited,
                                              goal))
-                c = self._c
             self._update_pairs(spawned, gone_any)
             abs_d = np.abs(self._diff_stack())   # the newcomers' own; everybody else unchanged
 
-        # 7. rewards (reward.step_reward, same numbers); Φ after an exit or crash is 0
+        # 7. rewards of the aircraft present at the step's start, with Φ(s') from step 6
+        reward = self._rewards(abs_d, goal, was_present, was_controllable,
+                               crashed if any_crash else None, n_conf0, done_any)
+        truncated, ep_term = self._end_episodes(active, limit, limit_any, was_present, crashed,
+                                                exited, goal)
+        return StepResult(reward, crashed | exited if any_crash else exited, truncated, crashed,
+                          exited, was_present, was_controllable, spawned, ep_term, limit)
+
+    def _integer_actions(self, actions: np.ndarray) -> np.ndarray:
+        """``actions`` as an integer ``[B, M]`` array; raises ``ValueError`` on a wrong shape or
+        non-integer values (the range is checked on the actions that apply)."""
+        actions = np.asarray(actions)
+        if actions.shape != (self.n_airspaces, self.n_slots):
+            raise ValueError(f"actions must have shape {(self.n_airspaces, self.n_slots)}, got "
+                             f"{actions.shape}")
+        if actions.dtype.kind not in "iu":
+            if not np.all(np.isfinite(actions)):
+                raise ValueError("actions contain NaN or infinite values")
+            if np.any(actions != np.round(actions)):
+                raise ValueError("actions must be integers 0–6")
+            actions = actions.astype(np.int64)
+        return actions
+
+    def _command_and_fly(self, live: np.ndarray, acting: np.ndarray
+                         ) -> tuple[StepMotion, np.ndarray, np.ndarray, np.ndarray]:
+        """Steps 1–2, written into the next dynamic state ``self._next``: the commands take the
+        action deltas of ``live`` (``dynamics.apply_actions``, same numbers), then the step is
+        flown in closed form (finished phases land exactly on their command).  Returns the
+        step's motion and the end positions ``x1, y1, z1`` ``[B, M]``."""
+        c = self._c
+        nxt = self._next
+        cmd = nxt[_CMD]                                 # speed, alt_cmd, heading_cmd
+        np.add(self._fbuf[_CMD], c.action_delta[:, live], out=cmd)
+        np.maximum(cmd, c.cmd_lo, out=cmd)
+        np.minimum(cmd, c.cmd_hi, out=cmd)
+        alt_cmd, hdg_cmd = nxt[_ROW_ALT_CMD], nxt[_ROW_HDG_CMD]
+        mod360_inplace(hdg_cmd)                         # wrap_deg_360
+        np.copyto(hdg_cmd, c.zero, where=hdg_cmd >= c.c360)
+        motion, x1, y1, z1, h1, vz1 = fly_step(self.x_m, self.y_m, self.z_m, self.heading_deg,
+                                               alt_cmd, nxt[_ROW_SPD], hdg_cmd,
+                                               self.config.airspace, active=acting,
+                                               xy_m=self._fbuf[_XY], out_xy=nxt[_XY])
+        if z1 is alt_cmd and h1 is hdg_cmd:
+            np.copyto(nxt[_Z_HDG], nxt[_CMD_Z_HDG])     # [z, heading] = [alt_cmd, heading_cmd]
+        else:
+            np.copyto(nxt[_ROW_Z], z1)
+            np.copyto(nxt[_ROW_HDG], h1)
+        np.copyto(nxt[_ROW_VZ], vz1)
+        return motion, x1, y1, nxt[_ROW_Z]
+
+    def _remove(self, gone: np.ndarray, crashed: np.ndarray, exited: np.ndarray,
+                goal: np.ndarray, any_crash: bool) -> None:
+        """Record the aircraft in ``gone`` ``[B, M]`` (exits and crashes) and clear their slots
+        and pair state (the slots are freed; ``freed`` keeps them from reuse this step)."""
+        self._record(gone, crashed, exited, goal)
+        self.n_exited += exited.sum(axis=1)
+        if any_crash:
+            self.n_crashed += crashed.sum(axis=1)
+        self.present &= ~gone
+        gb, gm = np.nonzero(gone)
+        self._pbuf[:, gb, gm, :] = False
+        self._pbuf[:, gb, :, gm] = False
+        self.in_c2[gb, gm, :] = False
+        self.in_c2[gb, :, gm] = False
+        self.agent_id[gb, gm] = -1
+
+    def _rewards(self, abs_d: np.ndarray, goal: np.ndarray, was_present: np.ndarray,
+                 was_controllable: np.ndarray, crashed: np.ndarray | None,
+                 n_conf0: np.ndarray | None, done_any: bool) -> np.ndarray:
+        """Step 7: ``reward.compute`` ``[B, M]`` of the aircraft present at the step's start,
+        with Φ(s') of the new state (0 after an exit or a crash: the slot is no longer
+        controllable) and Φ(s) from the last update, which it then replaces in ``phi``.
+        ``crashed``: None when nobody crashed."""
+        c = self._c
         phi_after = self._potential(abs_d)
         # Φ(s) is 0 in slots that were empty (phi is refreshed with Φ at every update)
         phi_before = np.where(was_present, self.phi, c.zero) if done_any else self.phi
-        base = np.where(goal, c.goal_reward, c.zero)
-        if self._any_c2:
-            base = np.where(self._near < c.one, c.conflict_penalty, base)
-        if rew.shaping:
-            shaping = c.gamma * phi_after
-            shaping -= phi_before
-            base += shaping
-        else:
-            base += 0.0 * phi_after
-        reward = np.where(was_controllable, base, c.zero)
-        if c.safety:    # paid by controllable and uncontrollable aircraft alike
-            reward = reward + np.where(was_present, self._safety_cost(n_conf0), c.zero)
-        if any_crash:
-            reward = np.where(crashed, c.crash_penalty + (-phi_before if rew.shaping else 0.0),
-                              reward)
+        # the safety terms are paid by controllable and uncontrollable aircraft alike
+        safety = self._safety_cost(n_conf0) if c.rew.safety else None
+        reward = compute_reward(goal, self._near < c.one if self._any_c2 else None,
+                                was_controllable, phi_before, phi_after, c.rew, crashed=crashed,
+                                safety=safety, was_present=was_present)
         self.phi = phi_after
+        return reward
 
-        # Truncated aircraft stay present (their last state bootstraps); the airspace freezes.
+    def _end_episodes(self, active: np.ndarray, limit: np.ndarray, limit_any: bool,
+                      was_present: np.ndarray, crashed: np.ndarray, exited: np.ndarray,
+                      goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Truncation at the step limit and episode ends; returns ``(truncated [B, M],
+        episode_terminated [B])``.  Truncated aircraft stay present (their last state
+        bootstraps); the airspace freezes (``done``)."""
         if limit_any:
             truncated = self.present & limit[:, None] & was_present
             if np.count_nonzero(truncated):
@@ -976,8 +1046,7 @@ class BatchedAirspace:
             ep_term = np.zeros(limit.shape, bool)
             if limit_any:
                 self.done |= limit
-        return StepResult(reward, crashed | exited if any_crash else exited, truncated, crashed,
-                          exited, was_present, was_controllable, spawned, ep_term, limit)
+        return truncated, ep_term
 
     def _crashes(self, motion: StepMotion, acting: np.ndarray, x1: np.ndarray, y1: np.ndarray,
                  z1: np.ndarray) -> np.ndarray | None:
@@ -1058,7 +1127,7 @@ class BatchedAirspace:
         bs = f // gone.shape[1]
         chunk = (self._fbuf.reshape(len(_FLOAT_SLOTS), -1)[_REC_FLOAT_ROWS[:, None], f],
                  self._ibuf.reshape(len(_INT_SLOTS), -1)[_REC_INT_ROWS[:, None], f],
-                 self._bbuf.reshape(len(_BOOL_SLOTS), -1)[1:, f],
+                 self._bbuf.reshape(len(_BOOL_SLOTS), -1)[_B_REC, f],
                  self.step_count[bs] * self.config.airspace.decision_dt_s,
                  crashed.reshape(-1)[f], exited.reshape(-1)[f], goal.reshape(-1)[f])
         # bs is sorted: one slice per airspace
@@ -1080,8 +1149,8 @@ class BatchedAirspace:
             rec[dst] = fl[k]
         for k, name in enumerate(_REC_INT):
             rec[name] = il[k]
-        rec["ever_in_c2"] = bl[0]
-        rec["ever_in_partner_c2"] = bl[1]
+        for k, name in enumerate(_BOOL_SLOTS[_B_REC]):
+            rec[name] = bl[k]
         rec["end_time_s"] = end_time
         rec["outcome"] = np.where(crash_f, OUTCOME_CRASH,
                                   np.where(exit_f, OUTCOME_EXIT, OUTCOME_TRUNCATED))

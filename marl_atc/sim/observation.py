@@ -9,9 +9,9 @@ Intruder features (``INTRUDER_FEATURES``, 7 per intruder, K nearest by horizonta
 relative east/north/up position / C1 size, relative east/north velocity / (2·v_max), horizontal
 distance / R_C1 and a validity flag (0 when fewer than K other aircraft are present).
 
-``kind="cpa"`` (``SimConfig.intruder_features``, a "beat it" variant) adds 3 features per
+``kind="cpa"`` (``ObsSpec.intruder_features``, a "beat it" variant) adds 3 features per
 intruder (``CPA_FEATURES``) - the closest point of approach of the straight-line extrapolation
-within ``SimConfig.cpa_lookahead_s``: time to it / lookahead, horizontal miss / R_C2 and vertical
+within ``ObsSpec.cpa_lookahead_s``: time to it / lookahead, horizontal miss / R_C2 and vertical
 separation there / H_C2 (both clipped to ±4) - and orders intruders by threat: predicted C2
 intrusions first, soonest first; then other approaching aircraft by how close their CPA comes
 (just-resolved conflicts, which a resolver must keep watching); then diverging ones by
@@ -45,6 +45,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import INTRUDER_KINDS, AirspaceConfig
+from .kinematics import extrapolate, horizontal_cpa, horizontal_velocity, pairwise_delta
 
 OWN_FEATURES = ("x", "y", "z", "sin_h", "cos_h", "s", "z_diff", "s_diff", "h_diff")
 INTRUDER_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist", "valid")
@@ -128,27 +129,15 @@ def own_features(sim, air: AirspaceConfig) -> np.ndarray:
     return np.moveaxis(feats, 0, -1)
 
 
-def _horizontal_cpa(rp, rv, lookahead_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Time of the horizontal closest approach, clipped to ``[0, lookahead_s]``, and the miss
-    distance there, from ``rp``/``rv`` = (east, north[, up]) relative positions/velocities
-    ``[B, M, M]`` each.  (``geometry.cpa_time_and_distance`` is the same solve on stacked
-    ``[..., D]`` arrays; the pairwise blocks here stay component-wise.)"""
-    vv = rv[0] ** 2 + rv[1] ** 2
-    t = -(rp[0] * rv[0] + rp[1] * rv[1]) / np.where(vv > 0, vv, 1.0)
-    t = np.clip(np.where(vv > 0, t, 0.0), 0.0, lookahead_s)
-    return t, np.hypot(rp[0] + t * rv[0], rp[1] + t * rv[1])
-
-
 def cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     """Dense pairwise CPA of the straight-line extrapolation, each ``[B, M, M]``:
-    ``(t_cpa_s, miss_h_m, miss_z_m, predicted_c2)`` (row = own aircraft, column = intruder)."""
-    h = np.deg2rad(sim.heading_deg)
-    pos = (sim.x_m, sim.y_m, sim.z_m)
-    vel = (sim.speed_mps * np.sin(h), sim.speed_mps * np.cos(h), sim.vz_mps)
-    rp = [p[:, None, :] - p[:, :, None] for p in pos]
-    rv = [v[:, None, :] - v[:, :, None] for v in vel]
-    t, miss_h = _horizontal_cpa(rp, rv, lookahead_s)
-    miss_z = rp[2] + t * rv[2]
+    ``(t_cpa_s, miss_h_m, miss_z_m, predicted_c2)`` (row = own aircraft, column = intruder).
+    The horizontal CPA (``kinematics.horizontal_cpa``, velocities by
+    ``kinematics.horizontal_velocity``) within ``lookahead_s``; the vertical miss at its time."""
+    vx, vy = horizontal_velocity(sim.speed_mps, sim.heading_deg)
+    t, miss_h = horizontal_cpa(pairwise_delta(sim.x_m), pairwise_delta(sim.y_m),
+                               pairwise_delta(vx), pairwise_delta(vy), lookahead_s)
+    miss_z = extrapolate(pairwise_delta(sim.z_m), pairwise_delta(sim.vz_mps), t)
     pred = (miss_h < air.c2_radius_m) & (np.abs(miss_z) < air.c2_half_height_m)
     return t, miss_h, miss_z, pred
 
@@ -157,14 +146,14 @@ def goal_cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     """Like :func:`cpa_blocks`, but the own aircraft (row) flies its *desired* heading and
     speed at its desired altitude: ``(miss_h_m, miss_z_m)`` ``[B, M, M]``, the closest approach
     it would have if it returned to its goal now (the intruder keeps its current velocity)."""
-    h = np.deg2rad(sim.heading_deg)
-    hd = np.deg2rad(sim.desired_heading_deg)
-    own_v = (sim.desired_speed_mps * np.sin(hd), sim.desired_speed_mps * np.cos(hd))
-    oth_v = (sim.speed_mps * np.sin(h), sim.speed_mps * np.cos(h))
-    rp = [p[:, None, :] - p[:, :, None] for p in (sim.x_m, sim.y_m)]
-    rv = [vo[:, None, :] - vi[:, :, None] for vo, vi in zip(oth_v, own_v, strict=True)]
-    t, miss_h = _horizontal_cpa(rp, rv, lookahead_s)
-    miss_z = sim.z_m[:, None, :] + t * sim.vz_mps[:, None, :] - sim.desired_alt_m[:, :, None]
+    own_vx, own_vy = horizontal_velocity(sim.desired_speed_mps, sim.desired_heading_deg)
+    vx, vy = horizontal_velocity(sim.speed_mps, sim.heading_deg)
+    t, miss_h = horizontal_cpa(pairwise_delta(sim.x_m), pairwise_delta(sim.y_m),
+                               pairwise_delta(vx, own_vx), pairwise_delta(vy, own_vy),
+                               lookahead_s)
+    # the intruder's altitude at the CPA time (column) against the own desired one (row)
+    miss_z = (extrapolate(sim.z_m[:, None, :], sim.vz_mps[:, None, :], t)
+              - sim.desired_alt_m[:, :, None])
     return miss_h, miss_z
 
 
@@ -202,11 +191,10 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
         def rel(values):
             return values[rows, order] - values[..., None]
 
-        h = np.deg2rad(sim.heading_deg)
+        vx, vy = horizontal_velocity(sim.speed_mps, sim.heading_deg)
         vmax2 = 2.0 * air.speed_max_mps
         cols = [rel(sim.x_m) / air.c1_radius_m, rel(sim.y_m) / air.c1_radius_m,
-                rel(sim.z_m) / air.c1_half_height_m, rel(sim.speed_mps * np.sin(h)) / vmax2,
-                rel(sim.speed_mps * np.cos(h)) / vmax2,
+                rel(sim.z_m) / air.c1_half_height_m, rel(vx) / vmax2, rel(vy) / vmax2,
                 np.where(valid, dist, 0.0) / air.c1_radius_m, valid.astype(float)]
         if kind != "basic":
             def pick(block):

@@ -1,12 +1,44 @@
 """Reward of eq. 7 and the shaping potential of eq. 8–9 (model.md §5), on batched arrays, and the
 opt-in safety terms of R (``RewardConfig.los_penalty``, ``intrusion_penalty``,
-``predicted_penalty``: :func:`safety_cost`)."""
+``predicted_penalty``: :func:`safety_cost`).
+
+The core (:meth:`marl_atc.sim.core.BatchedAirspace.step`) gets every reward from here: Φ from
+:func:`potential` (its goal distance is :func:`goal_distance_steps` on the core's stacked diffs)
+and r from :func:`compute`, with the numbers of one ``RewardConfig`` held as
+:class:`RewardConstants`; the core supplies the arrays (goal flags, C2 norms, the CPA blocks).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .config import AirspaceConfig, RewardConfig
+
+
+class RewardConstants:
+    """The numbers and switches of one ``RewardConfig`` as :func:`potential` and :func:`compute`
+    use them: 0-d arrays (a NumPy call with a 0-d array operand skips converting a Python float,
+    ≈ 0.3 µs on small arrays; same values, hence the same results).  The core keeps one per
+    config (rebuilt when the config changes); the functions build one from a ``RewardConfig``."""
+
+    def __init__(self, rew: RewardConfig):
+        a = np.array
+        self.zero, self.one = a(0.0), a(1.0)
+        self.goal_reward, self.conflict_penalty = a(rew.goal_reward), a(rew.conflict_penalty)
+        self.crash_penalty, self.gamma = a(rew.crash_penalty), a(rew.gamma)
+        self.shaping = rew.shaping
+        self.neg_k, self.b = a(-rew.goal_potential_k), a(rew.conflict_potential_b)
+        self.c1_zero = rew.c1_potential == "zero"
+        # the predicted-separation term of Φ is on
+        self.separation = rew.predicted_conflict_potential > 0
+        # safety terms of R (safety_cost): any on; the LoS count / the CPA needed
+        self.safety = rew.safety
+        self.los_cost = rew.los_penalty != 0
+        self.predicted_cost = rew.predicted_penalty != 0
+
+
+def _constants(rew: RewardConfig | RewardConstants) -> RewardConstants:
+    return rew if isinstance(rew, RewardConstants) else RewardConstants(rew)
 
 
 def at_goal(z_diff_m: np.ndarray, s_diff_mps: np.ndarray, h_diff_deg: np.ndarray,
@@ -24,20 +56,27 @@ def goal_distance_steps(z_diff_m: np.ndarray, s_diff_mps: np.ndarray, h_diff_deg
             + np.abs(h_diff_deg) / air.heading_step_deg)
 
 
-def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray, any_c1: np.ndarray,
-              controllable: np.ndarray, rew: RewardConfig) -> np.ndarray:
+def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray | None, any_c1: np.ndarray,
+              controllable: np.ndarray, rew: RewardConfig | RewardConstants,
+              separation: np.ndarray | None = None) -> np.ndarray:
     """Φ(s) of eq. 8, per aircraft ``[...]``.
 
-    ``nearest_c2_norm``: min over neighbours of max(|x|/R_C2, |y|/H_C2) (≥ 1 when none is in
-    C2).  With c1 = b/(2R_C2), c2 = b/(2H_C2), eq. 9 equals −b + 2·max(c1|x|, c2|y|) =
-    b·(nearest_c2_norm − 1): −b when the two coincide, 0 on the C2 boundary.
+    ``goal_steps``: :func:`goal_distance_steps`.  ``nearest_c2_norm``: min over neighbours of
+    max(|x|/R_C2, |y|/H_C2) (≥ 1, or +inf, when none is in C2), or None when no aircraft has a
+    neighbour in C2 (the eq. 9 pass is skipped).  With c1 = b/(2R_C2), c2 = b/(2H_C2), eq. 9
+    equals −b + 2·max(c1|x|, c2|y|) = b·(nearest_c2_norm − 1): −b when the two coincide, 0 on
+    the C2 boundary.  ``separation`` (optional, :func:`separation_potential`) is added to Φ of
+    controllable aircraft.
     """
-    in_c2 = nearest_c2_norm < 1.0
-    goal_phi = -rew.goal_potential_k * goal_steps
-    if rew.c1_potential == "zero":
-        goal_phi = np.where(any_c1, 0.0, goal_phi)
-    phi = np.where(in_c2, rew.conflict_potential_b * (nearest_c2_norm - 1.0), goal_phi)
-    return np.where(controllable, phi, 0.0)
+    k = _constants(rew)
+    phi = k.neg_k * goal_steps
+    if k.c1_zero:
+        phi = np.where(any_c1, k.zero, phi)
+    if nearest_c2_norm is not None:
+        phi = np.where(nearest_c2_norm < k.one, k.b * (nearest_c2_norm - k.one), phi)
+    if separation is not None:
+        phi = phi + separation
+    return np.where(controllable, phi, k.zero)
 
 
 def predicted_threat(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np.ndarray,
@@ -84,26 +123,36 @@ def safety_cost(new_los: np.ndarray, nearest_c2_norm: np.ndarray, predicted_dept
             + rew.predicted_penalty * predicted_depth)
 
 
-def step_reward(crashed: np.ndarray, in_c2: np.ndarray, goal: np.ndarray, was_controllable:
-                np.ndarray, phi_before: np.ndarray, phi_after: np.ndarray,
-                rew: RewardConfig, any_crash: bool | None = None,
-                safety: np.ndarray | None = None, was_present: np.ndarray | None = None
-                ) -> np.ndarray:
-    """r = R(s, a, s') + γΦ(s') − Φ(s) per aircraft that was present at the step's start.
+def compute(goal: np.ndarray, in_c2: np.ndarray | None, was_controllable: np.ndarray,
+            phi_before: np.ndarray, phi_after: np.ndarray, rew: RewardConfig | RewardConstants,
+            crashed: np.ndarray | None = None, safety: np.ndarray | None = None,
+            was_present: np.ndarray | None = None) -> np.ndarray:
+    """r = R(s, a, s') + γΦ(s') − Φ(s) per aircraft that was present at the step's start,
+    ``[B, M]`` (model.md §5).  Priority crash > penalty > goal.
 
-    Priority crash > penalty > goal.  An aircraft whose action was ignored (uncontrollable at
-    the start of the step) gets 0, unless it crashed.  ``phi_after`` must already be 0 for
-    aircraft that left or crashed.  ``any_crash`` (optional) tells whether ``crashed`` has any
-    True entry, which saves the crash pass when it has none.  ``safety`` (optional,
-    :func:`safety_cost`) is added for every aircraft in ``was_present``, controllable or not;
-    a crash replaces it too.
+    * R: ``goal`` (at the desired state at s', :func:`at_goal`) pays ``goal_reward``, ``in_c2``
+      (a neighbour inside C2 at s'; None: nobody is) ``conflict_penalty`` instead;
+    * shaping ``γ·phi_after − phi_before`` (:func:`potential`; ``phi_after`` must already be 0
+      for aircraft that left or crashed); 0 with ``RewardConfig.shaping`` off;
+    * an aircraft whose action was ignored (not ``was_controllable``) gets neither;
+    * ``safety`` (optional, :func:`safety_cost`) is added for every aircraft in ``was_present``,
+      controllable or not;
+    * ``crashed`` (optional; None: nobody crashed) replaces all of it by ``crash_penalty −
+      phi_before`` (``crash_penalty`` alone without shaping).
     """
-    base = np.where(in_c2, rew.conflict_penalty, np.where(goal, rew.goal_reward, 0.0))
-    shaping = rew.gamma * phi_after - phi_before if rew.shaping else 0.0 * phi_after
-    r = np.where(was_controllable, base + shaping, 0.0)
+    k = _constants(rew)
+    base = np.where(goal, k.goal_reward, k.zero)
+    if in_c2 is not None:
+        base = np.where(in_c2, k.conflict_penalty, base)
+    if k.shaping:
+        shaping = k.gamma * phi_after
+        shaping -= phi_before
+        base += shaping
+    else:
+        base += 0.0 * phi_after     # 0·Φ(s'): a no-op for finite Φ, kept as it always was
+    r = np.where(was_controllable, base, k.zero)
     if safety is not None:
-        r = r + np.where(was_present, safety, 0.0)
-    if any_crash is False:
+        r = r + np.where(was_present, safety, k.zero)
+    if crashed is None:
         return r
-    crash = rew.crash_penalty + (-phi_before if rew.shaping else 0.0)
-    return np.where(crashed, crash, r)
+    return np.where(crashed, k.crash_penalty + (-phi_before if k.shaping else 0.0), r)

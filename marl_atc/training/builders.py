@@ -18,9 +18,10 @@ from tensordict.nn import InteractionType, TensorDictModule
 from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator
 from torchrl.objectives import A2CLoss, ClipPPOLoss, LossModule, ValueEstimators
 
-from marl_atc.configs import TrainConfig, TrainingConfig
 from marl_atc.models import GraphNet, ModelConfig, build_net
 from marl_atc.rl import keys as K
+from marl_atc.sim.config import AirspaceConfig
+from marl_atc.training.config import TrainConfig, TrainingConfig
 
 __all__ = [
     "ADVANTAGE_KEY",
@@ -58,11 +59,13 @@ class Modules:
 
 
 def build_env(cfg: TrainConfig, seed: int):
-    """The batched TorchRL airspace env (``B = training.n_airspaces``) on ``cfg.device``."""
+    """The batched TorchRL airspace env (``B = training.n_airspaces``) on ``cfg.device``,
+    observed as ``cfg.obs`` says."""
     from marl_atc.rl import AirspaceGraphEnv
 
     return AirspaceGraphEnv(cfg.sim, n_airspaces=cfg.training.n_airspaces,
-                            max_slots=cfg.training.max_slots, device=cfg.device, seed=seed)
+                            max_slots=cfg.training.max_slots, device=cfg.device, seed=seed,
+                            obs=cfg.obs)
 
 
 def wrap_policy(actor_net: torch.nn.Module) -> ProbabilisticActor:
@@ -83,10 +86,14 @@ def wrap_policy(actor_net: torch.nn.Module) -> ProbabilisticActor:
 
 
 def build_modules(model: ModelConfig, obs_dim: int, n_actions: int,
-                  device: str | torch.device = "cpu") -> Modules:
-    """Actor and critic with the same architecture and separate weights (docs/model.md §6)."""
-    actor_net = build_net(obs_dim, n_actions, model).to(device)
-    critic_net = build_net(obs_dim, 1, model).to(device)
+                  device: str | torch.device = "cpu",
+                  airspace: AirspaceConfig | None = None) -> Modules:
+    """Actor and critic with the same architecture and separate weights (docs/model.md §6).
+
+    ``airspace``: the airspace the run flies in; ``edge_gat`` normalises its edge features with
+    its constants (``None``: the default airspace)."""
+    actor_net = build_net(obs_dim, n_actions, model, airspace).to(device)
+    critic_net = build_net(obs_dim, 1, model, airspace).to(device)
     critic = ValueOperator(critic_net, in_keys=NET_IN_KEYS, out_keys=[VALUE_KEY])
     return Modules(actor_net, critic_net, wrap_policy(actor_net), critic)
 

@@ -27,7 +27,7 @@ from typing import Any, NoReturn
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
-from marl_atc.configs import TrainConfig, train_config_from_dict, train_config_from_hydra
+from marl_atc.training.config import TrainConfig, train_config_from_dict, train_config_from_hydra
 
 __all__ = ["StartCheck", "check_fresh_start", "check_or_exit"]
 

@@ -227,9 +227,7 @@ def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[s
     for r in range(im.rounds):
         student = None
         if r > 0:
-            student = LearnedPolicy(net, cfg.sim.n_intruders, name="student",
-                                    intruder_features=cfg.sim.intruder_features,
-                                    cpa_lookahead_s=cfg.sim.cpa_lookahead_s)
+            student = LearnedPolicy(net, cfg.obs, name="student")
         net.eval()
         with torch.no_grad():
             fresh = collect_round(env, expert, student, im.steps_per_round, im.explore_eps, rng,

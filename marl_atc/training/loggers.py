@@ -22,8 +22,8 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 
-from marl_atc.configs import LoggerConfig
 from marl_atc.rl import keys as K
+from marl_atc.training.config import LoggerConfig
 
 __all__ = ["EpisodeTracker", "log_scalars", "make_logger", "read_csv_scalar",
            "trim_csv_scalars"]

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from marl_atc.configs import TrainConfig, config_to_dict
+from marl_atc.baselines.checkpoint import FORMAT_VERSION, load_checkpoint
 from marl_atc.models import N_ACTIONS
 from marl_atc.rl import keys as K
 from marl_atc.training.builders import (
@@ -52,7 +52,8 @@ from marl_atc.training.builders import (
     build_modules,
     build_optimizer,
 )
-from marl_atc.training.checkpoint import FORMAT_VERSION, load_checkpoint, save_checkpoint
+from marl_atc.training.checkpoint import save_checkpoint
+from marl_atc.training.config import TrainConfig, config_to_dict
 from marl_atc.training.loggers import EpisodeTracker, log_scalars, make_logger, trim_csv_scalars
 from marl_atc.training.losses import compute_advantage, update
 
@@ -92,7 +93,7 @@ def warm_start(modules, path: str, device: torch.device) -> None:
 
     Evaluation-only exports (``export_policy``) carry both networks, so committed checkpoints
     warm-start too.  Observation widening is allowed: when this run observes more features than
-    the source (``sim.n_intruders`` raised; the own features stay a prefix of the observation),
+    the source (``obs.n_intruders`` raised; the own features stay a prefix of the observation),
     the source's input weights fill the first columns and the new columns start at zero, so the
     warm-started network computes exactly the source's function until it learns to use them.
 
@@ -176,7 +177,7 @@ def _train(cfg: TrainConfig) -> dict[str, Any]:
     env_maker = functools.partial(build_env, cfg, env_seed)
     probe = env_maker()
     obs_dim, n_actions = _obs_and_action_dims(probe)
-    modules = build_modules(cfg.model, obs_dim, n_actions, device)
+    modules = build_modules(cfg.model, obs_dim, n_actions, device, cfg.sim.airspace)
     loss = build_loss(cfg.training, modules)
     optimizer = build_optimizer(cfg.training, modules)
     if state:
@@ -325,7 +326,7 @@ def _run(cfg, env, env_maker, modules, loss, optimizer, counters, logger, checkp
                 from marl_atc.training.safety_eval import safety_eval
 
                 t0 = time.perf_counter()
-                metrics.update(safety_eval(modules.actor_net, cfg.sim, se))
+                metrics.update(safety_eval(modules.actor_net, cfg.obs, se))
                 # Counted in the run's wall time, but not in the next update's throughput.
                 eval_s = time.perf_counter() - t0
                 counters["wall_time_s"] += eval_s

@@ -13,9 +13,9 @@ from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 from torchrl.objectives import LossModule
 
-from marl_atc.configs import TrainingConfig
 from marl_atc.rl import keys as K
 from marl_atc.training.builders import ADVANTAGE_KEY, NET_IN_KEYS, VALUE_KEY, Modules
+from marl_atc.training.config import TrainingConfig
 
 __all__ = ["ANCHOR_LOGITS_KEY", "anchor_kl", "compute_advantage", "fill_values",
            "masked_normalize", "update"]

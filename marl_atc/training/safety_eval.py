@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from marl_atc.configs import SafetyEvalConfig
+from marl_atc.sim.obs_spec import ObsSpec
+from marl_atc.training.config import SafetyEvalConfig
 
 __all__ = ["SAFETY_METRICS", "SafetyEvalConfig", "safety_eval"]
 
@@ -25,21 +26,19 @@ SAFETY_METRICS = ("los_per_hour", "conflicts_solved_pct", "correct_exit_pct", "c
                   "avg_delay_s", "avg_extra_maneuvers")
 
 
-def safety_eval(actor_net: torch.nn.Module, sim_config, cfg: SafetyEvalConfig
+def safety_eval(actor_net: torch.nn.Module, obs: ObsSpec, cfg: SafetyEvalConfig
                 ) -> dict[str, float]:
     """Fly ``cfg.n_seeds`` days of ``cfg.hours`` with the greedy actor; mean of each metric.
 
-    ``sim_config`` supplies the observation settings the actor was built for.  The network is
-    put back in training mode afterwards.
+    ``obs`` is the observation settings the actor was built for (the run's ``cfg.obs``).  The
+    network is put back in training mode afterwards.
     """
     from marl_atc.baselines.learned import LearnedPolicy
     from marl_atc.evaluation import all_metrics, day_config, fly
 
     was_training = actor_net.training
     device = next(actor_net.parameters()).device
-    policy = LearnedPolicy(actor_net, sim_config.n_intruders, device=device,
-                           intruder_features=sim_config.intruder_features,
-                           cpa_lookahead_s=sim_config.cpa_lookahead_s, name="training")
+    policy = LearnedPolicy(actor_net, obs, device=device, name="training")
     day = day_config(cfg.density, duration_s=cfg.hours * 3600.0)
     try:
         runs = fly(policy, day, [cfg.seed_base + k for k in range(cfg.n_seeds)])

@@ -1,0 +1,172 @@
+"""Reading checkpoints: validated load, the actor network, and its observation settings.
+
+The policy layer reads checkpoints (evaluation, ``make_policy``, analysis scripts); the training
+layer writes them (``marl_atc.training.checkpoint``: atomic save, export, resume) and imports
+its reader from here, so no policy code depends on training code.
+
+A checkpoint is a ``torch.save``-d dict (format version 1)::
+
+    {
+      "format_version": 1,
+      "actor":     GraphNet state_dict (the logits network, not the TorchRL wrapper),
+      "critic":    GraphNet state_dict,
+      "optimizer": torch.optim state_dict,
+      "rng":       {"torch": ByteTensor, ...},
+      "config":    the fully resolved training config as a plain dict
+                   (``obs``, ``model``, ``sim``, ``training``, ``density`` ...),
+      "counters":  {"episodes", "frames", "updates", "wall_time_s"},
+      "actor_spec": {"obs_dim", "n_actions"},
+    }
+
+Only plain containers, numbers, strings and tensors are stored, so ``torch.load`` runs with
+``weights_only=True``: a checkpoint cannot execute code when it is opened.
+
+Observation settings: checkpoints written since :class:`~marl_atc.sim.obs_spec.ObsSpec` exists
+store them as ``config["obs"]``; older ones (every checkpoint committed under ``results/`` before
+that) kept them inside ``config["sim"]``, the oldest without ``intruder_features``.
+:func:`obs_spec_from_config` is the one place that reads either layout.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from marl_atc.sim.config import AirspaceConfig
+from marl_atc.sim.obs_spec import ObsSpec
+
+__all__ = ["FORMAT_VERSION", "REQUIRED_KEYS", "load_actor", "load_checkpoint",
+           "obs_spec_from_config"]
+
+FORMAT_VERSION = 1
+REQUIRED_KEYS = ("format_version", "actor", "critic", "optimizer", "rng", "config", "counters")
+#: The observation settings' keys inside ``config["sim"]`` in checkpoints older than ObsSpec.
+_LEGACY_SIM_KEYS = ("n_intruders", "intruder_features", "cpa_lookahead_s")
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu"
+                    ) -> dict[str, Any]:
+    """Load and validate a checkpoint (``marl_atc.training.checkpoint.save_checkpoint``).
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist.
+        ValueError: the file is truncated/corrupt, not a marl_atc checkpoint, or of an unknown
+            format version; the message names the path.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # torch raises many types for a damaged zip/pickle
+        raise ValueError(f"{path} is not a marl_atc checkpoint or is corrupt/truncated "
+                         f"({_load_error_detail(err)})") from err
+    if not isinstance(state, dict) or "format_version" not in state:
+        raise ValueError(f"{path} is not a marl_atc checkpoint (no format_version entry)")
+    if state["format_version"] != FORMAT_VERSION:
+        raise ValueError(f"{path} has checkpoint format_version {state['format_version']!r}; "
+                         f"this code reads version {FORMAT_VERSION}")
+    missing = [k for k in REQUIRED_KEYS if k not in state]
+    if missing:
+        raise ValueError(f"{path} is not a complete marl_atc checkpoint (missing {missing})")
+    return state
+
+
+def _load_error_detail(err: BaseException) -> str:
+    """One line saying why ``torch.load`` failed.  Torch's own messages run to several lines
+    and, for unreadable pickle data, advise ``weights_only=False``, which is no cure for a
+    damaged file (and would let a file execute code)."""
+    if isinstance(err, EOFError):
+        return "EOFError: the file ends early (empty or truncated)"
+    lines = [s.strip() for s in str(err).splitlines() if s.strip()]
+    for k, line in enumerate(lines):
+        if "WeightsUnpickler error:" in line:
+            rest = line.split("WeightsUnpickler error:", 1)[1].strip()
+            if not rest and k + 1 < len(lines):
+                rest = lines[k + 1]
+            return f"{type(err).__name__}: unreadable pickle data: {rest}"[:300]
+    first = lines[0].split(". ")[0] if lines else ""
+    return f"{type(err).__name__}: {first}"[:300]
+
+
+def obs_spec_from_config(config: Mapping[str, Any]) -> ObsSpec:
+    """The :class:`ObsSpec` a checkpoint's actor was trained on, from its stored config.
+
+    Current layout: ``config["obs"]`` (``ObsSpec.to_dict()``).  Legacy layout (checkpoints
+    written before ObsSpec): the settings inside ``config["sim"]`` - ``n_intruders`` (absent or
+    null: 0), ``intruder_features`` (absent in the oldest, which predate the CPA features:
+    ``"basic"``) and ``cpa_lookahead_s`` (then shared with the core; absent: the default).
+
+    Raises:
+        ValueError: invalid stored settings, or an ``obs`` entry that is not a mapping; the
+            message names the setting.
+    """
+    obs = config.get("obs")
+    if obs is not None:
+        if not isinstance(obs, Mapping):
+            raise ValueError(f"config['obs'] must be a mapping of observation settings, got "
+                             f"{type(obs).__name__}")
+        return ObsSpec.from_dict(obs)
+    sim = config.get("sim") or {}
+    if not isinstance(sim, Mapping):
+        raise ValueError(f"config['sim'] must be a mapping, got {type(sim).__name__}")
+    legacy = {k: sim[k] for k in _LEGACY_SIM_KEYS if sim.get(k) is not None}
+    return ObsSpec.from_dict(legacy)
+
+
+def _actor_dims(state: dict[str, Any], path: Path) -> tuple[int, int, bool]:
+    """``(obs_dim, n_actions, from_spec)``: from ``actor_spec``, else read off the weights."""
+    spec = state.get("actor_spec") or {}
+    if "obs_dim" in spec and "n_actions" in spec:
+        return int(spec["obs_dim"]), int(spec["n_actions"]), True
+    # Older/hand-made checkpoints: read the widths off the first and last linear layers.
+    weights = [(k, v) for k, v in state["actor"].items() if k.endswith("weight") and v.ndim == 2]
+    if not weights:
+        raise ValueError(f"{path}: actor state_dict holds no linear layers")
+    return int(weights[0][1].shape[1]), int(weights[-1][1].shape[0]), False
+
+
+def load_actor(path: str | os.PathLike, device: str | torch.device = "cpu"
+               ) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """Rebuild the trained actor ``GraphNet`` from a checkpoint.
+
+    Returns:
+        ``(actor, config)``: the logits network with its weights loaded, on ``device``, in eval
+        mode, and the stored training config dict (:func:`obs_spec_from_config` gives the
+        observation settings, ``config["model"]`` the architecture, ``config["density"]`` the
+        evaluation day).
+
+    Raises:
+        FileNotFoundError: missing file.
+        ValueError: corrupt file, wrong format, invalid observation settings, or weights that
+            do not fit the stored model / observation width.
+    """
+    from marl_atc.models import ModelConfig, build_net
+
+    path = Path(path)
+    state = load_checkpoint(path, map_location="cpu")
+    config = state["config"]
+    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
+        raise ValueError(f"{path} is not a marl_atc checkpoint (config has no 'model' dict)")
+    try:
+        obs = obs_spec_from_config(config)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: invalid observation settings: {err}") from err
+    model_cfg = ModelConfig(**config["model"])
+    obs_dim, n_actions, from_spec = _actor_dims(state, path)
+    if from_spec and obs.dim != obs_dim:
+        raise ValueError(f"{path}: the stored observation settings {obs} give {obs.dim} "
+                         f"features per aircraft, but the actor takes {obs_dim}")
+    # edge_gat's normalising constants are not weights: rebuild it in the run's own airspace.
+    airspace = AirspaceConfig(**config.get("sim", {}).get("airspace", {}))
+    actor = build_net(obs_dim, n_actions, model_cfg, airspace)
+    try:
+        actor.load_state_dict(state["actor"])
+    except RuntimeError as err:
+        raise ValueError(f"{path}: actor weights do not match the stored model config: {err}"
+                         ) from err
+    return actor.to(device).eval(), config

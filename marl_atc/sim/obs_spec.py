@@ -1,0 +1,143 @@
+"""What a policy observes: :class:`ObsSpec`, the one home of the observation settings.
+
+An observation is a function of the simulator state *and* of three settings - how many
+intruders each aircraft sees, which intruder features, and the straight-line lookahead of the
+CPA features.  They belong to the observer (an environment face, a trained actor), not to the
+simulation: the core never reads them, and one simulator may be observed several ways at once
+(an evaluation batch flies checkpoints with different settings side by side).  So they travel
+together as one frozen value: the PettingZoo and TorchRL faces take ``obs=ObsSpec(...)``, a
+:class:`~marl_atc.baselines.learned.LearnedPolicy` carries the spec its net was trained on, a
+training config has it as ``obs`` (Hydra: ``obs.n_intruders=2``) and a checkpoint stores it as
+``config["obs"]`` (``marl_atc.baselines.checkpoint.obs_spec_from_config`` also reads the older
+layout).
+
+``ObsSpec.cpa_lookahead_s`` is the observation's horizon only.  ``SimConfig.cpa_lookahead_s`` is
+the core's own (the IPR metric's predicted conflicts and the predicted-separation reward terms);
+both default to :data:`~marl_atc.sim.config.CPA_LOOKAHEAD_S` (300 s).
+
+No torch, PettingZoo or Hydra import: everything here is numpy (:mod:`.observation`).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from .config import CPA_LOOKAHEAD_S, INTRUDER_KINDS, AirspaceConfig
+from .observation import (
+    OWN_FEATURES,
+    intruder_feature_names,
+    obs_dim,
+    observation_bounds,
+    observations,
+)
+
+__all__ = ["INTRUDER_KINDS", "ObsSpec"]
+
+
+@dataclass(frozen=True)
+class ObsSpec:
+    """The observation settings of one observer (module docstring).
+
+    Attributes:
+        n_intruders: K, the intruders appended to each aircraft's 9 own features (0 = the
+            paper's bare 8-tuple, normalised).
+        intruder_features: the per-intruder feature set, one of ``INTRUDER_KINDS``:
+            ``"basic"`` (7 each, K nearest by distance), ``"cpa"`` (10 each, ordered by threat)
+            or ``"cpa_goal"`` (12 each); see :mod:`marl_atc.sim.observation`.
+        cpa_lookahead_s: horizon of the CPA features' straight-line extrapolation, seconds
+            (only read by ``"cpa"`` and ``"cpa_goal"``).
+
+    Frozen and hashable: equal specs compute equal observations, so a spec is the key under
+    which several policies share one computation.  Invalid values raise ``ValueError`` naming
+    the field and the value; integral and real numbers are stored as ``int`` / ``float``.
+    """
+
+    n_intruders: int = 0
+    intruder_features: str = "basic"
+    cpa_lookahead_s: float = CPA_LOOKAHEAD_S
+
+    def __post_init__(self) -> None:
+        k = self.n_intruders
+        if isinstance(k, bool) or not isinstance(k, numbers.Integral) or k < 0:
+            raise ValueError(f"obs.n_intruders must be an integer >= 0, got {k!r}")
+        if not isinstance(self.intruder_features, str) or \
+                self.intruder_features not in INTRUDER_KINDS:
+            raise ValueError(f"obs.intruder_features must be one of {INTRUDER_KINDS}, got "
+                             f"{self.intruder_features!r}")
+        t = self.cpa_lookahead_s
+        if isinstance(t, bool) or not isinstance(t, numbers.Real) or not (math.isfinite(t)
+                                                                          and t > 0):
+            raise ValueError(f"obs.cpa_lookahead_s must be a positive number of seconds, got "
+                             f"{t!r}")
+        # Plain Python numbers, so that equal specs hash equal whatever produced them (numpy
+        # scalars, 300 vs 300.0) and a stored checkpoint config holds no numpy objects.
+        object.__setattr__(self, "n_intruders", int(k))
+        object.__setattr__(self, "cpa_lookahead_s", float(t))
+
+    # ------------------------------------------------------------------ shape
+    @property
+    def dim(self) -> int:
+        """Length of one aircraft's observation vector: ``9 + F·K``."""
+        return obs_dim(self.n_intruders, self.intruder_features)
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        """One name per observation column: the own features, then ``intruder<k>_<feature>``
+        for k = 0 … K−1 (intruder-major, as the vector is laid out)."""
+        per = intruder_feature_names(self.intruder_features)
+        return OWN_FEATURES + tuple(f"intruder{k}_{name}" for k in range(self.n_intruders)
+                                    for name in per)
+
+    def bounds(self, airspace: AirspaceConfig) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` float32 ``[dim]`` bounds every observation lies in, for the geometry
+        of ``airspace`` (:func:`marl_atc.sim.observation.observation_bounds`)."""
+        return observation_bounds(airspace, self.n_intruders, self.intruder_features)
+
+    # ------------------------------------------------------------------ values
+    def compute(self, sim) -> np.ndarray:
+        """``[B, M, dim]`` float32 observations of every slot of ``sim`` (a
+        :class:`~marl_atc.sim.core.BatchedAirspace`, or a view of one with the same
+        attributes), zeros in empty slots; geometry from ``sim.config.airspace``."""
+        return observations(sim, sim.config.airspace, self.n_intruders, self.intruder_features,
+                            self.cpa_lookahead_s)
+
+    # ------------------------------------------------------------------ plain data
+    def to_dict(self) -> dict[str, Any]:
+        """The three fields as a plain dict (what a checkpoint stores as ``config["obs"]``)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ObsSpec:
+        """Inverse of :meth:`to_dict`; missing keys take their defaults, unknown keys raise
+        ``ValueError`` naming them."""
+        if not isinstance(data, Mapping):
+            raise TypeError(f"an observation spec must be a mapping of {_FIELD_NAMES}, got "
+                            f"{type(data).__name__}")
+        unknown = sorted(set(data) - set(_FIELD_NAMES))
+        if unknown:
+            raise ValueError(f"unknown observation setting(s) {unknown}: an ObsSpec has "
+                             f"{list(_FIELD_NAMES)}")
+        return cls(**dict(data))
+
+    @classmethod
+    def of(cls, value: ObsSpec | Mapping[str, Any] | None) -> ObsSpec:
+        """``value`` as an ``ObsSpec``: itself, ``ObsSpec()`` for None, or :meth:`from_dict`
+        of a mapping (the plain-data form that keyword-only channels such as RLlib's
+        ``env_config`` or ``pettingzoo.make(..., obs={...})`` carry)."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, Mapping):
+            return cls.from_dict(value)
+        raise TypeError(f"obs must be an ObsSpec, a mapping of {list(_FIELD_NAMES)} or None, "
+                        f"got {type(value).__name__}")
+
+
+_FIELD_NAMES = tuple(f.name for f in fields(ObsSpec))

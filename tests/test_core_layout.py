@@ -1,0 +1,64 @@
+"""The core's named state rows (``marl_atc.sim.core._rows``) and ``reward.compute`` against a
+plain per-aircraft loop."""
+
+import numpy as np
+import pytest
+
+from marl_atc.sim import core
+from marl_atc.sim.config import RewardConfig
+from marl_atc.sim.reward import RewardConstants, compute
+
+
+def test_named_rows_name_the_rows_they_slice():
+    f = core._FLOAT_SLOTS
+    assert f[core._DYN] == core._DYN_SLOTS
+    assert f[core._XY] == ("x_m", "y_m") and f[core._XYZ] == ("x_m", "y_m", "z_m")
+    assert f[core._Z_HDG] == ("z_m", "heading_deg")
+    assert f[core._CMD] == core._CMD_SLOTS
+    assert f[core._CMD_Z_HDG] == ("alt_cmd_m", "heading_cmd_deg")
+    assert f[core._DESIRED] == tuple(want for want, _ in core._GOAL_SLOTS)
+    assert f[core._ACTUAL] == tuple(have for _, have in core._GOAL_SLOTS)
+    stack = f[core._ACTUAL]
+    assert (stack[core._D_ALT], stack[core._D_HDG], stack[core._D_SPD]) == (
+        "z_m", "heading_deg", "speed_mps")
+    assert core._BOOL_SLOTS[core._B_REC] == ("ever_in_c2", "ever_in_partner_c2")
+    # [z, heading] take [alt_cmd, heading_cmd] row for row
+    assert [n.split("_")[0] for n in f[core._CMD_Z_HDG]] == ["alt", "heading"]
+
+
+def test_rows_reject_a_reordered_layout():
+    index = {name: k for k, name in enumerate(("a", "b", "c", "d"))}
+    assert core._rows(index, "b", "c") == slice(1, 3)
+    with pytest.raises(AssertionError, match="contiguous"):
+        core._rows(index, "a", "c")              # a gap
+    with pytest.raises(AssertionError, match="contiguous"):
+        core._rows(index, "c", "b")              # out of order
+    with pytest.raises(AssertionError, match="within the first 2"):
+        core._rows(index, "b", "c", limit=2)     # outside the dynamic rows
+
+
+@pytest.mark.parametrize("shaping", [True, False])
+def test_reward_compute_against_loop(shaping):
+    rng = np.random.default_rng(0)
+    rew = RewardConfig(crash_penalty=-500.0, shaping=shaping)
+    shape = (3, 8)
+    goal, in_c2, ctrl, present, crashed = (rng.random(shape) < p for p in
+                                           (0.5, 0.3, 0.7, 0.9, 0.1))
+    phi0, phi1 = rng.uniform(-2, 0, shape), rng.uniform(-2, 0, shape)
+    safety = rng.uniform(-5, 0, shape)
+    full = compute(goal, in_c2, ctrl, phi0, phi1, rew, crashed=crashed, safety=safety,
+                   was_present=present)
+    # the 0-d constants give the same numbers, bit for bit
+    np.testing.assert_array_equal(
+        full, compute(goal, in_c2, ctrl, phi0, phi1, RewardConstants(rew), crashed=crashed,
+                      safety=safety, was_present=present))
+    plain = compute(goal, None, ctrl, phi0, phi1, rew)
+    for idx in np.ndindex(shape):
+        shaped = (0.99 * phi1[idx] - phi0[idx]) if shaping else 0.0
+        r_plain = (1.0 if goal[idx] else 0.0) + shaped if ctrl[idx] else 0.0
+        assert plain[idx] == pytest.approx(r_plain, abs=1e-12)
+        r = ((-1.0 if in_c2[idx] else 1.0 if goal[idx] else 0.0) + shaped) if ctrl[idx] else 0.0
+        r += safety[idx] if present[idx] else 0.0
+        if crashed[idx]:
+            r = -500.0 - (phi0[idx] if shaping else 0.0)
+        assert full[idx] == pytest.approx(r, abs=1e-12)
