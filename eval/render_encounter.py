@@ -4,12 +4,12 @@
         --out docs/encounter.png
     python eval/render_encounter.py --policy mvp --out /tmp/mvp.png
 
-The encounter is a user scenario (``marl_atc.sim.scenario``): two aircraft at the same flight
-level on reciprocal headings, 60 km apart, each wanting to keep its state — under no action they
-crash after ≈ 130 s.  ``--encounter crossing``: cross traffic instead, two aircraft at the same
-level converging at 90° from 40 km (under no action they collide after ≈ 174 s).  The picture
-shows the PettingZoo env's ``rgb_array`` frame at the closest approach (full width, at its own
-pixel size) above the altitude profile flown.
+The encounter is a user scenario (``marl_atc.sim.traffic.scenario``): two aircraft at the same
+flight level on reciprocal headings, 60 km apart, each wanting to keep its state — under no
+action they crash after ≈ 130 s.  ``--encounter crossing``: cross traffic instead, two aircraft
+at the same level converging at 90° from 40 km (under no action they collide after ≈ 174 s).
+The picture shows the PettingZoo env's ``rgb_array`` frame at the closest approach (full width,
+at its own pixel size) above the altitude profile flown.
 """
 
 import argparse

@@ -231,3 +231,10 @@ def test_cli_refuses_run_dir_with_last_pt_without_touching_it(tmp_path, where):
     assert _tree(tmp_path) == before               # nothing written, nothing new
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["x"]
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (CONF / "variant").glob("*.yaml")))
+def test_each_variant_is_named_after_its_file(name):
+    # The name labels the method in every evaluation table; a variant file copied without
+    # renaming its ``variant`` key would silently file its results under the parent's name.
+    assert compose_train(f"variant={name}").variant == name

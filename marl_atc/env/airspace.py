@@ -44,10 +44,11 @@ Agent ``aircraft_<k>`` is the k-th aircraft to enter in the current episode (the
   through the empty steps inside the same ``step()`` (or ``reset()``) call until the next
   aircraft enters or the step limit is reached; nobody observes those steps.  ``env.time_s`` and
   ``env.sim_step`` give the simulated clock.
-* ``possible_agents`` is a fixed cap, available before ``reset()``: training mode
-  ``2·(max_total // 2)``; scenario mode the number of scenario aircraft; poisson mode
-  ``2·⌊E + 10·√E + 20⌋`` with ``E = density · pairs_per_day_at_1x · duration_s / 86400``, the
-  size of the arrival draw in ``marl_atc.sim.traffic.poisson_queue`` (checked on every reset).
+* ``possible_agents`` is a fixed cap, available before ``reset()``, the traffic mode's
+  ``max_aircraft`` (:mod:`marl_atc.sim.traffic`): training mode ``2·(max_total // 2)``;
+  scenario mode the number of scenario aircraft; poisson mode ``2·⌊E + 10·√E + 20⌋`` with
+  ``E = density · pairs_per_day_at_1x · duration_s / 86400``, the size of the arrival draw of
+  ``marl_atc.sim.traffic.poisson_queue`` (``arrival_draw_size``; checked on every reset).
 
 ## Observation
 
@@ -159,7 +160,7 @@ raise ``ValueError``).  ``obs`` says what each aircraft observes.  The common on
   aircraft), ``"poisson"`` (the evaluation day: ``density=1.0`` × 650 pairs/day over
   ``duration_s=86400``) or ``"scenario"``.
 * ``scenario=None``: a list of aircraft dicts or a YAML/CSV path (see
-  :mod:`marl_atc.sim.scenario`); giving it selects ``traffic="scenario"``.
+  :mod:`marl_atc.sim.traffic.scenario`); giving it selects ``traffic="scenario"``.
 * ``step_limit=1000`` (alias ``max_cycles``): truncation in training/scenario mode (poisson mode
   rejects it: set ``duration_s``).
 * ``min_warning_time_s=120``, ``desired_heading_offset_max_deg=30``: traffic generation.
@@ -190,6 +191,9 @@ generator.  ``options`` is accepted and ignored.
   used to set the observation's and the simulator's at once; it now sets the simulator's
   only).  Defaults, observations, spaces and trajectories are unchanged, so the id stays v0;
   code passing the old keywords gets a ``TypeError`` that names ``obs=``.
+* v0, mixed-density Poisson traffic (``density_max``): ``possible_agents`` is now bounded at
+  ``density_max`` instead of ``density``, so a day drawn denser can no longer run out of agent
+  names.  Other configurations are unchanged.
 """
 
 from __future__ import annotations
@@ -209,7 +213,7 @@ from ..sim.core import BatchedAirspace, StepResult
 from ..sim.dynamics import N_ACTIONS
 from ..sim.obs_spec import ObsSpec
 from ..sim.observation import OWN_FEATURES, own_feature_bounds, own_features
-from ..sim.scenario import load_scenario
+from ..sim.traffic import traffic_mode
 from .options import build_config
 
 AGENT_PREFIX = "aircraft_"
@@ -231,18 +235,9 @@ def agent_name(agent_id: int) -> str:
 
 
 def max_agents(config: SimConfig) -> int:
-    """The ``possible_agents`` cap of a (validated) config; see the module docstring."""
-    traffic = config.traffic
-    if traffic.mode == "training":
-        return 2 * (traffic.max_total // 2)
-    if traffic.mode == "scenario":
-        return load_scenario(traffic.scenario, config.airspace).table.shape[0]
-    rate_per_s = traffic.density * traffic.pairs_per_day_at_1x / 86_400.0
-    if rate_per_s <= 0:
-        return 0
-    expected = rate_per_s * traffic.duration_s
-    # Same draw size as poisson_queue: arrivals beyond it would need a ~10-sigma excess.
-    return 2 * int(expected + 10 * math.sqrt(expected) + 20)
+    """The ``possible_agents`` cap of a (validated) config: its traffic mode's
+    ``max_aircraft``; see the module docstring."""
+    return traffic_mode(config.traffic).max_aircraft(config.airspace)
 
 
 class _FinalView:

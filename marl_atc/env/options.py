@@ -25,6 +25,7 @@ from typing import Any
 
 from ..sim.config import AirspaceConfig, RewardConfig, SimConfig, TrafficConfig
 from ..sim.obs_spec import ObsSpec
+from ..sim.traffic import ScenarioTraffic, traffic_mode
 
 _SUBCONFIGS: dict[str, type] = {"airspace": AirspaceConfig, "reward": RewardConfig,
                                 "traffic": TrafficConfig}
@@ -131,12 +132,15 @@ def build_config(config: SimConfig | None = None, **overrides: Any) -> SimConfig
 
     if "scenario" in flat and flat["scenario"] is not None:
         if "mode" not in flat:
-            cfg.traffic.mode = "scenario"
-        elif cfg.traffic.mode != "scenario":
-            raise ValueError(f"scenario= only applies to traffic='scenario', got "
+            cfg.traffic.mode = ScenarioTraffic.name
+        elif cfg.traffic.mode != ScenarioTraffic.name:
+            raise ValueError(f"scenario= only applies to traffic={ScenarioTraffic.name!r}, got "
                              f"traffic={cfg.traffic.mode!r}")
-    if "step_limit" in flat and cfg.traffic.mode == "poisson":
-        raise ValueError("in traffic='poisson' the step limit is duration_s / decision_dt_s "
-                         f"({cfg.step_limit} steps); set duration_s instead of step_limit")
+    if "step_limit" in flat:
+        mode = traffic_mode(cfg.traffic)
+        if mode.step_limit_from != "step_limit":   # the mode derives it from another field
+            raise ValueError(f"in traffic={mode.name!r} the step limit is "
+                             f"{mode.step_limit_from} / decision_dt_s ({cfg.step_limit} steps); "
+                             f"set {mode.step_limit_from} instead of step_limit")
     cfg.validate()
     return cfg

@@ -16,7 +16,6 @@ Seeding: ``set_seed(s)`` gives airspace ``b`` the generator ``SeedSequence([s, b
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -25,34 +24,25 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
 from marl_atc.sim import N_ACTIONS, BatchedAirspace, ObsSpec, SimConfig
-from marl_atc.sim.scenario import load_scenario
+from marl_atc.sim.traffic import traffic_mode
 
 from .keys import CRASH_EVENTS_KEY, GROUP, N_AIRCRAFT_KEY
 from .specs import graph_specs
 
-#: Slots per 1× of Poisson density.  Measured on 24-hour days under a random policy (grown
-#: core): at most 39 aircraft at once at 1×, 52 at 1.5× (34 under no-action).
-POISSON_SLOTS_PER_DENSITY = 64
-
 
 def default_max_slots(config: SimConfig) -> int:
-    """Slots per airspace that never make a pair wait (training) or rarely (Poisson).
+    """Slots per airspace that never make a pair wait (training) or rarely (Poisson): the
+    traffic mode's ``slot_capacity`` (:mod:`marl_atc.sim.traffic`).
 
     - ``training``: ``2 · max_concurrent``.  At most ``max_concurrent`` aircraft fly at once, and
       in the worst step all of them leave (their slots are blocked for that step) while as many
       newcomers enter, so ``2 · max_concurrent`` slots always suffice.
     - ``scenario``: the number of scenario aircraft (each takes one slot at most once).
     - ``poisson``: no cap exists; ``64 · ceil(density)`` (≥ 64) leaves headroom over the maxima
-      measured above.  A pair that finds no slot waits, which changes the traffic, so give
-      ``max_slots`` explicitly for denser days.
+      measured on 24-hour days (``POISSON_SLOTS_PER_DENSITY``).  A pair that finds no slot
+      waits, which changes the traffic, so give ``max_slots`` explicitly for denser days.
     """
-    traffic = config.traffic
-    if traffic.mode == "training":
-        return 2 * traffic.max_concurrent
-    if traffic.mode == "scenario":
-        return max(2, load_scenario(traffic.scenario, config.airspace).remaining)
-    density = max(traffic.density, traffic.density_max or 0.0)
-    return POISSON_SLOTS_PER_DENSITY * max(1, math.ceil(density))
+    return traffic_mode(config.traffic).slot_capacity(config.airspace)
 
 
 def _t(array: np.ndarray, dtype: torch.dtype | None = None) -> torch.Tensor:

@@ -141,15 +141,13 @@ class RewardConfig:
 SAFETY_TERMS = ("los_penalty", "intrusion_penalty", "predicted_penalty")
 
 
-TRAFFIC_MODES = ("training", "poisson", "scenario")
-
-
 @dataclass
 class TrafficConfig:
     """Where aircraft come from (docs/model.md §4).
 
     ``mode``: ``"training"`` (≤ ``max_concurrent`` at once, pairs, stop after ``max_total``),
-    ``"poisson"`` (the 24-hour day at ``density``) or ``"scenario"`` (a user-given list).
+    ``"poisson"`` (the 24-hour day at ``density``) or ``"scenario"`` (a user-given list); each
+    is a class of :mod:`marl_atc.sim.traffic` (``traffic_mode(config)``).
     """
 
     mode: str = "training"
@@ -168,13 +166,16 @@ class TrafficConfig:
     # Choice: reject pair draws whose collision would come sooner than this after entry.
     min_warning_time_s: float = 120.0
     desired_heading_offset_max_deg: float = 30.0
-    # Scenario mode: a YAML/CSV path, or a list of aircraft dicts (see ``marl_atc.sim.scenario``).
+    # Scenario mode: a YAML/CSV path, or a list of aircraft dicts (see
+    # ``marl_atc.sim.traffic.scenario``).
     scenario: Any = None
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
-        _require(self.mode in TRAFFIC_MODES,
-                 f"traffic.mode must be one of {TRAFFIC_MODES}, got {self.mode!r}")
+        # Imported here: the traffic package is built on these config classes.
+        from .traffic import traffic_mode
+
+        mode = traffic_mode(self)  # unknown mode names raise, listing the choices
         _require(math.isfinite(self.density) and self.density >= 0,
                  f"traffic.density must be a non-negative number, got {self.density!r}")
         _require(self.density_max is None or (math.isfinite(self.density_max)
@@ -187,8 +188,7 @@ class TrafficConfig:
         _require(self.duration_s > 0, "traffic.duration_s must be positive")
         _require(self.pairs_per_day_at_1x > 0, "traffic.pairs_per_day_at_1x must be positive")
         _require(self.min_warning_time_s >= 0, "traffic.min_warning_time_s must be >= 0")
-        _require(self.mode != "scenario" or self.scenario is not None,
-                 "traffic.mode='scenario' needs traffic.scenario (a path or a list of aircraft)")
+        mode.validate()
 
 
 @dataclass
@@ -218,7 +218,7 @@ class SimConfig:
 
     @property
     def step_limit(self) -> int:
-        """Decision steps after which an episode is truncated."""
-        if self.traffic.mode == "poisson":
-            return int(round(self.traffic.duration_s / self.airspace.decision_dt_s))
-        return self.traffic.step_limit
+        """Decision steps after which an episode is truncated (the traffic mode's)."""
+        from .traffic import traffic_mode  # here: the traffic package imports this module
+
+        return traffic_mode(self.traffic).step_limit(self.airspace)

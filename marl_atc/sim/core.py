@@ -41,8 +41,7 @@ from .kinematics import (
 )
 from .reward import RewardConstants, potential, predicted_threat, safety_cost, separation_potential
 from .reward import compute as compute_reward
-from .scenario import load_scenario
-from .traffic import SPAWN_FIELDS, SpawnQueue, poisson_queue, training_queue
+from .traffic import ENTRY_TOLERANCE_S, SPAWN_FIELDS, SpawnQueue, empty_queue, traffic_mode
 
 #: Outcome codes in finished-aircraft records.
 OUTCOME_EXIT, OUTCOME_CRASH, OUTCOME_TRUNCATED = 0, 1, 2
@@ -273,7 +272,8 @@ class BatchedAirspace:
     place by :meth:`step`; ``in_c1``, ``in_c2``, ``controllable``, ``any_c1``, ``phi`` and
     ``freed`` are fresh arrays after every step.  ``hdist_m``, ``dz_abs_m`` and
     ``nearest_c2_norm`` are computed on first access after a step (they describe the current
-    state, as of the last step or reset).
+    state, as of the last step or reset).  ``traffic_mode`` is the
+    :class:`~marl_atc.sim.traffic.TrafficMode` of ``config.traffic``, built once.
     """
 
     def __init__(self, config: SimConfig | None = None, n_airspaces: int = 1):
@@ -304,12 +304,12 @@ class BatchedAirspace:
         self._spawn_step = np.full(b, np.iinfo(np.int64).max)
         self._spawn_dt = self.config.airspace.decision_dt_s
         self._consts_cache: _Consts | None = None
-        self.queues: list[SpawnQueue] = [SpawnQueue(np.zeros((0, len(SPAWN_FIELDS))))] * b
+        self.queues: list[SpawnQueue] = [empty_queue()] * b
         self._records: list[list[np.ndarray]] = [[] for _ in range(b)]
-        self._scenario_queue: SpawnQueue | None = None
-        if self.config.traffic.mode == "scenario":
-            self._scenario_queue = load_scenario(self.config.traffic.scenario,
-                                                 self.config.airspace)
+        # The traffic mode (capacity, queues, entry rule, step limit), one for this config: it
+        # reads config.traffic's fields live, and a scenario is loaded (and checked) here once.
+        self.traffic_mode = traffic_mode(self.config.traffic)
+        self.traffic_mode.prepare(self.config.airspace)
 
     # ------------------------------------------------------------------ storage
     def _allocate(self, m: int) -> None:
@@ -406,15 +406,10 @@ class BatchedAirspace:
             arr[mask] = 0
         self._nl_dirty |= mask
         self.done[mask] = False
-        cfg = self.config
+        air = self.config.airspace
         for b in np.flatnonzero(mask):
             self._records[b] = []
-            if cfg.traffic.mode == "training":
-                self.queues[b] = training_queue(self.rngs[b], cfg.airspace, cfg.traffic)
-            elif cfg.traffic.mode == "poisson":
-                self.queues[b] = poisson_queue(self.rngs[b], cfg.airspace, cfg.traffic)
-            else:
-                self.queues[b] = SpawnQueue(self._scenario_queue.table.copy())
+            self.queues[b] = self.traffic_mode.queue(self.rngs[b], air)
             self._sync_queue(b)
         spawned = self._spawn(mask)
         self._update_pairs(spawned)
@@ -427,15 +422,16 @@ class BatchedAirspace:
         self.queue_remaining[b] = q.remaining
         t_next = q.table[q.next_index, 0] if q.remaining else np.inf
         self.queue_next_time_s[b] = t_next
-        # the smallest step count s with t_next <= s·dt + 1e-9 (the due test, same floats)
+        # the smallest step count s with t_next <= s·dt + tol (the due test, same floats)
         dt = self.config.airspace.decision_dt_s
         if not np.isfinite(t_next):
             self._spawn_step[b] = np.iinfo(np.int64).max
             return
-        s = max(0, int(np.ceil((t_next - 1e-9) / dt)))
-        while s * dt + 1e-9 < t_next:
+        tol = ENTRY_TOLERANCE_S
+        s = max(0, int(np.ceil((t_next - tol) / dt)))
+        while s * dt + tol < t_next:
             s += 1
-        while s > 0 and (s - 1) * dt + 1e-9 >= t_next:
+        while s > 0 and (s - 1) * dt + tol >= t_next:
             s -= 1
         self._spawn_step[b] = s
 
@@ -445,16 +441,12 @@ class BatchedAirspace:
         aircraft are then written in one vectorised pass."""
         cfg = self.config
         dt = cfg.airspace.decision_dt_s
-        training = cfg.traffic.mode == "training"
-        if training:
-            n_present = self.present.sum(axis=1)
-            due = (self.queue_remaining > 0) & (n_present + 2 <= cfg.traffic.max_concurrent)
-        else:
-            if self._spawn_dt != dt:     # the step length was edited: recompute the due steps
-                self._spawn_dt = dt
-                for b in range(self.n_airspaces):
-                    self._sync_queue(b)
-            due = self._spawn_step <= self.step_count
+        mode = self.traffic_mode
+        if mode.scheduled and self._spawn_dt != dt:
+            self._spawn_dt = dt          # the step length was edited: recompute the due steps
+            for b in range(self.n_airspaces):
+                self._sync_queue(b)
+        due = mode.due(self.present, self.queue_remaining, self._spawn_step, self.step_count)
         if active is not None:
             due &= active
         if not np.count_nonzero(due):
@@ -462,13 +454,7 @@ class BatchedAirspace:
         placed_b, placed_slots, placed_rows, placed_ids = [], [], [], []
         for b in due.nonzero()[0]:
             q = self.queues[b]
-            if training:
-                n_pairs = max(0, (cfg.traffic.max_concurrent - int(n_present[b])) // 2)
-                n_new = min(2 * n_pairs, q.remaining)
-            else:
-                times = q.table[q.next_index:, 0]
-                n_new = int(np.searchsorted(times, self.step_count[b] * dt + 1e-9,
-                                            side="right"))
+            n_new = mode.n_entering(q, self.present[b], self.step_count[b] * dt)
             if n_new == 0:
                 continue
             free = np.flatnonzero(~self.present[b] & ~self.freed[b])
@@ -478,8 +464,8 @@ class BatchedAirspace:
                     self._grow(max(2 * self.n_slots, self.n_slots + need))
                     free = np.flatnonzero(~self.present[b] & ~self.freed[b])
                 else:
-                    # Fixed slots: whatever does not fit waits; pairs stay together.
-                    n_new = free.size - free.size % 2 if training else free.size
+                    # Fixed slots: whatever does not fit waits (training: pairs together).
+                    n_new = mode.n_fitting(free.size)
                     if n_new == 0:
                         continue
             slots = free[:n_new]
@@ -1038,9 +1024,9 @@ class BatchedAirspace:
                 self._record(truncated, crashed, exited, goal)
         else:
             truncated = np.zeros(was_present.shape, bool)
-        empty_queue = self.queue_remaining == 0
-        if np.count_nonzero(empty_queue):
-            ep_term = active & ~limit & empty_queue & ~self.present.any(axis=1)
+        drained = self.queue_remaining == 0
+        if self.traffic_mode.ends_when_empty and np.count_nonzero(drained):
+            ep_term = active & ~limit & drained & ~self.present.any(axis=1)
             self.done |= ep_term | limit
         else:
             ep_term = np.zeros(limit.shape, bool)

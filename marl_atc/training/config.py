@@ -29,6 +29,7 @@ from typing import Any
 from marl_atc.models.config import ModelConfig
 from marl_atc.sim.config import SimConfig
 from marl_atc.sim.obs_spec import ObsSpec
+from marl_atc.sim.traffic import TRAFFIC_MODES
 
 __all__ = [
     "ALGORITHMS",
@@ -50,9 +51,9 @@ COLLECTOR_BACKENDS = ("sync", "ray")
 LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
 CRITIC_LOSSES = ("l1", "l2", "smooth_l1")
 VALUE_PASSES = ("shared", "torchrl")
-#: Traffic a training run may use: the paper's §V.C scenario (default), or fixed-length
-#: episodes of Poisson traffic (``conf/traffic/poisson_mixed.yaml``).
-TRAINING_TRAFFIC = ("training", "poisson")
+#: Traffic a training run may use (the modes marked ``trainable``): the paper's §V.C scenario
+#: (default), or fixed-length episodes of Poisson traffic (``conf/traffic/poisson_mixed.yaml``).
+TRAINING_TRAFFIC = tuple(name for name, mode in TRAFFIC_MODES.items() if mode.trainable)
 
 
 def _require(cond: bool, message: str) -> None:

@@ -1,4 +1,5 @@
-"""User-given scenarios: a list of aircraft with entry time, state and desired state.
+"""Scenario traffic (docs/model.md §4): a user-given list of aircraft with entry time, state and
+desired state.
 
 A scenario replays an encounter exactly.  Each aircraft is a mapping with the keys
 
@@ -19,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import AirspaceConfig
-from .traffic import SPAWN_FIELDS, SpawnQueue
+from ..config import AirspaceConfig, TrafficConfig
+from .base import SPAWN_FIELDS, SpawnQueue, TrafficMode
 
 _REQUIRED = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "desired_alt_m",
              "desired_speed_mps", "desired_heading_deg")
@@ -97,3 +98,45 @@ def load_scenario(source: Any, air: AirspaceConfig) -> SpawnQueue:
     table[:, 8] %= 360.0
     order = np.argsort(table[:, 0], kind="stable")
     return SpawnQueue(table[order])
+
+
+class ScenarioTraffic(TrafficMode):
+    """``traffic.mode = "scenario"``: every episode replays ``traffic.scenario``
+    (:func:`load_scenario`), each aircraft entering at its ``t_s``; ``step_limit`` truncates."""
+
+    name = "scenario"
+    # A fixed list replayed every episode is not a training distribution.
+    trainable = False
+
+    def __init__(self, traffic: TrafficConfig):
+        super().__init__(traffic)
+        self._table: np.ndarray | None = None
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` when ``traffic.scenario`` is not given."""
+        if self.traffic.scenario is None:
+            raise ValueError("traffic.mode='scenario' needs traffic.scenario (a path or a list "
+                             "of aircraft)")
+
+    def prepare(self, air: AirspaceConfig) -> None:
+        """Load and check the scenario (``ValueError`` naming the bad aircraft and field)."""
+        self._aircraft(air)
+
+    def _aircraft(self, air: AirspaceConfig) -> np.ndarray:
+        """The scenario's spawn table ``[N, len(SPAWN_FIELDS)]``, loaded on first use only: a
+        scenario file is read once per mode object, whatever later edits to it."""
+        if self._table is None:
+            self._table = load_scenario(self.traffic.scenario, air).table
+        return self._table
+
+    def max_aircraft(self, air: AirspaceConfig) -> int:
+        """The number of scenario aircraft."""
+        return self._aircraft(air).shape[0]
+
+    def slot_capacity(self, air: AirspaceConfig) -> int:
+        """The number of scenario aircraft (each takes one slot at most once), at least 2."""
+        return max(2, self._aircraft(air).shape[0])
+
+    def queue(self, rng: np.random.Generator, air: AirspaceConfig) -> SpawnQueue:
+        """A fresh copy of the scenario's queue (``rng`` is not used)."""
+        return SpawnQueue(self._aircraft(air).copy())

@@ -1,4 +1,5 @@
-"""Traffic generation (model.md §4): pairs on guaranteed collision courses, and their schedules.
+"""Pair geometry draws shared by the traffic modes (model.md §4): pairs on guaranteed
+collision courses.
 
 Every draw comes from the airspace's own ``numpy.random.Generator``, so an airspace's traffic
 does not depend on how many airspaces are simulated beside it.  Draws are vectorised: a block of
@@ -7,37 +8,15 @@ candidate pairs is drawn at once and the rejected ones discarded.
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
-
 import numpy as np
 
-from .config import AirspaceConfig, TrafficConfig
-from .geometry import wrap_deg_360
-
-#: Columns of an aircraft spawn record (one row per aircraft).
-SPAWN_FIELDS = ("t_s", "x_m", "y_m", "z_m", "heading_deg", "speed_mps", "desired_alt_m",
-                "desired_speed_mps", "desired_heading_deg", "pair")
-
-
-@dataclass
-class SpawnQueue:
-    """Aircraft waiting to enter one airspace, in entry order.
-
-    ``table``: float ``[N, len(SPAWN_FIELDS)]``; members of a pair share ``pair`` and ``t_s``.
-    In training mode ``t_s`` is ignored: pairs enter when the concurrency cap allows.
-    """
-
-    table: np.ndarray
-    next_index: int = 0
-
-    @property
-    def remaining(self) -> int:
-        """Aircraft not yet spawned."""
-        return self.table.shape[0] - self.next_index
+from ..config import AirspaceConfig, TrafficConfig
+from ..geometry import wrap_deg_360
+from .base import SPAWN_FIELDS
 
 
 def _grid(rng: np.random.Generator, low: float, high: float, step: float, n: int) -> np.ndarray:
+    """``[n]`` values drawn uniformly from the grid ``low, low + step, …, high``."""
     count = int(round((high - low) / step)) + 1
     return low + step * rng.integers(0, count, size=n)
 
@@ -100,39 +79,3 @@ def draw_pairs(rng: np.random.Generator, n_pairs: int, air: AirspaceConfig,
         np.zeros((0, len(SPAWN_FIELDS)))
     table[:, 9] = np.repeat(np.arange(n_pairs), 2)
     return table
-
-
-def training_queue(rng: np.random.Generator, air: AirspaceConfig,
-                   traffic: TrafficConfig) -> SpawnQueue:
-    """Pairs for one training episode: ``max_total // 2`` pairs, entering as the cap allows."""
-    return SpawnQueue(draw_pairs(rng, traffic.max_total // 2, air, traffic))
-
-
-def pairs_per_day(traffic: TrafficConfig) -> float:
-    """Mean number of pairs per 24 h at the configured density."""
-    return traffic.density * traffic.pairs_per_day_at_1x
-
-
-def poisson_queue(rng: np.random.Generator, air: AirspaceConfig,
-                  traffic: TrafficConfig) -> SpawnQueue:
-    """The evaluation day: pairs arriving as a Poisson process over ``duration_s``.
-
-    With ``traffic.density_max`` set, the episode's density is first drawn uniformly from
-    ``[density, density_max]`` (mixed-density training traffic).
-    """
-    if traffic.density_max is not None:
-        traffic = dataclasses.replace(
-            traffic, density=float(rng.uniform(traffic.density, traffic.density_max)))
-    rate_per_s = pairs_per_day(traffic) / 86_400.0
-    if rate_per_s <= 0:
-        return SpawnQueue(np.zeros((0, len(SPAWN_FIELDS))))
-    expected = rate_per_s * traffic.duration_s
-    gaps = rng.exponential(1.0 / rate_per_s, size=int(expected + 10 * np.sqrt(expected) + 20))
-    times = np.cumsum(gaps)
-    while times[-1] < traffic.duration_s:  # vanishingly rare: extend the arrival stream
-        times = np.concatenate([times, times[-1] + np.cumsum(
-            rng.exponential(1.0 / rate_per_s, size=times.size))])
-    times = times[times < traffic.duration_s]
-    table = draw_pairs(rng, times.size, air, traffic)
-    table[:, 0] = np.repeat(times, 2)
-    return SpawnQueue(table)
