@@ -23,6 +23,11 @@ checkpoint_every: 10   # updates between last.pt writes
 # the checkpoint.  Training traffic is the `traffic` group's (default: the paper's scenario).
 density: 1.0
 run_dir: ${hydra:runtime.output_dir}
+sim:
+  reward:
+    # One discount factor: the shaping F = γΦ(s') − Φ(s) uses the learner's γ, so setting
+    # training.gamma sets both (a different sim.reward.gamma is rejected).
+    gamma: ${training.gamma}
 
 hydra:
   # Checks the config (and that run_dir holds no last.pt unless resume=true) before Hydra creates

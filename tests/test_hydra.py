@@ -238,3 +238,11 @@ def test_each_variant_is_named_after_its_file(name):
     # The name labels the method in every evaluation table; a variant file copied without
     # renaming its ``variant`` key would silently file its results under the parent's name.
     assert compose_train(f"variant={name}").variant == name
+
+
+def test_one_discount_factor_sets_the_shaping_gamma():
+    cfg = compose_train("training.gamma=0.95")
+    assert cfg.sim.reward.gamma == cfg.training.gamma == 0.95
+    cfg.validate()
+    with pytest.raises(ValueError, match="sim.reward.gamma"):
+        compose_train("training.gamma=0.95", "sim.reward.gamma=0.9").validate()
