@@ -1,40 +1,40 @@
-"""The core's named state rows (``marl_atc.sim.core._rows``) and ``reward.compute`` against a
+"""The core's named state rows (``marl_atc.sim.layout.rows``) and ``reward.compute`` against a
 plain per-aircraft loop."""
 
 import numpy as np
 import pytest
 
-from marl_atc.sim import core
+from marl_atc.sim import layout, records
 from marl_atc.sim.config import RewardConfig
 from marl_atc.sim.reward import RewardConstants, compute
 
 
 def test_named_rows_name_the_rows_they_slice():
-    f = core._FLOAT_SLOTS
-    assert f[core._DYN] == core._DYN_SLOTS
-    assert f[core._XY] == ("x_m", "y_m") and f[core._XYZ] == ("x_m", "y_m", "z_m")
-    assert f[core._Z_HDG] == ("z_m", "heading_deg")
-    assert f[core._CMD] == core._CMD_SLOTS
-    assert f[core._CMD_Z_HDG] == ("alt_cmd_m", "heading_cmd_deg")
-    assert f[core._DESIRED] == tuple(want for want, _ in core._GOAL_SLOTS)
-    assert f[core._ACTUAL] == tuple(have for _, have in core._GOAL_SLOTS)
-    stack = f[core._ACTUAL]
-    assert (stack[core._D_ALT], stack[core._D_HDG], stack[core._D_SPD]) == (
+    f = layout.FLOAT_SLOTS
+    assert f[layout.DYN] == layout.DYN_SLOTS
+    assert f[layout.XY] == ("x_m", "y_m") and f[layout.XYZ] == ("x_m", "y_m", "z_m")
+    assert f[layout.Z_HDG] == ("z_m", "heading_deg")
+    assert f[layout.CMD] == layout.CMD_SLOTS
+    assert f[layout.CMD_Z_HDG] == ("alt_cmd_m", "heading_cmd_deg")
+    assert f[layout.DESIRED] == tuple(want for want, _ in layout.GOAL_SLOTS)
+    assert f[layout.ACTUAL] == tuple(have for _, have in layout.GOAL_SLOTS)
+    stack = f[layout.ACTUAL]
+    assert (stack[layout.D_ALT], stack[layout.D_HDG], stack[layout.D_SPD]) == (
         "z_m", "heading_deg", "speed_mps")
-    assert core._BOOL_SLOTS[core._B_REC] == ("ever_in_c2", "ever_in_partner_c2")
+    assert layout.BOOL_SLOTS[records.B_REC] == ("ever_in_c2", "ever_in_partner_c2")
     # [z, heading] take [alt_cmd, heading_cmd] row for row
-    assert [n.split("_")[0] for n in f[core._CMD_Z_HDG]] == ["alt", "heading"]
+    assert [n.split("_")[0] for n in f[layout.CMD_Z_HDG]] == ["alt", "heading"]
 
 
 def test_rows_reject_a_reordered_layout():
     index = {name: k for k, name in enumerate(("a", "b", "c", "d"))}
-    assert core._rows(index, "b", "c") == slice(1, 3)
+    assert layout.rows(index, "b", "c") == slice(1, 3)
     with pytest.raises(AssertionError, match="contiguous"):
-        core._rows(index, "a", "c")              # a gap
+        layout.rows(index, "a", "c")             # a gap
     with pytest.raises(AssertionError, match="contiguous"):
-        core._rows(index, "c", "b")              # out of order
+        layout.rows(index, "c", "b")             # out of order
     with pytest.raises(AssertionError, match="within the first 2"):
-        core._rows(index, "b", "c", limit=2)     # outside the dynamic rows
+        layout.rows(index, "b", "c", limit=2)    # outside the dynamic rows
 
 
 @pytest.mark.parametrize("shaping", [True, False])

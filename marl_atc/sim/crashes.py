@@ -1,0 +1,93 @@
+"""Crash detection along one decision step (step 3 of
+:meth:`~marl_atc.sim.core.BatchedAirspace.step`): segment CPA on every tick interval.
+
+A pair crashes when its 3-D distance drops below ``crash_distance_m`` at the closest approach
+of some ``tick_s`` interval of the flown step.  Only pairs close enough at the step's start to
+meet within it are candidates (taken from the neighbour list of :mod:`marl_atc.sim.pairs`);
+of those, pairs whose start and end distances prove that the sampled track cannot come within
+``crash_distance_m`` are skipped before the track is sampled.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .dynamics import StepMotion, position_at
+from .kinematics import segment_min_distance
+from .pairs import NEIGHBOUR_SKIN_M
+
+if TYPE_CHECKING:
+    from .core import BatchedAirspace
+
+
+def crashes(sim: BatchedAirspace, motion: StepMotion, acting: np.ndarray, x1: np.ndarray,
+            y1: np.ndarray, z1: np.ndarray) -> np.ndarray | None:
+    """``[B, M]`` bool: the aircraft of ``acting`` ``[B, M]`` whose 3-D distance to another
+    drops below ``crash_distance_m`` during the step flown as ``motion`` from the current state
+    to the end positions ``x1, y1, z1`` ``[B, M]`` (m); None when there are none.  Writes
+    ``crash_with`` of the crashed aircraft and counts ``crash_events`` per airspace.
+
+    A pair's relative position moves at most ``(v_i + v_j)`` m/s, so no point of the sampled
+    polyline is closer than ``(|r0| + |r1| − (v_i + v_j)·dt)/2`` minus half a sample chord;
+    pairs where that bound is at least ``crash_distance_m`` are not sampled."""
+    air = sim.config.airspace
+    dt = air.decision_dt_s
+    c = sim._c
+    reach_h, reach_v = c.reach_h, c.reach_v
+    m = sim.n_slots
+    nl = sim._nl
+    if (nl is not None and nl.hd is not None and nl.key[0] == m
+            and reach_h <= nl.key[1] - NEIGHBOUR_SKIN_M):
+        near = nl.hd < c.reach_h0
+        if not np.count_nonzero(near):
+            return None
+        near &= nl.dz < c.reach_v0
+        near &= nl.upper
+        e = near.nonzero()[0]
+        e = e[np.argsort(nl.f[e], kind="stable")]    # (b, i, j) order, as np.nonzero
+        fi, fj = nl.row[e], nl.col[e]
+        r0 = np.sqrt(nl.hd[e] ** 2 + nl.dz[e] ** 2)
+    else:  # no list yet, or a reconfigured reach: the dense original
+        hd, dz = sim.hdist_m, sim.dz_abs_m
+        bs, is_, js = np.nonzero((hd < reach_h) & (dz < reach_v))
+        up = is_ < js
+        bs, is_, js = bs[up], is_[up], js[up]
+        fi, fj = bs * m + is_, bs * m + js
+        r0 = np.sqrt(hd[bs, is_, js] ** 2 + dz[bs, is_, js] ** 2)
+    af = acting.reshape(-1)
+    keep = af[fi] & af[fj]
+    n_sub = max(1, int(np.ceil(dt / air.tick_s - 1e-9)))
+    if np.count_nonzero(keep):
+        x1f, y1f, z1f = x1.reshape(-1), y1.reshape(-1), z1.reshape(-1)
+        r1 = np.sqrt((x1f[fj] - x1f[fi]) ** 2 + (y1f[fj] - y1f[fi]) ** 2
+                     + (z1f[fj] - z1f[fi]) ** 2)
+        vf = motion.speed_mps.reshape(-1)
+        travel = (vf[fi] + vf[fj]) * dt
+        bound = 0.5 * (r0 + r1 - travel) - 0.5 * travel / n_sub - 1.0
+        keep &= bound < air.crash_distance_m
+    if not np.count_nonzero(keep):
+        return None
+    fi, fj = fi[keep], fj[keep]
+    n_pairs = fi.size
+    t = np.linspace(0.0, dt, n_sub + 1)
+    both = np.concatenate([fi, fj])
+    sub = StepMotion(**{k: getattr(motion, k).reshape(-1)[both][:, None]
+                        for k in motion.__dataclass_fields__})
+    x, y, z, _ = position_at(sub, t[None, :], air)
+    track = np.stack([x, y, z], axis=-1)       # [2·n_pairs, n_sub + 1, 3] (m)
+    rel = track[n_pairs:] - track[:n_pairs]
+    d_min = segment_min_distance(rel[:, :-1], rel[:, 1:]).min(axis=1)
+    hit = d_min < air.crash_distance_m
+    if not np.count_nonzero(hit):
+        return None
+    crashed = np.zeros(acting.shape, bool)
+    bs = fi[hit] // m
+    is_, js = fi[hit] - bs * m, fj[hit] - bs * m
+    crashed[bs, is_] = True
+    crashed[bs, js] = True
+    sim.crash_with[bs, is_] = sim.agent_id[bs, js]
+    sim.crash_with[bs, js] = sim.agent_id[bs, is_]
+    np.add.at(sim.crash_events, bs, 1)
+    return crashed
