@@ -156,3 +156,65 @@ def test_obs_spec_plain_data_and_validation():
         ObsSpec.of(3)
     with pytest.raises(AttributeError):
         spec.n_intruders = 4                                   # frozen
+
+
+def reference_summary(sim, b, i, lookahead_s=300.0):
+    """One aircraft's own summaries, the slow way: loop over every other present aircraft
+    (the unclipped intruder features of :func:`reference_intruders` give the CPA numbers)."""
+    air = sim.config.airspace
+    home, conv, n_pred = 4.0, 4.0, 0
+    others = [j for j in np.flatnonzero(sim.present[b]) if j != i]
+    hi, hg = math.radians(sim.heading_deg[b, i]), math.radians(sim.desired_heading_deg[b, i])
+    for j in others:
+        hj = math.radians(sim.heading_deg[b, j])
+        dx, dy = sim.x_m[b, j] - sim.x_m[b, i], sim.y_m[b, j] - sim.y_m[b, i]
+        vxj, vyj = sim.speed_mps[b, j] * math.sin(hj), sim.speed_mps[b, j] * math.cos(hj)
+        for goal in (False, True):
+            s = sim.desired_speed_mps[b, i] if goal else sim.speed_mps[b, i]
+            h = hg if goal else hi
+            dvx, dvy = vxj - s * math.sin(h), vyj - s * math.cos(h)
+            vv = dvx * dvx + dvy * dvy
+            t = 0.0 if vv == 0 else min(max(-(dx * dvx + dy * dvy) / vv, 0.0), lookahead_s)
+            miss_h = math.hypot(dx + t * dvx, dy + t * dvy)
+            z_j = sim.z_m[b, j] + t * sim.vz_mps[b, j]
+            if goal:
+                close = max(miss_h / air.c2_radius_m,
+                            abs(z_j - sim.desired_alt_m[b, i]) / air.c2_half_height_m)
+                home = min(home, close)
+            else:
+                miss_z = z_j - (sim.z_m[b, i] + t * sim.vz_mps[b, i])
+                if t > 0:
+                    conv = min(conv, miss_h / air.c2_radius_m)
+                if miss_h < air.c2_radius_m and abs(miss_z) < air.c2_half_height_m:
+                    n_pred += 1
+    return np.array([home, conv, min(n_pred / 4.0, 1.0)])
+
+
+def test_summary_and_previous_action_match_loop_reference():
+    sim = busy_sim(steps=60)
+    spec = ObsSpec(n_intruders=2, intruder_features="cpa_goal", summary=True, prev_action=True)
+    obs = spec.compute(sim)
+    assert obs.shape[-1] == spec.dim == 9 + 2 * 12 + 3 + 7 == len(spec.feature_names)
+    assert spec.feature_names[-10:-7] == ("home_closeness", "converging_miss_h", "n_predicted")
+    rng = np.random.default_rng(0)
+    acts = rng.integers(0, 7, size=(2, sim.n_slots))
+    sim.step(acts)
+    obs = spec.compute(sim)
+    low, high = spec.bounds(sim.config.airspace)
+    assert ((obs[sim.present] >= low) & (obs[sim.present] <= high)).all()
+    checked = 0
+    for b, i in zip(*np.nonzero(sim.present), strict=True):
+        np.testing.assert_allclose(obs[b, i, -10:-7], reference_summary(sim, b, i), atol=1e-5)
+        onehot = np.zeros(7)
+        if sim.entry_step[b, i] < sim.step_count[b]:   # flew the last step (not a newcomer)
+            onehot[acts[b, i] if sim.controllable[b, i] else 0] = 1.0
+            checked += 1
+        # an aircraft uncontrollable at the step flew action 0
+        np.testing.assert_array_equal(obs[b, i, -7:], onehot)
+    assert checked > 5
+    assert not obs[~sim.present].any()
+    # The flags are opt-in: without them the plain-data form is the one older checkpoints hold.
+    assert "summary" not in ObsSpec(2, "cpa").to_dict()
+    assert ObsSpec.from_dict(spec.to_dict()) == spec
+    with pytest.raises(ValueError, match="obs.summary"):
+        ObsSpec(summary="yes")

@@ -67,6 +67,12 @@ __all__ = ["MVP_MODES", "MVPConfig", "MVPPolicy", "conflict_matrix", "detect_con
            "mvp_velocity_change", "nearest_action"]
 
 MVP_MODES = ("both", "horizontal", "vertical")
+#: How a level pair (Δz = 0, no vertical relative speed) picks who climbs: ``"slot"`` (the lower
+#: slot index descends, module docstring) or ``"position"`` (the western aircraft descends; on
+#: equal x the southern one; only an exact tie of both falls back to the slot).  Slot indices
+#: are invisible to a permutation-equivariant policy, positions are not: the memoryless
+#: teachers (:mod:`.mvp_hold`) use ``"position"``.
+TIE_BREAKS = ("slot", "position")
 _BIG = 1e9
 #: |v_r|² (m²/s²) at or below which a pair counts as keeping its horizontal distance (t_cpa = 0).
 _MIN_REL_SPEED_SQ = 1e-9
@@ -82,10 +88,15 @@ class MVPConfig:
     # "both" (model.md: horizontal + half vertical), or BlueSky's horizontal-only / vertical-only.
     mode: str = "both"
     headon_miss_m: float = 10.0
+    # Who climbs in a level pair (TIE_BREAKS).
+    tie_break: str = "slot"
 
     def validate(self) -> None:
         if self.mode not in MVP_MODES:
             raise ValueError(f"mvp.mode must be one of {MVP_MODES}, got {self.mode!r}")
+        if self.tie_break not in TIE_BREAKS:
+            raise ValueError(f"mvp.tie_break must be one of {TIE_BREAKS}, got "
+                             f"{self.tie_break!r}")
         if not self.lookahead_s > 0:
             raise ValueError(f"mvp.lookahead_s must be positive, got {self.lookahead_s!r}")
         if not self.margin >= 1.0:
@@ -220,7 +231,10 @@ def mvp_velocity_change(sim: BatchedAirspace, geo: PairGeometry, cfg: MVPConfig)
     t_v = np.where(long, tlos, t_v)
     i_v = np.where(long, h_p, i_v)
     t_v = np.maximum(t_v, t_min)
-    tie = np.where(dz != 0, np.sign(dz), np.where(pairs.i < pairs.j, 1.0, -1.0))
+    tie = np.where(pairs.i < pairs.j, 1.0, -1.0)
+    if cfg.tie_break == "position":
+        tie = np.where(dx != 0, np.sign(dx), np.where(dy != 0, np.sign(dy), tie))
+    tie = np.where(dz != 0, np.sign(dz), tie)
     direction = np.where(vmove, -np.sign(dvz), tie)
     dvz_mvp = i_v / t_v * direction
     if cfg.mode == "horizontal":
@@ -307,9 +321,12 @@ class MVPPolicy:
         self._ids = sim.agent_id.copy()
         return self._reso
 
-    def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
+    def _holding(self, sim: BatchedAirspace, geo: PairGeometry, in_conflict: np.ndarray
+                 ) -> np.ndarray:
+        """``[B, M]`` aircraft without a current conflict that hold their commands (action 0):
+        here, those with a pair still "in resolution" (MVP's memory, module docstring).
+        :class:`~.mvp_hold.MVPHoldPolicy` replaces this by a rule on the present geometry."""
         reso = self._sync_state(sim)
-        geo = detect_conflicts(sim, self.config.lookahead_s)
         c = geo.conflict
         # Pairs leave resolution once past CPA (diverging) and out of C2.
         release = ((geo.dx * geo.dvx + geo.dy * geo.dvy) > 0.0) & ~c \
@@ -317,10 +334,15 @@ class MVPPolicy:
         for mask, value in ((release, False), (c, True)):
             reso[geo.b[mask], geo.i[mask], geo.j[mask]] = value
             reso[geo.b[mask], geo.j[mask], geo.i[mask]] = value
+        return reso.any(axis=2) & ~in_conflict
+
+    def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
+        geo = detect_conflicts(sim, self.config.lookahead_s)
+        c = geo.conflict
         in_conflict = np.zeros((sim.n_airspaces, sim.n_slots), bool)
         in_conflict[geo.b[c], geo.i[c]] = True
         in_conflict[geo.b[c], geo.j[c]] = True
-        holding = reso.any(axis=2) & ~in_conflict
+        holding = self._holding(sim, geo, in_conflict)
         self.last_in_conflict, self.last_holding = in_conflict, holding
         actions = sim_nominal_actions(sim)
         actions[holding] = 0

@@ -11,6 +11,7 @@ from .checkpoint import load_actor, obs_spec_from_config
 from .hybrid import HybridPolicy
 from .learned import LearnedPolicy
 from .mvp import MVPConfig, MVPPolicy
+from .mvp_hold import MVPHoldPolicy
 from .simple import NominalPolicy, NoopPolicy, RandomPolicy
 
 __all__ = ["BASELINES", "HYBRID_PREFIX", "PAPER_VARIANT", "learned_method_name",
@@ -43,6 +44,12 @@ BASELINES = {
     "random": lambda **kw: RandomPolicy(),
     "nominal": lambda **kw: NominalPolicy(),
     "mvp": lambda mvp=None, **kw: MVPPolicy(mvp),
+    # Memoryless MVP (rule-based; hold from the present geometry, baselines/mvp_hold.py).
+    "mvp_hold": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 1.5),
+    "mvp_hold_f2": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 2.0),
+    "mvp_goalhold": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 1.5, "goal"),
+    "mvp_goalhold_f1": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 1.0, "goal"),
+    "mvp_goalhold_f2": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 2.0, "goal"),
 }
 
 

@@ -480,6 +480,7 @@ class BatchedAirspace:
             raise ValueError(f"actions must lie in 0–{N_ACTIONS - 1}")
         was_present = acting
         self.n_actions += live.astype(bool)
+        np.copyto(self.last_action, live, where=acting)
 
         # 1–2. commands and the closed-form flight, into the next state
         motion, x1, y1, z1 = self._command_and_fly(live, acting)

@@ -25,9 +25,12 @@ FLOAT_SLOTS = DYN_SLOTS + ("desired_alt_m", "desired_heading_deg", "desired_spee
                            "entry_heading_deg", "entry_speed_mps")
 #: float-buffer row of each name
 FLOAT_ROW = {name: k for k, name in enumerate(FLOAT_SLOTS)}
-INT_SLOTS = ("agent_id", "pair_id", "entry_step", "n_actions", "n_conflicts", "crash_with")
+# ``last_action``: the action the aircraft flew at the previous decision step (0 for a newcomer
+# and while uncontrollable), which an observer may show a policy as memory (ObsSpec.prev_action).
+INT_SLOTS = ("agent_id", "pair_id", "entry_step", "n_actions", "n_conflicts", "crash_with",
+             "last_action")
 INT_START = {"agent_id": -1, "pair_id": -1, "entry_step": 0, "n_actions": 0, "n_conflicts": 0,
-             "crash_with": -1}     # value of an empty slot
+             "crash_with": -1, "last_action": 0}     # value of an empty slot
 #: ``[len(INT_SLOTS), 1, 1]``: the int buffer of empty slots, broadcastable over ``[B, M]``
 INT_INIT = np.array([INT_START[name] for name in INT_SLOTS], np.int64)[:, None, None]
 INT_ROW = {name: k for k, name in enumerate(INT_SLOTS)}

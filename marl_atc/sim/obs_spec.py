@@ -31,6 +31,7 @@ import numpy as np
 from .config import CPA_LOOKAHEAD_S, INTRUDER_KINDS, AirspaceConfig
 from .observation import (
     OWN_FEATURES,
+    extra_feature_names,
     intruder_feature_names,
     obs_dim,
     observation_bounds,
@@ -51,7 +52,10 @@ class ObsSpec:
             ``"basic"`` (7 each, K nearest by distance), ``"cpa"`` (10 each, ordered by threat)
             or ``"cpa_goal"`` (12 each); see :mod:`marl_atc.sim.observation`.
         cpa_lookahead_s: horizon of the CPA features' straight-line extrapolation, seconds
-            (only read by ``"cpa"`` and ``"cpa_goal"``).
+            (read by ``"cpa"``, ``"cpa_goal"`` and the summaries).
+        summary: append 3 own summaries over all intruders (the smallest goal-CPA closeness,
+            the smallest converging horizontal miss, the predicted-intrusion count).
+        prev_action: append the one-hot of the action flown at the previous step (memory).
 
     Frozen and hashable: equal specs compute equal observations, so a spec is the key under
     which several policies share one computation.  Invalid values raise ``ValueError`` naming
@@ -61,8 +65,15 @@ class ObsSpec:
     n_intruders: int = 0
     intruder_features: str = "basic"
     cpa_lookahead_s: float = CPA_LOOKAHEAD_S
+    summary: bool = False
+    prev_action: bool = False
 
     def __post_init__(self) -> None:
+        for name in ("summary", "prev_action"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"obs.{name} must be true or false, got "
+                                 f"{getattr(self, name)!r}")
+            object.__setattr__(self, name, bool(getattr(self, name)))
         k = self.n_intruders
         if isinstance(k, bool) or not isinstance(k, numbers.Integral) or k < 0:
             raise ValueError(f"obs.n_intruders must be an integer >= 0, got {k!r}")
@@ -83,8 +94,9 @@ class ObsSpec:
     # ------------------------------------------------------------------ shape
     @property
     def dim(self) -> int:
-        """Length of one aircraft's observation vector: ``9 + F·K``."""
-        return obs_dim(self.n_intruders, self.intruder_features)
+        """Length of one aircraft's observation vector: ``9 + F·K`` (+ 3 summaries, + 7 for
+        the previous action)."""
+        return obs_dim(self.n_intruders, self.intruder_features, self.summary, self.prev_action)
 
     @property
     def feature_names(self) -> tuple[str, ...]:
@@ -92,12 +104,14 @@ class ObsSpec:
         for k = 0 … K−1 (intruder-major, as the vector is laid out)."""
         per = intruder_feature_names(self.intruder_features)
         return OWN_FEATURES + tuple(f"intruder{k}_{name}" for k in range(self.n_intruders)
-                                    for name in per)
+                                    for name in per) \
+            + extra_feature_names(self.summary, self.prev_action)
 
     def bounds(self, airspace: AirspaceConfig) -> tuple[np.ndarray, np.ndarray]:
         """``(low, high)`` float32 ``[dim]`` bounds every observation lies in, for the geometry
         of ``airspace`` (:func:`marl_atc.sim.observation.observation_bounds`)."""
-        return observation_bounds(airspace, self.n_intruders, self.intruder_features)
+        return observation_bounds(airspace, self.n_intruders, self.intruder_features,
+                                  self.summary, self.prev_action)
 
     # ------------------------------------------------------------------ values
     def compute(self, sim) -> np.ndarray:
@@ -105,12 +119,15 @@ class ObsSpec:
         :class:`~marl_atc.sim.core.BatchedAirspace`, or a view of one with the same
         attributes), zeros in empty slots; geometry from ``sim.config.airspace``."""
         return observations(sim, sim.config.airspace, self.n_intruders, self.intruder_features,
-                            self.cpa_lookahead_s)
+                            self.cpa_lookahead_s, self.summary, self.prev_action)
 
     # ------------------------------------------------------------------ plain data
     def to_dict(self) -> dict[str, Any]:
-        """The three fields as a plain dict (what a checkpoint stores as ``config["obs"]``)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """The fields as a plain dict (what a checkpoint stores as ``config["obs"]``).  The
+        opt-in flags (``summary``, ``prev_action``) appear only when set, so a spec without
+        them writes the same dict as before they existed."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name not in _OPT_IN or getattr(self, f.name)}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ObsSpec:
@@ -141,3 +158,4 @@ class ObsSpec:
 
 
 _FIELD_NAMES = tuple(f.name for f in fields(ObsSpec))
+_OPT_IN = ("summary", "prev_action")

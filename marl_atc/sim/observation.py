@@ -21,6 +21,18 @@ horizontal miss / R_C2 and vertical separation / H_C2 at the closest approach th
 have if it flew its desired heading, speed and altitude from now on - whether returning to the
 goal is safe, which a resolver otherwise decides from memory.
 
+Own summaries (``ObsSpec.summary``, ``SUMMARY_FEATURES``, 3, after the intruders): over *all*
+present intruders, not only the K shown - the smallest goal-CPA closeness
+max(goal_miss_h / R_C2, |goal_miss_z| / H_C2) (is the way home clear?), the smallest horizontal
+miss / R_C2 of a converging intruder (CPA time > 0), and the number of predicted C2 intrusions
+/ 4; each clipped to [0, 4] (the count to [0, 1]), 4 / 0 when alone.  They are what the
+memoryless MVP's hold rules read (``baselines/mvp_hold.py``), so a student can see its
+teacher's decision variables even when the intruder behind them is not among its K.
+
+Previous action (``ObsSpec.prev_action``, 7, last): one-hot of the action the aircraft flew at
+the previous decision step (``BatchedAirspace.last_action``; all 0 for a newcomer), the
+simplest memory a feed-forward policy can have.
+
 Bounds (:func:`observation_bounds`, the faces' ``observation_space`` / ``observation_spec``):
 every feature is bounded by the geometry, for any valid ``AirspaceConfig``; R = radius, v_max =
 speed_max, dt = decision step.
@@ -51,6 +63,8 @@ OWN_FEATURES = ("x", "y", "z", "sin_h", "cos_h", "s", "z_diff", "s_diff", "h_dif
 INTRUDER_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist", "valid")
 CPA_FEATURES = ("t_cpa", "miss_h", "miss_z")
 GOAL_CPA_FEATURES = ("goal_miss_h", "goal_miss_z")
+SUMMARY_FEATURES = ("home_closeness", "converging_miss_h", "n_predicted")
+PREV_ACTION_FEATURES = tuple(f"prev_action_{a}" for a in range(7))
 
 
 def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
@@ -61,9 +75,16 @@ def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
     return INTRUDER_FEATURES + extra[kind]
 
 
-def obs_dim(n_intruders: int, kind: str = "basic") -> int:
+def extra_feature_names(summary: bool = False, prev_action: bool = False) -> tuple[str, ...]:
+    """Names of the columns after the intruders: the own summaries, then the previous action."""
+    return (SUMMARY_FEATURES if summary else ()) + (PREV_ACTION_FEATURES if prev_action else ())
+
+
+def obs_dim(n_intruders: int, kind: str = "basic", summary: bool = False,
+            prev_action: bool = False) -> int:
     """Length of one aircraft's observation vector for K = ``n_intruders``."""
-    return len(OWN_FEATURES) + len(intruder_feature_names(kind)) * n_intruders
+    return (len(OWN_FEATURES) + len(intruder_feature_names(kind)) * n_intruders
+            + len(extra_feature_names(summary, prev_action)))
 
 
 #: Clip bound of the CPA miss features (``miss_h``, ``miss_z`` and the ``goal_`` ones), in C2
@@ -93,14 +114,18 @@ def intruder_feature_bounds(air: AirspaceConfig, kind: str = "basic"
     return np.array(lo, np.float32), np.array(hi, np.float32)
 
 
-def observation_bounds(air: AirspaceConfig, n_intruders: int, kind: str = "basic"
+def observation_bounds(air: AirspaceConfig, n_intruders: int, kind: str = "basic",
+                       summary: bool = False, prev_action: bool = False
                        ) -> tuple[np.ndarray, np.ndarray]:
-    """``(low, high)`` float32 ``[obs_dim(n_intruders, kind)]`` bounds that every observation
-    of :func:`observations` lies in (see the module docstring)."""
+    """``(low, high)`` float32 ``[obs_dim(...)]`` bounds that every observation of
+    :func:`observations` lies in (see the module docstring)."""
     own_lo, own_hi = own_feature_bounds(air)
     in_lo, in_hi = intruder_feature_bounds(air, kind)
-    return (np.concatenate([own_lo, np.tile(in_lo, n_intruders)]),
-            np.concatenate([own_hi, np.tile(in_hi, n_intruders)]))
+    extra = extra_feature_names(summary, prev_action)
+    hi_extra = {"home_closeness": CPA_MISS_CLIP, "converging_miss_h": CPA_MISS_CLIP}
+    ex_hi = np.array([hi_extra.get(n, 1.0) for n in extra], np.float32)
+    return (np.concatenate([own_lo, np.tile(in_lo, n_intruders), np.zeros_like(ex_hi)]),
+            np.concatenate([own_hi, np.tile(in_hi, n_intruders), ex_hi]))
 
 
 def own_features(sim, air: AirspaceConfig) -> np.ndarray:
@@ -157,10 +182,58 @@ def goal_cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     return miss_h, miss_z
 
 
+class PairBlocks:
+    """The dense pairwise CPA blocks of one state, each computed once on first use and shared
+    by the intruder features and the own summaries of one observation."""
+
+    def __init__(self, sim, air: AirspaceConfig, lookahead_s: float) -> None:
+        self.sim, self.air, self.lookahead_s = sim, air, lookahead_s
+        self._cpa = self._goal = None
+
+    @property
+    def cpa(self):
+        """:func:`cpa_blocks` of the state."""
+        if self._cpa is None:
+            self._cpa = cpa_blocks(self.sim, self.air, self.lookahead_s)
+        return self._cpa
+
+    @property
+    def goal(self):
+        """:func:`goal_cpa_blocks` of the state."""
+        if self._goal is None:
+            self._goal = goal_cpa_blocks(self.sim, self.air, self.lookahead_s)
+        return self._goal
+
+
+def summary_features(sim, air: AirspaceConfig, blocks: PairBlocks) -> np.ndarray:
+    """``[B, M, 3]`` own summaries over all present intruders (module docstring; zeros in
+    empty slots)."""
+    c = CPA_MISS_CLIP
+    t_cpa, miss_h, _, pred = blocks.cpa
+    g_h, g_z = blocks.goal
+    other = sim.present[:, :, None] & sim.present[:, None, :]
+    np.einsum("bii->bi", other)[...] = False
+    home = np.maximum(g_h / air.c2_radius_m, np.abs(g_z) / air.c2_half_height_m)
+    home = np.where(other, home, c).min(axis=-1, initial=c)
+    conv = np.where(other & (t_cpa > 0.0), miss_h / air.c2_radius_m, c).min(axis=-1, initial=c)
+    n_pred = np.count_nonzero(other & pred, axis=-1) / 4.0
+    out = np.stack([np.clip(home, 0.0, c), np.clip(conv, 0.0, c), np.minimum(n_pred, 1.0)],
+                   axis=-1)
+    return np.where(sim.present[..., None], out, 0.0)
+
+
+def prev_action_features(sim) -> np.ndarray:
+    """``[B, M, 7]`` one-hot of ``sim.last_action`` (zeros in empty slots)."""
+    out = np.zeros(sim.present.shape + (len(PREV_ACTION_FEATURES),))
+    np.put_along_axis(out, sim.last_action[..., None], 1.0, axis=-1)
+    return np.where(sim.present[..., None], out, 0.0)
+
+
 def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
-                      lookahead_s: float = 300.0) -> np.ndarray:
+                      lookahead_s: float = 300.0, blocks: PairBlocks | None = None
+                      ) -> np.ndarray:
     """``[B, M, K·F]`` features of each aircraft's K intruders (F = 7; 10 for ``"cpa"``; 12 for
-    ``"cpa_goal"``)."""
+    ``"cpa_goal"``); ``blocks`` shares the CPA solves with other features of the state."""
     names = intruder_feature_names(kind)
     b, m = sim.present.shape
     if k == 0:
@@ -170,7 +243,8 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
     if kk > 0:
         hd = sim.hdist_m
         if kind != "basic":
-            t_cpa, miss_h, miss_z, pred = cpa_blocks(sim, air, lookahead_s)
+            blocks = blocks or PairBlocks(sim, air, lookahead_s)
+            t_cpa, miss_h, miss_z, pred = blocks.cpa
             # Three tiers (absent aircraft have hd = inf and stay last): predicted C2 intrusions
             # by time to CPA; other approaching aircraft by how close their CPA comes
             # (max(miss_h/R_C2, |miss_z|/H_C2) >= 1: just-resolved conflicts first, which a
@@ -205,7 +279,7 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
                      np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
                      np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
         if kind == "cpa_goal":
-            g_h, g_z = goal_cpa_blocks(sim, air, lookahead_s)
+            g_h, g_z = blocks.goal
             cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, c),
                      np.clip(pick(g_z) / air.c2_half_height_m, -c, c)]
         block = np.stack(cols, axis=-1)
@@ -214,10 +288,19 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
 
 
 def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
-                 lookahead_s: float = 300.0) -> np.ndarray:
-    """``[B, M, obs_dim(k, kind)]`` float32 observations of every slot (zeros in empty
-    slots)."""
+                 lookahead_s: float = 300.0, summary: bool = False,
+                 prev_action: bool = False) -> np.ndarray:
+    """``[B, M, obs_dim(k, kind, summary, prev_action)]`` float32 observations of every slot
+    (zeros in empty slots)."""
     obs = own_features(sim, air)
+    if k == 0 and not (summary or prev_action):
+        return obs.astype(np.float32, order="C")
+    blocks = PairBlocks(sim, air, lookahead_s)
+    parts = [obs]
     if k > 0:
-        obs = np.concatenate([obs, intruder_features(sim, air, k, kind, lookahead_s)], axis=-1)
-    return obs.astype(np.float32, order="C")
+        parts.append(intruder_features(sim, air, k, kind, lookahead_s, blocks))
+    if summary:
+        parts.append(summary_features(sim, air, blocks))
+    if prev_action:
+        parts.append(prev_action_features(sim))
+    return np.concatenate(parts, axis=-1).astype(np.float32, order="C")

@@ -51,6 +51,10 @@ WEIGHT_KEY = (K.GROUP, "imitation_weight")
 #: The nominal controller's action in the same state: where the expert's label differs, the
 #: expert is resolving a conflict (the rare samples that ``avoidance_weight`` up-weights).
 NOMINAL_KEY = (K.GROUP, "nominal_action")
+#: The expert's internal state in the same state, where it has one (the MVP family's
+#: ``last_in_conflict`` / ``last_holding``): what an oracle student may also see
+#: (``eval/oracle_gap.py``), and what splits resolution steps into conflicts and holds.
+EXPERT_FLAGS_KEY = (K.GROUP, "expert_flags")
 
 
 def _expert(name: str):
@@ -129,8 +133,9 @@ def collect_round(env, expert, student, steps: int, explore_eps: float,
 
     Flies ``student`` (a policy on the core, or ``None`` for the expert itself), with a fraction
     ``explore_eps`` of actions replaced at random; stores the network inputs, the action mask,
-    the expert's action as the label, the nominal controller's action, and a weight (1 where
-    the aircraft is present and controllable).
+    the expert's action as the label, the nominal controller's action, the expert's internal
+    flags where it has them (:data:`EXPERT_FLAGS_KEY`), and a weight (1 where the aircraft is
+    present and controllable).
     """
     from tqdm.auto import tqdm
 
@@ -151,6 +156,9 @@ def collect_round(env, expert, student, steps: int, explore_eps: float,
         rec.set(LABEL_KEY[1], torch.from_numpy(np.where(sim.controllable, label, 0)))
         rec.set(WEIGHT_KEY[1], torch.from_numpy(sim.present & sim.controllable))
         rec.set(NOMINAL_KEY[1], torch.from_numpy(sim_nominal_actions(sim)))
+        if getattr(expert, "last_holding", None) is not None:
+            flags = np.stack([expert.last_in_conflict, expert.last_holding], axis=-1)
+            rec.set(EXPERT_FLAGS_KEY[1], torch.from_numpy(flags.astype(np.float32)))
         out.append(_compact(rec, sim.present))
         td.set(K.ACTION_KEY, torch.from_numpy(acts.astype(np.int64)))
         _, td = env.step_and_maybe_reset(td)

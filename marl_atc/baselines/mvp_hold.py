@@ -1,0 +1,111 @@
+"""Memoryless MVP: MVP whose *hold* is decided from the present geometry, not from memory.
+
+Rule-based (a baseline row of its own, and a teacher for imitation; docs/model.md §9).
+
+MVP (:mod:`.mvp`) keeps a pair "in resolution" until it is past its closest point of approach
+and out of C2; an aircraft whose conflicts are resolved but not yet past CPA *holds* its
+commands (action 0) instead of turning back to its goal.  That flag is memory: two identical
+present states can get different actions, so a student that sees only the present cannot
+reproduce it (96 % of MVP's resolution steps are such holds).
+
+This controller takes the same MVP action for every aircraft with a current conflict (the
+same BlueSky-style detection), and replaces the memory by a rule on what a policy observes:
+
+    hold  ⇔  no current conflict, and some present intruder is *converging* (its horizontal
+             closest approach within the lookahead lies in the future) with a straight-line
+             horizontal miss below ``hold_factor · margin · R_C2``, whatever the vertical
+             separation.
+
+The CPA is the observation's own (``marl_atc.sim.observation.cpa_blocks``: horizontal CPA
+clipped to ``[0, lookahead]``), so the rule is a function of the ``cpa`` intruder features
+(``t_cpa > 0`` and ``miss_h``) of the intruders a policy sees.  Ignoring the vertical
+separation is the point: MVP mostly resolves by climbing or descending, and a hold that ends
+once the pair is vertically clear sends the aircraft straight back to its desired altitude and
+into the conflict again (a screen of that variant solved 69 % of conflicts against 88 % here).
+
+A level pair (Δz = 0) decides who climbs by position, not by slot index (``MVPConfig.tie_break
+= "position"``: the western aircraft descends): slot indices are invisible to a policy, and
+about a fifth of the conflict pair-steps at 1x are such ties.
+
+Anything else flies the nominal controller.  Nothing loops over aircraft or pairs in Python.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from marl_atc.sim.core import BatchedAirspace
+from marl_atc.sim.observation import cpa_blocks, goal_cpa_blocks
+
+from .mvp import MVPConfig, MVPPolicy, PairGeometry
+
+__all__ = ["DEFAULT_HOLD_FACTOR", "HOLD_RULES", "MVPHoldPolicy", "geometric_hold", "goal_hold"]
+
+#: ``"horizontal"``: the rule of the module docstring; ``"goal"``: hold only while flying the
+#: goal (desired heading, speed and altitude) from now on would bring some intruder within
+#: ``hold_factor`` times R' horizontally *and* H' vertically (``cpa_goal`` features).
+HOLD_RULES = ("horizontal", "goal")
+
+#: f in the hold rule (module docstring): 1.5 × R' ≈ 15.75 km for the default C2 and margin.
+DEFAULT_HOLD_FACTOR = 1.5
+
+
+def geometric_hold(sim: BatchedAirspace, hold_radius_m: float, lookahead_s: float
+                   ) -> np.ndarray:
+    """``[B, M]`` bool: present aircraft with a present, converging intruder (horizontal CPA
+    time within ``(0, lookahead_s]``) whose horizontal miss there is below ``hold_radius_m``."""
+    t_cpa, miss_h, _, _ = cpa_blocks(sim, sim.config.airspace, lookahead_s)
+    pair = sim.present[:, :, None] & sim.present[:, None, :]
+    close = pair & (t_cpa > 0.0) & (miss_h < hold_radius_m)
+    return close.any(axis=2)
+
+
+def goal_hold(sim: BatchedAirspace, hold_radius_m: float, hold_half_height_m: float,
+              lookahead_s: float) -> np.ndarray:
+    """``[B, M]`` bool: present aircraft for which returning to the goal now (the closest
+    approach of ``observation.goal_cpa_blocks``) brings a present intruder within
+    ``hold_radius_m`` horizontally and ``hold_half_height_m`` vertically."""
+    miss_h, miss_z = goal_cpa_blocks(sim, sim.config.airspace, lookahead_s)
+    pair = sim.present[:, :, None] & sim.present[:, None, :]
+    np.einsum("bii->bi", pair)[...] = False
+    close = pair & (miss_h < hold_radius_m) & (np.abs(miss_z) < hold_half_height_m)
+    return close.any(axis=2)
+
+
+class MVPHoldPolicy(MVPPolicy):
+    """MVP with the memoryless hold rule of the module docstring.
+
+    Args:
+        config: the MVP settings (``MVPConfig``; margin and lookahead also set the hold rule);
+            its ``tie_break`` is replaced by ``"position"`` (a copy: ``config`` is not changed).
+        hold_factor: f, the hold radius in units of R' = margin · R_C2 (must be > 0).
+        rule: one of ``HOLD_RULES``.
+    """
+
+    def __init__(self, config: MVPConfig | None = None,
+                 hold_factor: float = DEFAULT_HOLD_FACTOR, rule: str = "horizontal") -> None:
+        config = dataclasses.replace(config if config is not None else MVPConfig(),
+                                     tie_break="position")
+        super().__init__(config)
+        if not (np.isfinite(hold_factor) and hold_factor > 0):
+            raise ValueError(f"hold_factor must be a positive number, got {hold_factor!r}")
+        if rule not in HOLD_RULES:
+            raise ValueError(f"hold rule must be one of {HOLD_RULES}, got {rule!r}")
+        self.hold_factor = float(hold_factor)
+        self.rule = rule
+        base = "mvp_hold" if rule == "horizontal" else "mvp_goalhold"
+        self.name = base if self.hold_factor == DEFAULT_HOLD_FACTOR \
+            else f"{base}_f{self.hold_factor:g}"
+
+    def _holding(self, sim: BatchedAirspace, geo: PairGeometry, in_conflict: np.ndarray
+                 ) -> np.ndarray:
+        air = sim.config.airspace
+        scale = self.hold_factor * self.config.margin
+        if self.rule == "goal":
+            hold = goal_hold(sim, scale * air.c2_radius_m, scale * air.c2_half_height_m,
+                             self.config.lookahead_s)
+        else:
+            hold = geometric_hold(sim, scale * air.c2_radius_m, self.config.lookahead_s)
+        return hold & ~in_conflict
