@@ -43,9 +43,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--actype", default="B744", help="BlueSky aircraft type (default B744)")
     p.add_argument("--dtlook", type=float, default=300.0,
                    help="BlueSky conflict look-ahead DTLOOK, s (default 300)")
-    p.add_argument("--no-delete-area", action="store_true",
-                   help="do not define the sector as BlueSky deletion area (aircraft then fly "
-                        "on after leaving it)")
+    area = p.add_mutually_exclusive_group()
+    area.add_argument("--delete-area", action="store_true",
+                      help="define the sector as BlueSky deletion area, so BlueSky deletes an "
+                           "aircraft once it leaves it (as our core does); off by default "
+                           "(aircraft fly on after leaving the sector) because BlueSky 1.1.1's "
+                           "AREA plugin fails on it with numpy 2.x unless BlueSky's settings "
+                           "say prefer_compiled = False")
+    # The old opt-out, now the default; still accepted so that existing commands run.
+    area.add_argument("--no-delete-area", action="store_true", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
 
@@ -57,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
                          traffic_preset=args.preset, duration_s=args.hours * 3600.0,
                          resolver=args.resolver, targets=not args.no_targets, ref=ref,
                          actype=args.actype, dtlook_s=args.dtlook,
-                         delete_at_exit=not args.no_delete_area)
+                         delete_at_exit=args.delete_area)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

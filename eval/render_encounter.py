@@ -4,10 +4,11 @@
         --out docs/encounter.png
     python eval/render_encounter.py --policy mvp --out /tmp/mvp.png
 
-The encounter is a user scenario (``marl_atc.sim.traffic.scenario``): two aircraft at the same
-flight level on reciprocal headings, 60 km apart, each wanting to keep its state — under no
-action they crash after ≈ 130 s.  ``--encounter crossing``: cross traffic instead, two aircraft
-at the same level converging at 90° from 40 km (under no action they collide after ≈ 174 s).
+The encounter (``marl_atc.evaluation.encounters``) is a user scenario: two aircraft at the same
+flight level on reciprocal headings, 60 km apart and 400 m abeam, each wanting to keep its state
+— under no action they pass 400 m apart after ≈ 130 s (a loss of separation, no crash).
+``--encounter crossing``: cross traffic instead, two aircraft at the same level converging at 90°
+from 40 km (under no action they collide after ≈ 174 s).
 The picture shows the PettingZoo env's ``rgb_array`` frame at the closest approach (full width,
 at its own pixel size) above the altitude profile flown.
 """
@@ -18,17 +19,7 @@ import numpy as np
 
 import marl_atc
 from marl_atc.baselines import make_policy
-
-HEAD_ON = [dict(x_m=-30_000.0, y_m=-200.0, z_m=8000.0, heading_deg=90.0, speed_mps=230.0,
-                desired_alt_m=8000.0, desired_speed_mps=230.0, desired_heading_deg=90.0),
-           dict(x_m=30_000.0, y_m=200.0, z_m=8000.0, heading_deg=270.0, speed_mps=230.0,
-                desired_alt_m=8000.0, desired_speed_mps=230.0, desired_heading_deg=270.0)]
-
-CROSSING = [dict(x_m=-40_000.0, y_m=0.0, z_m=8000.0, heading_deg=90.0, speed_mps=230.0,
-                 desired_alt_m=8000.0, desired_speed_mps=230.0, desired_heading_deg=90.0),
-            dict(x_m=0.0, y_m=-40_000.0, z_m=8000.0, heading_deg=0.0, speed_mps=230.0,
-                 desired_alt_m=8000.0, desired_speed_mps=230.0, desired_heading_deg=0.0)]
-ENCOUNTERS = {"head_on": HEAD_ON, "crossing": CROSSING}
+from marl_atc.evaluation.encounters import ENCOUNTERS
 
 
 def main() -> None:

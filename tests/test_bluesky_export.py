@@ -7,6 +7,7 @@ loss-of-separation count with ours under the noop policy; it is skipped without 
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -79,8 +80,8 @@ def test_every_line_is_a_timed_known_command(hour):
     assert abs(float(header["ZONER"][0]) * NM_M - air.c2_radius_m) < 1e-3
     assert abs(float(header["ZONEDH"][0]) * FT_M - air.c2_half_height_m) < 1e-3
     assert float(header["DTLOOK"][0]) == 300.0
-    assert header["AREA"] == ["SECTOR"]
-    assert abs(float(header["CIRCLE"][3]) * NM_M - air.radius_m) < 1e-3
+    # No deletion area by default: BlueSky 1.1.1's AREA plugin fails on it under numpy 2.x.
+    assert "AREA" not in header and "CIRCLE" not in header
     # Each CRE is followed at once by its ALT, SPD, HDG (same aircraft, same instant).
     for k, (t, cmd, args) in enumerate(parsed):
         if cmd == "CRE":
@@ -170,9 +171,18 @@ def test_tas_to_cas_matches_bluesky():
 def test_options_resolver_targets_reference(tmp_path):
     day = day_traffic(1.0, 0, duration_s=900.0)
     mvp = scenario_lines(day, resolver="mvp", targets=False, ref=GeoReference(52.0, 4.0),
-                         actype="A320", dtlook_s=120.0, delete_at_exit=False)
+                         actype="A320", dtlook_s=120.0)
     assert mvp[:2] == ["00:00:00.00>ASAS ON", "00:00:00.00>RESO MVP"]
     assert "00:00:00.00>DTLOOK 120.00" in mvp and not any(">AREA" in s for s in mvp)
+    # the opt-in deletion area: the sector circle (radius in nm) around the reference point
+    area = scenario_lines(day, ref=GeoReference(52.0, 4.0), delete_at_exit=True)
+    k = area.index("00:00:00.00>AREA SECTOR")
+    circle = area[k - 1].split(">")[1].split(" ")[1].split(",")
+    assert area[k - 1].startswith("00:00:00.00>CIRCLE SECTOR,52.0000000,4.0000000,")
+    assert abs(float(circle[3]) * NM_M - day.config.airspace.radius_m) < 1e-3
+    assert area[k + 1] == "00:00:00.00>PAN 52.0000000,4.0000000"
+    assert [s for s in area if "CIRCLE" not in s and "AREA" not in s] == \
+        scenario_lines(day, ref=GeoReference(52.0, 4.0))
     assert "00:00:00.00>PAN 52.0000000,4.0000000" in mvp
     cre = [s for s in mvp if ">CRE " in s]
     assert len(cre) == day.table.shape[0] and all(",A320," in s for s in cre)
@@ -199,6 +209,15 @@ def test_cli_writes_the_file_and_reports_errors(tmp_path):
     assert len(rows) == day.table.shape[0]
     assert f"{len(rows)} aircraft" in proc.stdout and str(out) in proc.stdout
     assert out.read_text().splitlines()[1] == "00:00:00.00>RESO MVP"
+    assert ">AREA" not in out.read_text()                  # the default flies in BlueSky 1.1.1
+    spec = importlib.util.spec_from_file_location("export_bluesky", SCRIPT)
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    opt_in, old_flag = tmp_path / "area.scn", tmp_path / "old.scn"
+    assert cli.main(["--out", str(opt_in), "--hours", "0.1", "--delete-area"]) == 0
+    assert "00:00:00.00>AREA SECTOR" in opt_in.read_text().splitlines()
+    assert cli.main(["--out", str(old_flag), "--hours", "0.1", "--no-delete-area"]) == 0
+    assert ">AREA" not in old_flag.read_text()             # the old opt-out: now the default
     bad = subprocess.run([sys.executable, str(SCRIPT), "--out", str(tmp_path / "x.scn"),
                           "--density", "-1"], capture_output=True, text=True, cwd=ROOT,
                          env=env, timeout=120)
@@ -215,10 +234,10 @@ BLUESKY_DRIVER = textwrap.dedent("""
     from pathlib import Path
     scn, duration, dt, work = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), Path(sys.argv[4])
     work.mkdir(parents=True, exist_ok=True)
+    # BlueSky's own default settings (compiled geo functions included), as a user's BlueSky
+    # reads the scenario; a settings file of the work directory keeps ~/bluesky out of it.
     cfg = resources.files("bluesky").joinpath("resources/default.cfg").read_text()
-    # BlueSky 1.1's compiled geo module rejects numpy-2 arrays: use its Python implementation.
-    (work / "settings.cfg").write_text(cfg.replace("prefer_compiled = True",
-                                                   "prefer_compiled = False"))
+    (work / "settings.cfg").write_text(cfg)
     import bluesky as bs
     bs.init(mode="sim", detached=True, workdir=str(work), configfile=str(work / "settings.cfg"))
     bs.stack.stack(f"IC {scn}")
@@ -252,8 +271,9 @@ def bluesky_python() -> str | None:
 def test_bluesky_los_count_matches_noop(tmp_path):
     """One exported hour without targets (straight, level flight: our noop) flown in BlueSky
     with detection on and no resolution: every loss of separation of ours is one of BlueSky's,
-    and BlueSky's count, less the ones involving an aircraft that had already crashed in ours
-    (BlueSky has no crashes), matches ours within 10 %."""
+    and BlueSky's count, less the ones involving an aircraft that had already left our run
+    (BlueSky has no crashes, and without the deletion area its aircraft fly on after the
+    exit), matches ours within 10 %.  The scenario is the default export, as a user gets it."""
     exe = bluesky_python()
     if exe is None:
         pytest.skip("bluesky-simulator not installed (set MARL_ATC_BLUESKY_PYTHON to an "
@@ -261,6 +281,7 @@ def test_bluesky_los_count_matches_noop(tmp_path):
     seed = 0
     scn = tmp_path / "hour.scn"
     day = export_day(scn, density=1.0, seed=seed, duration_s=HOUR, targets=False)
+    assert ">AREA" not in scn.read_text()
     run = fly(NoopPolicy(), day.config, [seed], compute_nominal=False)[0]
     driver = tmp_path / "driver.py"
     driver.write_text(BLUESKY_DRIVER)
@@ -280,15 +301,16 @@ def test_bluesky_los_count_matches_noop(tmp_path):
     ours = {frozenset((acid(i), acid(j))) for i, j in
             zip(run.los_log["agent_i"], run.los_log["agent_j"], strict=True)}
     theirs = [(t, frozenset((a, b))) for t, a, b in out["los"]]
-    crashed_at = {acid(r["agent_id"]): r["end_time_s"] for r in run.records
-                  if r["outcome"] == OUTCOME_CRASH}
+    ended_at = {acid(r["agent_id"]): r["end_time_s"] for r in run.records}
+    n_crashed = sum(1 for r in run.records if r["outcome"] == OUTCOME_CRASH)
     comparable = [(t, p) for t, p in theirs
-                  if all(t <= crashed_at.get(a, np.inf) + 1e-6 for a in p)]
+                  if all(t <= ended_at.get(a, np.inf) + 1e-6 for a in p)]
     missing = ours - {p for _, p in theirs}
     print(f"\nBlueSky vs ours (noop, 1 h, density 1, seed {seed}): aircraft {out['created']} / "
-          f"{run.n_spawned}; LoS events BlueSky {len(theirs)} (without post-crash "
-          f"{len(comparable)}), ours {run.los_events} (distinct pairs {run.los_pairs}); "
-          f"crashes ours {run.crash_events}; our pairs not in BlueSky {len(missing)}; "
+          f"{run.n_spawned}; LoS events BlueSky {len(theirs)} (before either aircraft left "
+          f"ours {len(comparable)}), ours {run.los_events} (distinct pairs {run.los_pairs}); "
+          f"crashes ours {run.crash_events} ({n_crashed} aircraft); our pairs not in BlueSky "
+          f"{len(missing)}; "
           f"peak BlueSky traffic {out['peak']}")
     assert not missing
     assert abs(len(comparable) - run.los_events) <= max(2, 0.1 * run.los_events)

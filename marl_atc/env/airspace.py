@@ -50,6 +50,36 @@ Agent ``aircraft_<k>`` is the k-th aircraft to enter in the current episode (the
   ``E = density · pairs_per_day_at_1x · duration_s / 86400``, the size of the arrival draw of
   ``marl_atc.sim.traffic.poisson_queue`` (``arrival_draw_size``; checked on every reset).
 
+## Fixed-agent view
+
+``parallel_env(..., fixed_agents=True)`` (:mod:`marl_atc.env.fixed_agents`, the details) is the
+same simulation seen by ``N`` constant agents ``slot_0 … slot_{N-1}`` for libraries built on a
+fixed agent set (TorchRL's ``PettingZooWrapper``, BenchMARL, SuperSuit + Stable-Baselines3,
+skrl, AgileRL); ``N = n_slots`` (default: the traffic mode's ``slot_capacity``, 20 in training
+traffic).  Slot k is the simulator's slot k; with the same seed and the same action per
+aircraft every aircraft flies and earns as in this env (training and scenario traffic; in Poisson
+traffic an arrival that finds all ``N`` slots taken waits).  ``agents`` equals
+``possible_agents`` until the episode's last step.  A slot observes its aircraft's observation
+plus ``active = 1`` (last entry); an empty slot observes zeros (``active = 0``), gets reward 0 and
+may only take action 0 (``infos[slot]["action_mask"]``; a valid nonzero action is ignored, an
+invalid one raises ``ValueError``).  How the ends map to fixed-agent libraries:
+
+* **An aircraft's end** (exit, crash) is *not* an agent's end: the slot stays alive
+  (``terminated = truncated = False``), the step's reward is the aircraft's last, the next
+  observation is the empty slot's (or the next aircraft's, ``infos[slot]["entered"]``), and
+  ``infos[slot]`` reports ``ended_aircraft_id``, ``ended_terminated``, ``ended_truncated``.
+* **Episode end**: every slot ends in the same step, so libraries that reset on *any* agent done
+  (TorchRL's default ``done_on_any``, SuperSuit's vector envs) and those that wait for *all*
+  agree.  All slots are ``truncated`` when the step limit cut the traffic (aircraft still flying
+  or arrivals still due), else all ``terminated`` (nothing left to fly).
+* **Bootstrapping**: a library that bootstraps per slot treats a slot's stream of aircraft as
+  one continuing task: an aircraft's last transition bootstraps from the empty slot's (or the
+  newcomer's) value, where this env's per-aircraft return stops (value 0 after an exit or crash).
+  For the per-aircraft objective, use ``infos[slot]["ended_terminated"]`` as the done flag of the
+  value targets (GAE, TD), e.g. copy it into TorchRL's ``("next", "slot", "terminated")``
+  before the advantage module.  At the step limit a flying aircraft's observation is complete:
+  bootstrap from it (``truncated``), as in the dynamic env.
+
 ## Observation
 
 Per aircraft, from :mod:`marl_atc.sim.observation` (float32), as the ``obs`` argument
@@ -144,10 +174,12 @@ Per aircraft per step (docs/model.md §5; paper eq. 6–9): ``r = R(s, a, s') + 
 
 ## Arguments
 
-``parallel_env(config=None, render_mode=None, obs=None, **overrides)``.  ``config`` is a
-:class:`marl_atc.sim.SimConfig` (copied, never mutated); any field of it or of its sub-configs may
-be overridden by bare name (unknown names raise ``TypeError`` with close matches; invalid values
-raise ``ValueError``).  ``obs`` says what each aircraft observes.  The common ones, with defaults:
+``parallel_env(config=None, render_mode=None, obs=None, fixed_agents=False, **overrides)``.
+``config`` is a :class:`marl_atc.sim.SimConfig` (copied, never mutated); any field of it or of its
+sub-configs may be overridden by bare name (unknown names raise ``TypeError`` with close matches;
+invalid values raise ``ValueError``).  ``obs`` says what each aircraft observes;
+``fixed_agents=True`` builds the fixed-agent view (above; it also takes ``n_slots``).  The common
+ones, with defaults:
 
 * ``obs=None``: a :class:`marl_atc.sim.ObsSpec` (None: ``ObsSpec()``) or its ``to_dict()``
   form (a mapping, for plain-data channels such as ``pettingzoo.make(..., obs={...})`` or
@@ -194,6 +226,9 @@ generator.  ``options`` is accepted and ignored.
 * v0, mixed-density Poisson traffic (``density_max``): ``possible_agents`` is now bounded at
   ``density_max`` instead of ``density``, so a day drawn denser can no longer run out of agent
   names.  Other configurations are unchanged.
+* v0, fixed-agent view (``fixed_agents=True``, ``n_slots``; "Fixed-agent view" above): an
+  opt-in face with constant slot agents for fixed-agent libraries; the dynamic-agent env, its
+  defaults and trajectories are unchanged, so the id stays v0.
 """
 
 from __future__ import annotations
@@ -232,6 +267,31 @@ _ALL_ACTIONS = np.ones(N_ACTIONS, np.int8)
 def agent_name(agent_id: int) -> str:
     """PettingZoo name of the aircraft with per-episode id ``agent_id``."""
     return f"{AGENT_PREFIX}{int(agent_id)}"
+
+
+def parse_action(agent: Any, value: Any) -> int:
+    """One agent's action as an int in 0–6 (``None`` means 0); ``ValueError`` naming the
+    agent and the value for anything else (``7``, ``-1``, ``2.5``, NaN, a string)."""
+    if value is None:
+        return 0
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged lists and the like
+        arr = np.asarray(None)
+    scalar = arr.reshape(()).item() if arr.size == 1 else None
+    problem = None
+    if isinstance(scalar, bool) or not isinstance(scalar, (int, float)):
+        problem = "not an integer"
+    elif isinstance(scalar, float) and not math.isfinite(scalar):
+        problem = "not finite"
+    elif isinstance(scalar, float) and not scalar.is_integer():
+        problem = "not an integer"
+    elif not 0 <= scalar < N_ACTIONS:
+        problem = "out of range"
+    if problem is not None:
+        raise ValueError(f"invalid action for {agent!r}: {value!r} ({problem}; expected an "
+                         f"integer in 0–{N_ACTIONS - 1})")
+    return int(scalar)
 
 
 def max_agents(config: SimConfig) -> int:
@@ -312,6 +372,12 @@ class AirspaceParallelEnv(ParallelEnv):
         """Simulated time since reset, in seconds."""
         return self.sim_step * self.config.airspace.decision_dt_s
 
+    @property
+    def aircraft_slots(self) -> dict[str, int]:
+        """``{agent: slot}``: the core slot (index into ``env.sim``'s ``[1, M]`` arrays) of each
+        live agent, in ``env.agents`` order; a copy (empty once the episode is over)."""
+        return dict(self._slot)
+
     # ------------------------------------------------------------------ helpers
     def _live_slots(self) -> dict[str, int]:
         # Truncated aircraft stay present in the core (their last state bootstraps), but the
@@ -359,28 +425,6 @@ class AirspaceParallelEnv(ParallelEnv):
                                f"possible_agents cap {len(self.possible_agents)}; "
                                "max_agents() no longer matches marl_atc.sim.traffic")
 
-    def _parse_action(self, agent: Any, value: Any) -> int:
-        if value is None:
-            return 0
-        try:
-            arr = np.asarray(value)
-        except (TypeError, ValueError):  # ragged lists and the like
-            arr = np.asarray(None)
-        scalar = arr.reshape(()).item() if arr.size == 1 else None
-        problem = None
-        if isinstance(scalar, bool) or not isinstance(scalar, (int, float)):
-            problem = "not an integer"
-        elif isinstance(scalar, float) and not math.isfinite(scalar):
-            problem = "not finite"
-        elif isinstance(scalar, float) and not scalar.is_integer():
-            problem = "not an integer"
-        elif not 0 <= scalar < N_ACTIONS:
-            problem = "out of range"
-        if problem is not None:
-            raise ValueError(f"invalid action for {agent!r}: {value!r} ({problem}; expected an "
-                             f"integer in 0–{N_ACTIONS - 1})")
-        return int(scalar)
-
     def _unknown_agent(self, agent: Any) -> ValueError:
         if agent in self._possible:
             agent_id = int(agent[len(AGENT_PREFIX):])
@@ -426,7 +470,7 @@ class AirspaceParallelEnv(ParallelEnv):
         for agent, value in actions.items():
             if agent not in self._slot:
                 raise self._unknown_agent(agent)
-            slot_actions[0, self._slot[agent]] = self._parse_action(agent, value)
+            slot_actions[0, self._slot[agent]] = parse_action(agent, value)
         if not self.agents:  # the episode is over: nothing to step
             return {}, {}, {}, {}, {}
 
@@ -525,16 +569,29 @@ class AirspaceParallelEnv(ParallelEnv):
 
 
 def parallel_env(config: SimConfig | None = None, render_mode: str | None = None,
-                 obs: ObsSpec | Mapping[str, Any] | None = None,
-                 **overrides: Any) -> AirspaceParallelEnv:
-    """Build the airspace ``ParallelEnv``; arguments as in the module docstring."""
+                 obs: ObsSpec | Mapping[str, Any] | None = None, fixed_agents: bool = False,
+                 **overrides: Any) -> ParallelEnv:
+    """Build the airspace ``ParallelEnv``; arguments as in the module docstring.
+
+    ``fixed_agents=True`` builds the fixed-agent view instead
+    (:class:`marl_atc.env.fixed_agents.FixedAgentParallelEnv`, which also takes ``n_slots=``);
+    the default is the dynamic-agent :class:`AirspaceParallelEnv`.
+    """
+    if not isinstance(fixed_agents, bool):
+        raise TypeError(f"fixed_agents must be True or False, got {fixed_agents!r}")
+    if fixed_agents:
+        from .fixed_agents import FixedAgentParallelEnv  # it imports this module
+
+        return FixedAgentParallelEnv(config=config, render_mode=render_mode, obs=obs,
+                                     **overrides)
     return AirspaceParallelEnv(config=config, render_mode=render_mode, obs=obs, **overrides)
 
 
 def aec_env(config: SimConfig | None = None, render_mode: str | None = None,
-            obs: ObsSpec | Mapping[str, Any] | None = None, **overrides: Any):
+            obs: ObsSpec | Mapping[str, Any] | None = None, fixed_agents: bool = False,
+            **overrides: Any):
     """The same environment through PettingZoo's ``parallel_to_aec`` (turn-based AEC API)."""
     from pettingzoo.utils.conversions import parallel_to_aec
 
     return parallel_to_aec(parallel_env(config=config, render_mode=render_mode, obs=obs,
-                                        **overrides))
+                                        fixed_agents=fixed_agents, **overrides))

@@ -22,6 +22,9 @@ _CONTROLLABLE = "tab:blue"
 _UNCONTROLLABLE = "tab:orange"
 _DESIRED = "tab:green"
 _CRASH = "red"
+#: Every colour the renderer draws in (matplotlib names; text, axes and grid are black or grey),
+#: for a replay's GIF palette (:mod:`marl_atc.evaluation.replay`).
+COLOURS = ("black", _CONTROLLABLE, _UNCONTROLLABLE, _DESIRED, _CRASH)
 _FEET_PER_M = 1.0 / 0.3048
 # Heading vectors show where the aircraft will be in this many seconds.
 _LEAD_TIME_S = 60.0

@@ -20,9 +20,6 @@ Scenario syntax (BlueSky's ``HH:MM:SS.hh>COMMAND args`` lines, hours may exceed 
     00:00:00.00>ZONER 5.399568      protected zone radius = C2 radius (10 km), nautical miles
     00:00:00.00>ZONEDH 1968.503937  half of its height = C2 half-height (600 m), feet
     00:00:00.00>DTLOOK 300.00       look-ahead time, s
-    00:00:00.00>CIRCLE SECTOR,<lat0>,<lon0>,<R nm>
-    00:00:00.00>AREA SECTOR         BlueSky deletes an aircraft once it leaves the sector, as the
-                                    core does at exit (the AREA plugin, enabled by default)
     00:00:00.00>PAN <lat0>,<lon0>
     00:05:10.00>CRE AC00000,B744,<lat>,<lon>,<hdg>,<alt ft>,<CAS kts>
     00:05:10.00>ALT AC00000,<desired alt ft>      (targets=True: the flight plan, as "nominal")
@@ -30,7 +27,18 @@ Scenario syntax (BlueSky's ``HH:MM:SS.hh>COMMAND args`` lines, hours may exceed 
     00:05:10.00>HDG AC00000,<desired hdg>
 
 Aircraft ``AC<k>`` is the evaluation's ``agent_id`` k (the k-th to enter).  BlueSky aircraft
-are never deleted by the file; the sector deletion area removes them at exit.
+are never deleted by the file: after leaving the sector they fly on (our core removes them at
+exit), so a comparison of the two simulators counts BlueSky's events up to each aircraft's exit
+from ours.
+
+Deletion area (opt-in, ``delete_at_exit=True``, ``eval/export_bluesky.py --delete-area``): two
+more header lines after ``DTLOOK``, ``CIRCLE SECTOR,<lat0>,<lon0>,<R nm>`` and ``AREA SECTOR``,
+make BlueSky's AREA plugin delete each aircraft once it leaves the sector, as our core does.
+It is not the default because it stops BlueSky 1.1.1 under numpy 2.x at its first step with
+BlueSky's default settings: the plugin's call of the compiled ``kwikdist`` fails ("returned a
+result with an exception set"; checked with numpy 2.4).  It works with ``prefer_compiled =
+False`` in BlueSky's ``settings.cfg`` (its Python geo functions) or with numpy 1.x.  The default
+export flies under BlueSky's default settings (``tests/test_bluesky_export.py``, slow).
 
 Units and conventions (documented choices):
 
@@ -225,10 +233,11 @@ def _num(value: float, digits: int) -> str:
 
 def scenario_lines(day: DayTraffic, resolver: str = "none", targets: bool = True,
                    ref: GeoReference | None = None, actype: str = "B744",
-                   dtlook_s: float = 300.0, delete_at_exit: bool = True) -> list[str]:
+                   dtlook_s: float = 300.0, delete_at_exit: bool = False) -> list[str]:
     """The scenario's lines (no newlines): header at 00:00:00.00, then per aircraft, at its
     entry time, ``CRE`` followed (``targets``) by ``ALT``/``SPD``/``HDG`` to its desired
-    state."""
+    state.  ``delete_at_exit`` adds the sector deletion area (module docstring: it fails on
+    BlueSky 1.1.1 with numpy 2.x)."""
     if resolver not in RESOLVERS:
         raise ValueError(f"resolver must be one of {sorted(RESOLVERS)}, got {resolver!r}")
     if not re.fullmatch(r"[A-Z0-9]{2,8}", actype):
@@ -278,7 +287,7 @@ def write_scenario(path: str | os.PathLike, lines: list[str]) -> Path:
 def export_day(path: str | os.PathLike, density: float = 1.0, seed: int = 0,
                traffic_preset: str = "spec", duration_s: float = DAY_S, resolver: str = "none",
                targets: bool = True, ref: GeoReference | None = None, actype: str = "B744",
-               dtlook_s: float = 300.0, delete_at_exit: bool = True,
+               dtlook_s: float = 300.0, delete_at_exit: bool = False,
                base: SimConfig | None = None) -> DayTraffic:
     """Write the evaluation day (``traffic_preset``, ``density``, ``seed``, ``duration_s``) as a
     BlueSky scenario to ``path``; returns the exported :class:`DayTraffic`."""
