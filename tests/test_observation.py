@@ -41,7 +41,7 @@ def reference_intruders(sim, b, i, k, kind, lookahead_s):
                  dvx / (2 * air.speed_max_mps), dvy / (2 * air.speed_max_mps),
                  dist / air.c1_radius_m, 1.0]
         key = dist
-        if kind in ("cpa", "cpa_goal"):
+        if kind in ("cpa", "cpa_goal", "cpa_goal_body"):
             vv = dvx * dvx + dvy * dvy
             t = 0.0 if vv == 0 else min(max(-(dx * dvx + dy * dvy) / vv, 0.0), lookahead_s)
             miss_h = math.hypot(dx + t * dvx, dy + t * dvy)
@@ -55,7 +55,7 @@ def reference_intruders(sim, b, i, k, kind, lookahead_s):
                 key = 1000.0 + dist / air.c1_radius_m
             feats += [t / lookahead_s, min(miss_h / air.c2_radius_m, 4.0),
                       min(max(miss_z / air.c2_half_height_m, -4.0), 4.0)]
-        if kind == "cpa_goal":
+        if kind in ("cpa_goal", "cpa_goal_body"):
             # own aircraft back on its goal: desired heading and speed, at its desired altitude
             hg = math.radians(sim.desired_heading_deg[b, i])
             sg = sim.desired_speed_mps[b, i]
@@ -66,6 +66,15 @@ def reference_intruders(sim, b, i, k, kind, lookahead_s):
             g_z = zj + tg * vzj - sim.desired_alt_m[b, i]
             feats += [min(g_h / air.c2_radius_m, 4.0),
                       min(max(g_z / air.c2_half_height_m, -4.0), 4.0)]
+        if kind == "cpa_goal_body":
+            ux, uy = math.sin(math.radians(sim.heading_deg[b, i])), \
+                math.cos(math.radians(sim.heading_deg[b, i]))
+            mx, my = dx + t * dvx, dy + t * dvy
+            vm = 2 * air.speed_max_mps
+            feats += [(dx * ux + dy * uy) / air.c1_radius_m, (dx * uy - dy * ux) / air.c1_radius_m,
+                      (dvx * ux + dvy * uy) / vm, (dvx * uy - dvy * ux) / vm,
+                      min(max((mx * ux + my * uy) / air.c2_radius_m, -4.0), 4.0),
+                      min(max((mx * uy - my * ux) / air.c2_radius_m, -4.0), 4.0)]
         rows.append((key, j, feats))
     rows.sort(key=lambda r: (r[0], r[1]))
     width = len(intruder_feature_names(kind))
@@ -74,7 +83,7 @@ def reference_intruders(sim, b, i, k, kind, lookahead_s):
     return np.array(out).reshape(-1)
 
 
-@pytest.mark.parametrize("kind", ["basic", "cpa", "cpa_goal"])
+@pytest.mark.parametrize("kind", ["basic", "cpa", "cpa_goal", "cpa_goal_body"])
 def test_intruder_features_match_loop_reference(kind):
     sim = busy_sim()
     k = 4

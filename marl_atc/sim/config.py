@@ -20,7 +20,7 @@ def _require(cond: bool, message: str) -> None:
 
 C1_POTENTIALS = ("zero", "goal")
 #: ``ObsSpec.intruder_features`` choices (see ``marl_atc.sim.observation``).
-INTRUDER_KINDS = ("basic", "cpa", "cpa_goal")
+INTRUDER_KINDS = ("basic", "cpa", "cpa_goal", "cpa_goal_body")
 #: Default straight-line CPA horizon, seconds: the core's (``SimConfig.cpa_lookahead_s``) and
 #: the observation's (``ObsSpec.cpa_lookahead_s``).
 CPA_LOOKAHEAD_S = 300.0

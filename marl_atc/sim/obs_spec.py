@@ -49,8 +49,9 @@ class ObsSpec:
         n_intruders: K, the intruders appended to each aircraft's 9 own features (0 = the
             paper's bare 8-tuple, normalised).
         intruder_features: the per-intruder feature set, one of ``INTRUDER_KINDS``:
-            ``"basic"`` (7 each, K nearest by distance), ``"cpa"`` (10 each, ordered by threat)
-            or ``"cpa_goal"`` (12 each); see :mod:`marl_atc.sim.observation`.
+            ``"basic"`` (7 each, K nearest by distance), ``"cpa"`` (10 each, ordered by threat),
+            ``"cpa_goal"`` (12 each) or ``"cpa_goal_body"`` (18 each, with body-frame
+            geometry); see :mod:`marl_atc.sim.observation`.
         cpa_lookahead_s: horizon of the CPA features' straight-line extrapolation, seconds
             (read by ``"cpa"``, ``"cpa_goal"`` and the summaries).
         summary: append 3 own summaries over all intruders (the smallest goal-CPA closeness,

@@ -19,7 +19,12 @@ distance.  Relative positions and velocities determine these, but a small MLP wo
 learn a division to get them.  ``kind="cpa_goal"`` adds 2 more (``GOAL_CPA_FEATURES``): the
 horizontal miss / R_C2 and vertical separation / H_C2 at the closest approach the aircraft would
 have if it flew its desired heading, speed and altitude from now on - whether returning to the
-goal is safe, which a resolver otherwise decides from memory.
+goal is safe, which a resolver otherwise decides from memory.  ``kind="cpa_goal_body"`` adds 6
+more (``BODY_FEATURES``): the relative position / R_C1, the relative velocity / (2·v_max) and
+the horizontal miss vector at the CPA / R_C2 (clipped to ±4), each as (along-track,
+cross-track to the right) in the own aircraft's heading frame - whether to turn left or right
+or to slow down is then a sign, not a product of heading and offset that a small MLP must
+learn.
 
 Own summaries (``ObsSpec.summary``, ``SUMMARY_FEATURES``, 3, after the intruders): over *all*
 present intruders, not only the K shown - the smallest goal-CPA closeness
@@ -63,6 +68,7 @@ OWN_FEATURES = ("x", "y", "z", "sin_h", "cos_h", "s", "z_diff", "s_diff", "h_dif
 INTRUDER_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist", "valid")
 CPA_FEATURES = ("t_cpa", "miss_h", "miss_z")
 GOAL_CPA_FEATURES = ("goal_miss_h", "goal_miss_z")
+BODY_FEATURES = ("along", "cross", "dv_along", "dv_cross", "miss_along", "miss_cross")
 SUMMARY_FEATURES = ("home_closeness", "converging_miss_h", "n_predicted")
 PREV_ACTION_FEATURES = tuple(f"prev_action_{a}" for a in range(7))
 
@@ -71,7 +77,8 @@ def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
     """Names of one intruder's features for ``kind`` ("basic", "cpa" or "cpa_goal")."""
     if kind not in INTRUDER_KINDS:
         raise ValueError(f"intruder_features must be one of {INTRUDER_KINDS}, got {kind!r}")
-    extra = {"basic": (), "cpa": CPA_FEATURES, "cpa_goal": CPA_FEATURES + GOAL_CPA_FEATURES}
+    extra = {"basic": (), "cpa": CPA_FEATURES, "cpa_goal": CPA_FEATURES + GOAL_CPA_FEATURES,
+             "cpa_goal_body": CPA_FEATURES + GOAL_CPA_FEATURES + BODY_FEATURES}
     return INTRUDER_FEATURES + extra[kind]
 
 
@@ -109,7 +116,9 @@ def intruder_feature_bounds(air: AirspaceConfig, kind: str = "basic"
     bounds = {"dx": (-span, span), "dy": (-span, span), "dz": (-dz, dz), "dvx": (-1.0, 1.0),
               "dvy": (-1.0, 1.0), "dist": (0.0, span), "valid": (0.0, 1.0),
               "t_cpa": (0.0, 1.0), "miss_h": (0.0, c), "miss_z": (-c, c),
-              "goal_miss_h": (0.0, c), "goal_miss_z": (-c, c)}
+              "goal_miss_h": (0.0, c), "goal_miss_z": (-c, c),
+              "along": (-span, span), "cross": (-span, span), "dv_along": (-1.0, 1.0),
+              "dv_cross": (-1.0, 1.0), "miss_along": (-c, c), "miss_cross": (-c, c)}
     lo, hi = zip(*(bounds[n] for n in intruder_feature_names(kind)), strict=True)
     return np.array(lo, np.float32), np.array(hi, np.float32)
 
@@ -278,10 +287,26 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
             cols += [pick(t_cpa) / lookahead_s,
                      np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
                      np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
-        if kind == "cpa_goal":
+        if kind in ("cpa_goal", "cpa_goal_body"):
             g_h, g_z = blocks.goal
             cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, c),
                      np.clip(pick(g_z) / air.c2_half_height_m, -c, c)]
+        if kind == "cpa_goal_body":
+            # unit vectors of the own track (along) and of its right-hand normal (cross)
+            h = np.deg2rad(sim.heading_deg)[..., None]
+            ux, uy = np.sin(h), np.cos(h)
+            dx, dy = rel(sim.x_m), rel(sim.y_m)
+            dvx, dvy = rel(vx), rel(vy)
+            t = pick(t_cpa)
+            mx, my = extrapolate(dx, dvx, t), extrapolate(dy, dvy, t)
+
+            def frame(ex, ey, scale, clip=None):
+                a, r = (ex * ux + ey * uy) / scale, (ex * uy - ey * ux) / scale
+                return [a, r] if clip is None else [np.clip(a, -clip, clip),
+                                                    np.clip(r, -clip, clip)]
+
+            cols += frame(dx, dy, air.c1_radius_m) + frame(dvx, dvy, vmax2) \
+                + frame(mx, my, air.c2_radius_m, c)
         block = np.stack(cols, axis=-1)
         out[:, :, :kk] = np.where(valid[..., None], block, 0.0)
     return out.reshape(b, m, k * len(names))
