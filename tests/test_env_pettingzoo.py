@@ -431,3 +431,22 @@ def test_day_loop_until_agents_empty():
     else:
         assert not any(trunc.values())
     assert env.sim.n_spawned[0] == len(env.sim.finished_records(0)) > 50
+
+
+def test_pettingzoo_observation_carries_the_previous_action():
+    """Memory in the PettingZoo face: with ``obs.prev_action`` the last 7 entries of an
+    aircraft's observation are the one-hot of the action it took at the previous step."""
+    from marl_atc.sim import ObsSpec
+
+    env = marl_atc.parallel_env(obs=ObsSpec(n_intruders=2, intruder_features="cpa_goal",
+                                            summary=True, prev_action=True))
+    obs, infos = env.reset(seed=4)
+    # one-hot, or all 0 for an aircraft that has not flown a step yet
+    assert all(o[-7:].sum() in (0.0, 1.0) for o in obs.values())
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        acts = {a: int(rng.choice(np.flatnonzero(infos[a]["action_mask"]))) for a in env.agents}
+        obs, _, term, trunc, infos = env.step(acts)
+        for a, act in acts.items():
+            if a in obs and not (term[a] or trunc[a]):
+                assert obs[a][-7:].tolist() == [float(k == act) for k in range(7)]

@@ -100,7 +100,15 @@ Per aircraft, from :mod:`marl_atc.sim.observation` (float32), as the ``obs`` arg
   distance;
 * with ``obs.intruder_features="cpa_goal"``, 2 more (12 each): the horizontal miss / R_C2 and the
   vertical separation / H_C2 at the closest approach the aircraft would have if it flew its
-  desired heading, speed and altitude from now on (clipped to ±4).
+  desired heading, speed and altitude from now on (clipped to ±4);
+* with ``obs.intruder_features="cpa_goal_body"``, 6 more (18 each): relative position, relative
+  velocity and the horizontal miss vector at the CPA in the own heading frame (along-track,
+  cross-track to the right);
+* with ``obs.summary=True``, 3 own features after the intruders, over *all* intruders: the
+  smallest goal-CPA closeness, the smallest horizontal miss of a converging intruder, and the
+  predicted-intrusion count / 4;
+* with ``obs.prev_action=True``, 7 more at the end: the one-hot of the action the aircraft flew
+  at the previous step (all 0 for a newcomer) - memory for a feed-forward policy.
 
 The observation returned together with ``terminated=True`` is the aircraft's final own state
 (outside the circle after an exit) with an all-zero intruder block; its value is 0, so learners
@@ -226,6 +234,8 @@ generator.  ``options`` is accepted and ignored.
 * v0, mixed-density Poisson traffic (``density_max``): ``possible_agents`` is now bounded at
   ``density_max`` instead of ``density``, so a day drawn denser can no longer run out of agent
   names.  Other configurations are unchanged.
+* v0, observation options ``cpa_goal_body``, ``summary`` and ``prev_action`` (opt-in; the
+  default observation is unchanged).
 * v0, fixed-agent view (``fixed_agents=True``, ``n_slots``; "Fixed-agent view" above): an
   opt-in face with constant slot agents for fixed-agent libraries; the dynamic-agent env, its
   defaults and trajectories are unchanged, so the id stays v0.

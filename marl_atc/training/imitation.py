@@ -27,6 +27,7 @@ forked torch generator (``loop.train``).
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,8 @@ __all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_env", "i
 
 #: Stream tag of the executed-action noise (kept apart from traffic and policy streams).
 IMITATION_STREAM = 7_101
+
+log = logging.getLogger(__name__)
 
 _KEEP = [*NET_IN_KEYS, K.ACTION_MASK_KEY]
 _ADJ = {k[1] for k in K.ADJ_KEYS}
@@ -247,5 +250,8 @@ def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[s
         stats = {**stats, "imitation_samples": float(data.get(WEIGHT_KEY[1]).sum())}
         if logger is not None:
             log_scalars(logger, stats, r + 1 - im.rounds)
+        log.info("imitation round %d/%d (%s): accuracy %.3f, loss %.3f on %d samples", r + 1,
+                 im.rounds, "expert" if r == 0 else "student", stats["imitation_accuracy"],
+                 stats["imitation_loss"], stats["imitation_samples"])
     env.close()
     return stats

@@ -209,11 +209,16 @@ def _train(cfg: TrainConfig) -> dict[str, Any]:
         # Rows of a run killed before its first checkpoint: this fresh start replaces them.
         trim_csv_scalars(run_dir, cfg.logger.exp_name, -(2**62))
     logger = make_logger(cfg.logger, run_dir, config_dict)
+    imitation_line = ""
     if state is None and cfg.training.imitation.rounds > 0:
         from marl_atc.training.imitation import IMITATION_STREAM, imitation_env, pretrain
 
         im_seed = int(np.random.SeedSequence([cfg.seed, IMITATION_STREAM]).generate_state(1)[0])
-        pretrain(cfg, modules, functools.partial(imitation_env, cfg, im_seed), cfg.seed, logger)
+        im_stats = pretrain(cfg, modules, functools.partial(imitation_env, cfg, im_seed),
+                            cfg.seed, logger)
+        imitation_line = (f"imitation {cfg.training.imitation.rounds} rounds, accuracy "
+                          f"{im_stats.get('imitation_accuracy', float('nan')):.3f} on "
+                          f"{im_stats.get('imitation_samples', 0):.0f} samples; ")
         checkpoint(LAST)        # a resumed run continues after the imitation phase
     if cfg.training.anchor_kl_coef > 0:
         # The policy RL starts from; a resumed run restores the one its run started from.
@@ -228,8 +233,8 @@ def _train(cfg: TrainConfig) -> dict[str, Any]:
         probe.close()
     checkpoint(LAST)
     final = checkpoint(FINAL)
-    log.info("finished: %d updates, %d episodes, %d aircraft-steps in %.0f s; %s; final "
-             "checkpoint %s; logs %s", counters["updates"], counters["episodes"],
+    log.info("finished: %s%d RL updates, %d episodes, %d aircraft-steps in %.0f s; %s; final "
+             "checkpoint %s; logs %s", imitation_line, counters["updates"], counters["episodes"],
              counters["aircraft_steps"], counters["wall_time_s"], _summary(metrics), final,
              run_dir / cfg.logger.exp_name)
     return {"run_dir": str(run_dir), "final_checkpoint": str(final), "counters": counters,
