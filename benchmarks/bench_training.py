@@ -66,7 +66,20 @@ def end_to_end(layer: str, updates: int, seed: int = 0) -> tuple[float, float, d
 
 
 def phases(layer: str, updates: int, seed: int = 0) -> dict[str, float]:
-    """CPU seconds per update spent in collection, GAE and the gradient update."""
+    """CPU seconds per update spent in collection, GAE and the gradient update (the default
+    ``TrainConfig`` with ``layer``; :func:`phases_of`)."""
+    from marl_atc.training.config import TrainConfig
+
+    cfg = TrainConfig(seed=seed)
+    cfg.model.layer = layer
+    return phases_of(cfg, updates)
+
+
+def phases_of(cfg, updates: int) -> dict[str, float]:
+    """CPU seconds per update of the training loop's pieces for ``cfg`` (a ``TrainConfig``):
+    collection, GAE (with the anchor's logits when ``training.anchor_kl_coef > 0``) and the
+    gradient update; the networks warm-start from ``training.init_from`` when set.  Averaged
+    over ``updates`` updates after a first one that warms up (allocations, first resets)."""
     import torch
 
     from marl_atc.rl import keys as K
@@ -77,29 +90,34 @@ def phases(layer: str, updates: int, seed: int = 0) -> dict[str, float]:
         build_modules,
         build_optimizer,
     )
-    from marl_atc.training.config import TrainConfig
+    from marl_atc.training.loop import _frozen_copy, warm_start
     from marl_atc.training.losses import compute_advantage, update
 
-    cfg = TrainConfig(seed=seed)
-    cfg.model.layer = layer
+    t = cfg.training
     torch.set_num_threads(cfg.num_threads)
-    env = build_env(cfg, seed)
+    env = build_env(cfg, cfg.seed)
     obs_dim = int(env.observation_spec[K.OBS_KEY].shape[-1])
-    modules = build_modules(cfg.model, obs_dim, 7)
-    loss = build_loss(cfg.training, modules)
-    opt = build_optimizer(cfg.training, modules)
-    collector = build_collector(cfg, lambda: env, modules.policy)
+    modules = build_modules(cfg.model, obs_dim, 7, airspace=cfg.sim.airspace)
+    if t.init_from:
+        warm_start(modules, t.init_from, torch.device("cpu"))
+    anchor = _frozen_copy(modules.actor_net) if t.anchor_kl_coef > 0 else None
+    loss = build_loss(t, modules)
+    opt = build_optimizer(t, modules)
+    collector = build_collector(cfg, lambda: env, modules.policy, reuse_batch=True)
     sums = {"collect": 0.0, "gae": 0.0, "update": 0.0}
     aircraft = 0
     it = iter(collector)
+    reward_key = ("next", *K.REWARD_KEY)
     try:
         for k in range(updates + 1):
             c0 = time.process_time()
             batch = next(it)
             c1 = time.process_time()
-            compute_advantage(loss, batch, cfg.training)
+            if t.reward_scale != 1.0:
+                batch.set(reward_key, batch.get(reward_key) * t.reward_scale)
+            compute_advantage(loss, batch, t, anchor)
             c2 = time.process_time()
-            update(loss, opt, modules, batch, cfg.training)
+            update(loss, opt, modules, batch, t)
             collector.update_policy_weights_()
             c3 = time.process_time()
             if k:  # the first update warms up (allocations, first episode resets)

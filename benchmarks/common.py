@@ -32,6 +32,7 @@ TARGETS = {
     "core_day_b1": ("<=", 3.0, "s"),
     "pettingzoo": (">=", 3_000.0, "env steps/s"),
     "training": (">=", 50_000.0, "aircraft-steps/s"),
+    "avoidance": (">=", 10_000.0, "aircraft-steps/s"),
     "eval_day_gat": ("<=", 5.0, "s"),
     "eval_cell_25": ("<=", 60.0, "s"),
 }

@@ -4,9 +4,11 @@ Run: ``.venv/bin/python benchmarks/run.py [--quick] [--out results.json] [--only
 
 Sections (one module each, see their docstrings): ``core`` (simulation core throughput and the
 24-h single airspace), ``scaling`` (step cost against aircraft count), ``pettingzoo``,
-``torchrl``, ``training`` (GAT/GCN end to end, 5000-episode projection) and ``evaluation``
-(24-h GAT day, 25-run cell).  ``--quick`` (about a minute) uses fewer steps and flies partial
-days scaled up (each such figure says so in its note); the full run takes several minutes.
+``torchrl``, ``training`` (GAT/GCN end to end, 5000-episode projection), ``avoidance`` (the
+learned-avoidance training path, committed recipe beside ``training=avoid_fast``) and
+``evaluation`` (24-h GAT day, 25-run cell).  ``--quick`` (about a minute) uses fewer steps and
+flies partial days scaled up (each such figure says so in its note); the full run takes several
+minutes.
 Rates come from CPU time (``time.process_time``), with the wall-time rate beside them; every
 figure carries the machine's core count, torch threads and the command's settings.
 """
@@ -23,9 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import Result, machine  # noqa: E402
 
-SECTIONS = ("core", "scaling", "pettingzoo", "torchrl", "training", "evaluation")
+SECTIONS = ("core", "scaling", "pettingzoo", "torchrl", "training", "avoidance", "evaluation")
 MODULES = {"core": "bench_core", "scaling": "bench_scaling", "pettingzoo": "bench_pettingzoo",
-           "torchrl": "bench_torchrl", "training": "bench_training", "evaluation": "bench_eval"}
+           "torchrl": "bench_torchrl", "training": "bench_training",
+           "avoidance": "bench_avoidance", "evaluation": "bench_eval"}
 
 
 def _fmt(v: float | None) -> str:

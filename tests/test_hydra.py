@@ -246,3 +246,22 @@ def test_one_discount_factor_sets_the_shaping_gamma():
     cfg.validate()
     with pytest.raises(ValueError, match="sim.reward.gamma"):
         compose_train("training.gamma=0.95", "sim.reward.gamma=0.9").validate()
+
+
+def test_avoid_fast_batches_the_avoidance_recipe_differently_and_nothing_else():
+    """``training=avoid_fast`` after ``variant=avoid_gat_free``: the variant's learning rate,
+    anchor, reward, traffic, observation and warm start stay; only the batching and the
+    budget counted in updates change."""
+    import dataclasses
+
+    committed = compose_train("variant=avoid_gat_free")
+    fast = compose_train("variant=avoid_gat_free", "training=avoid_fast")
+    fast.validate()
+    t, c = fast.training, committed.training
+    assert (t.n_airspaces, t.max_slots, t.ppo_epochs, t.ppo_minibatches) == (128, 64, 1, 8)
+    assert (t.lr_actor, t.anchor_kl_coef) == (c.lr_actor, c.anchor_kl_coef) == (1e-4, 0.1)
+    changed = {f.name for f in dataclasses.fields(t) if getattr(t, f.name) != getattr(c, f.name)}
+    assert changed == {"n_airspaces", "max_slots", "ppo_epochs", "critic_warmup_updates",
+                       "max_updates", "safety_eval"}
+    assert (fast.sim, fast.obs, fast.model, fast.variant) == (committed.sim, committed.obs,
+                                                              committed.model, "avoid_gat_free")

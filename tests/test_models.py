@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -185,6 +186,66 @@ def test_padding_invariance(layer):
     pad = torch.ones(m_new, dtype=torch.bool)
     pad[slots] = False
     assert (out_p[:, pad] == 0).all()
+
+
+def _spread_inputs(s=48, m=40, seed=7):
+    """``s`` airspaces of ``m`` slots whose present counts spread over 0..m (some empty)."""
+    obs, _, *adjs = make_inputs(lead=(s,), m=m, p_present=1.1, seed=seed)
+    g = torch.Generator().manual_seed(seed)
+    counts = torch.randint(0, m + 1, (s,), generator=g)
+    counts[:3] = torch.tensor([0, 1, m])
+    mask = torch.rand(s, m, generator=g).argsort(-1) < counts.unsqueeze(-1)
+    keep = mask.unsqueeze(-1) & mask.unsqueeze(-2)
+    return obs, mask, *(a & keep for a in adjs)
+
+
+def test_slot_groups_cover_every_sample_with_aircraft_once():
+    from marl_atc.models.compact import MAX_CALL_SLOTS, slot_groups
+
+    counts = np.array([0, 3, 3, 40, 7, 0, 12, 39, 1] * 300)
+    groups = slot_groups(counts)
+    assert len(groups) > 1
+    seen = np.concatenate([samples for samples, _ in groups])
+    assert sorted(seen.tolist()) == np.flatnonzero(counts).tolist()
+    for samples, n in groups:
+        assert n == counts[samples].max() and samples.size * n <= MAX_CALL_SLOTS
+    assert slot_groups(np.zeros(5, int)) == []
+    assert [(g.tolist(), n) for g, n in slot_groups(np.array([2, 2, 0]))] == [([0, 1], 2)]
+
+
+@pytest.mark.parametrize("layer", LAYERS)
+def test_compacted_groups_equal_the_padded_forward(layer):
+    """``compacted`` runs samples of similar present counts together: every call gets some
+    samples' present aircraft in slot order with the sub-adjacency among them (checked against
+    plain indexing, bit for bit), and outputs and gradients equal the padded forward."""
+    from marl_atc.models.compact import compacted
+
+    obs, mask, *adjs = _spread_inputs()
+    calls = []
+    real = make_net(layer)
+
+    def forward(o, m, a):
+        calls.append((o, m, a))
+        return real._dense_forward(o, m, a)
+
+    out = compacted(forward, obs, mask, tuple(adjs), 7)
+    assert len(calls) > 1
+    ref_net = make_net(layer, compact=False)
+    torch.testing.assert_close(out, ref_net(obs, mask, *adjs), atol=1e-5, rtol=1e-5)
+    for o, m_c, a_c in calls:
+        for s_c in range(o.shape[0]):
+            # the sample this row came from: the one with these present observations
+            s = next(k for k in range(obs.shape[0]) if int(mask[k].sum()) == int(m_c[s_c].sum())
+                     and torch.equal(obs[k][mask[k]], o[s_c][m_c[s_c]]))
+            slots = mask[s].nonzero()[:, 0]
+            n_p = slots.numel()
+            assert bool(m_c[s_c, :n_p].all()) and not m_c[s_c, n_p:].any()
+            for a_g, a in zip(a_c, adjs, strict=True):
+                assert torch.equal(a_g[s_c, :n_p, :n_p], a[s][slots][:, slots])
+    out.square().sum().backward()
+    ref_net(obs, mask, *adjs).square().sum().backward()
+    for p, q in zip(real.parameters(), ref_net.parameters(), strict=True):
+        torch.testing.assert_close(p.grad, q.grad, atol=1e-4, rtol=1e-4)
 
 
 @pytest.mark.parametrize("layer", LAYERS)

@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from marl_atc.sim import BatchedAirspace, ObsSpec, SimConfig
-from marl_atc.sim.observation import intruder_feature_names, obs_dim, observations
+from marl_atc.sim.observation import (
+    dense_intruder_features,
+    intruder_feature_names,
+    intruder_features,
+    obs_dim,
+    observations,
+)
 
 
 def busy_sim(seed: int = 3, steps: int = 40, **kw) -> BatchedAirspace:
@@ -156,3 +162,90 @@ def test_obs_spec_plain_data_and_validation():
         ObsSpec.of(3)
     with pytest.raises(AttributeError):
         spec.n_intruders = 4                                   # frozen
+
+
+class StateOnly:
+    """The state attributes of a simulator, without its methods (``present_cpa``)."""
+
+    def __init__(self, sim):
+        self._sim = sim
+
+    def __getattr__(self, name):
+        if name == "present_cpa":
+            raise AttributeError(name)
+        return getattr(self._sim, name)
+
+
+def poisson_sim(steps: int = 150, seed: int = 4, n_airspaces: int = 8) -> BatchedAirspace:
+    """Poisson traffic of mixed density (0.5–2×) in fixed 128-slot airspaces, as the avoidance
+    training env pads ``poisson_mixed`` traffic: most slots are empty, some were used and
+    freed, and the airspaces' counts differ."""
+    cfg = SimConfig(initial_slots=128, grow_slots=False)
+    cfg.traffic.mode, cfg.traffic.density, cfg.traffic.density_max = "poisson", 0.5, 2.0
+    sim = BatchedAirspace(cfg, n_airspaces=n_airspaces)
+    sim.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        sim.step(np.where(rng.random((n_airspaces, sim.n_slots)) < 0.8, 0,
+                          rng.integers(0, 7, (n_airspaces, sim.n_slots))))
+    return sim
+
+
+@pytest.mark.parametrize("kind", ["basic", "cpa", "cpa_goal"])
+@pytest.mark.parametrize("k", [1, 6, 200])
+def test_present_only_intruder_features_equal_the_dense_computation(kind, k, monkeypatch):
+    """The intruder features computed on the present aircraft (``[B_g, P, P]`` blocks for
+    groups of airspaces, scattered back) are bit for bit the dense ``[B, M, M]`` computation,
+    on a state where most slots are empty and some were freed by aircraft that left; K beyond
+    the present count included."""
+    from marl_atc.sim import compact
+
+    # no cost per group: airspaces of every distinct count are computed apart
+    monkeypatch.setattr(compact, "GROUP_PAIRS", 0.0)
+    sim = poisson_sim()
+    n_present = sim.present.sum(axis=1)
+    assert n_present.max() < sim.n_slots // 2 and n_present.min() > 1
+    assert sim.n_exited.sum() > 0                 # freed slots sit between the present ones
+    assert len(compact.present_groups(sim.present)) > 3
+    air = sim.config.airspace
+    fast = intruder_features(sim, air, k, kind, 300.0)
+    dense = dense_intruder_features(sim, air, k, kind, 300.0)
+    assert fast.shape == dense.shape == (8, sim.n_slots, k * len(intruder_feature_names(kind)))
+    assert np.array_equal(fast, dense)
+    # a state object without the core's shared CPA (BatchedAirspace.present_cpa) computes
+    # its own, the same
+    assert np.array_equal(intruder_features(StateOnly(sim), air, k, kind, 300.0), dense)
+    assert np.count_nonzero(fast[sim.present]) > 0 and not fast[~sim.present].any()
+
+
+def test_present_only_intruder_features_of_tiny_and_empty_airspaces():
+    """Airspaces with no or one aircraft (P = 0 or 1) have no intruders either way."""
+    sim = poisson_sim(steps=0)
+    air = sim.config.airspace
+    for keep in (0, 1):
+        sim.present[:] = False
+        sim.present[:, 5:5 + keep] = True
+        sim.hdist_m = sim._cpa_cache = None      # drop what was derived from the old state
+        got = intruder_features(sim, air, 3, "cpa_goal")
+        assert got.shape == (8, sim.n_slots, 36) and not got.any()
+        assert np.array_equal(got, dense_intruder_features(sim, air, 3, "cpa_goal"))
+
+
+def test_departed_aircraft_are_observed_alone():
+    """``departed`` slots get their own features from their final state and no intruders, and
+    nobody sees them as an intruder (the PettingZoo face's final observations)."""
+    sim = poisson_sim()
+    air = sim.config.airspace
+    spec = ObsSpec(n_intruders=6, intruder_features="cpa_goal")
+    gone = np.zeros_like(sim.present)
+    gone[0, np.flatnonzero(sim.present[0])[:2]] = True
+    before = spec.compute(sim)
+    sim.present &= ~gone                         # as if they had just left
+    sim.hdist_m = sim._cpa_cache = None          # drop what was derived from the old state
+    obs = spec.compute(sim, departed=gone)
+    np.testing.assert_array_equal(obs[gone][:, :9], before[gone][:, :9])
+    assert not obs[gone][:, 9:].any()
+    np.testing.assert_array_equal(obs[sim.present], observations(
+        sim, air, 6, "cpa_goal")[sim.present])
+    np.testing.assert_array_equal(obs[sim.present][:, 9:], dense_intruder_features(
+        sim, air, 6, "cpa_goal")[sim.present].astype(np.float32))

@@ -167,3 +167,44 @@ def test_los_penalty_once_per_entry_for_both_aircraft():
             uncontrollable_paid += 1
         was_in_c2 = bool(safe.in_c2[0, 0, 1])
     assert entries == 1 and uncontrollable_paid >= 2
+
+
+def test_present_pair_cpa_terms_equal_the_dense_computation(monkeypatch):
+    """The predicted-intrusion depth and the predicted-separation potential, computed on the
+    present aircraft in groups of airspaces (``pairs.cpa_present``, ``[B_g, P, P]``) and
+    scattered back, are bit for bit the dense ``[B, M, M]`` formulas, on dense Poisson traffic
+    in 128 mostly empty slots."""
+    from marl_atc.sim import compact
+    from marl_atc.sim.observation import cpa_blocks
+    from marl_atc.sim.pairs import cpa_present, present_pair_term
+    from marl_atc.sim.reward import separation_potential
+
+    monkeypatch.setattr(compact, "GROUP_PAIRS", 0.0)     # every distinct count apart
+
+    rew = RewardConfig(**SAFETY, predicted_conflict_potential=0.5, predicted_margin=2.0)
+    cfg = SimConfig(reward=rew, initial_slots=128, grow_slots=False)
+    cfg.traffic.mode, cfg.traffic.density = "poisson", 2.0
+    sim = BatchedAirspace(cfg, n_airspaces=6)
+    sim.reset(seed=2)
+    rng = np.random.default_rng(2)
+    threats = seen_groups = 0
+    for step in range(160):
+        sim.step(np.where(rng.random((6, sim.n_slots)) < 0.8, 0,
+                          rng.integers(0, 7, (6, sim.n_slots))))
+        if step % 20:
+            continue
+        p = sim.present
+        valid = p[:, :, None] & p[:, None, :] & ~np.eye(sim.n_slots, dtype=bool)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t, mh, mz, _ = cpa_blocks(sim, cfg.airspace, cfg.cpa_lookahead_s)
+            depth = predicted_threat(t, mh, mz, valid, cfg.airspace)
+            sep = separation_potential(t, mh, mz, valid, cfg.airspace, rew)
+        groups = [c.view.slots for c in cpa_present(sim)]
+        assert max((g.n for g in groups), default=0) < sim.n_slots // 2
+        seen_groups = max(seen_groups, len(groups))
+        got = present_pair_term(sim, lambda t, mh, mz, v: predicted_threat(t, mh, mz, v,
+                                                                           cfg.airspace))
+        assert np.array_equal(got, depth)
+        assert np.array_equal(sim._separation_potential()[p], sep[p])
+        threats += np.count_nonzero(depth)
+    assert threats > 0 and seen_groups > 1

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import dataclasses
+import functools
 import math
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import pytest
@@ -18,7 +22,7 @@ from marl_atc.models import ModelConfig
 from marl_atc.rl import keys as K
 from marl_atc.sim import ObsSpec
 from marl_atc.training import checkpoint as ckpt
-from marl_atc.training import save_checkpoint, train
+from marl_atc.training import losses, save_checkpoint, train
 from marl_atc.training.builders import (
     ADVANTAGE_KEY,
     NET_IN_KEYS,
@@ -88,6 +92,28 @@ def test_same_seed_same_weights_and_caller_rng_untouched(tmp_path):
     other.seed = 1
     c = load_checkpoint(train(other)["final_checkpoint"])
     assert any(not torch.equal(c["actor"][k], v) for k, v in a["actor"].items())
+
+
+@pytest.mark.parametrize("algorithm", ["a2c", "ppo"])
+def test_training_on_the_collector_buffer_equals_training_on_copies(tmp_path, algorithm):
+    """The loop trains on the collector's own buffer (``reuse_batch``), adding keys to it and
+    rescaling its rewards: the same weights as on a copy of every batch, also when episodes
+    end inside a batch (step_limit 10)."""
+    from marl_atc.training import builders, loop
+
+    weights = []
+    real = builders.build_collector
+    for reuse in (True, False):
+        cfg = tiny_config(tmp_path / str(reuse), algorithm=algorithm, max_updates=3,
+                          anchor_kl_coef=0.1, reward_scale=0.1)
+        cfg.sim.traffic.step_limit = 10
+        with mock.patch.object(loop, "build_collector", functools.partial(
+                lambda c, e, p, reuse_batch=False, forced=False: real(c, e, p, forced),
+                forced=reuse)):
+            train(cfg)
+        weights.append(load_checkpoint(tmp_path / str(reuse) / "final.pt")["actor"])
+    for name, value in weights[0].items():
+        assert torch.equal(value, weights[1][name]), name
 
 
 def test_ppo_tiny_run(tmp_path):
@@ -348,6 +374,43 @@ def test_loss_ignores_absent_slots(rollout_batch, algorithm):
     adv[~absent] += 1e3
     base.set(ADVANTAGE_KEY, adv)
     assert loss(base)["loss_objective"].item() != pytest.approx(out1["loss_objective"].item())
+
+
+@pytest.mark.parametrize("algorithm", ["a2c", "ppo"])
+def test_anchor_kl_from_the_loss_actor_pass_equals_a_second_pass(rollout_batch, algorithm):
+    """With the KL anchor on, one update step takes the anchor KL from the logits of the
+    loss's own actor pass: the same loss values as a separate actor pass, and the same
+    parameter step up to float rounding."""
+    cfg, modules, td = rollout_batch
+    training = TrainingConfig(algorithm=algorithm, anchor_kl_coef=0.5)
+    anchor = copy.deepcopy(modules.actor_net).requires_grad_(False)
+    with torch.no_grad():       # an anchor away from the actor, so the KL is not 0
+        for p in anchor.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    steps = []
+    for fused in (True, False):
+        mods = copy.deepcopy(modules)
+        loss = build_loss(training, mods)
+        batch = compute_advantage(loss, td.clone(), training, anchor)
+        opt = torch.optim.SGD([*mods.actor_net.parameters(), *mods.critic_net.parameters()],
+                              lr=1.0)
+        if fused:
+            with losses._outputs_of(mods.actor_net) as outputs:
+                loss(batch)
+            assert len(outputs) == 1            # TorchRL's loss runs the actor once
+            stats = losses._step(loss, opt, mods, batch, 0.5, training.anchor_kl_coef)
+        else:    # the separate pass: the anchor term from its own actor forward
+            with mock.patch.object(losses, "_outputs_of", lambda net: contextlib.nullcontext([])):
+                stats = losses._step(loss, opt, mods, batch, 0.5, training.anchor_kl_coef)
+        steps.append((stats, [p.detach().clone() for p in mods.actor_net.parameters()]))
+    (fused_stats, fused_params), (ref_stats, ref_params) = steps
+    assert fused_stats["loss_anchor"] > 0
+    for name in ("loss_anchor", "loss_objective", "loss_total"):
+        assert fused_stats[name] == ref_stats[name]
+    assert fused_stats["grad_norm_actor"] == pytest.approx(ref_stats["grad_norm_actor"],
+                                                           rel=1e-5)
+    for a, b in zip(fused_params, ref_params, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 
 def test_wrap_policy_samples_only_allowed_actions():

@@ -240,18 +240,6 @@ def max_agents(config: SimConfig) -> int:
     return traffic_mode(config.traffic).max_aircraft(config.airspace)
 
 
-class _FinalView:
-    """The simulator seen with some just-departed slots counted as present, so that the shared
-    observation code yields their final own state (their pair distances are already inf)."""
-
-    def __init__(self, sim: BatchedAirspace, present: np.ndarray):
-        self._sim = sim
-        self.present = present
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._sim, name)
-
-
 class AirspaceParallelEnv(ParallelEnv):
     """PettingZoo ``ParallelEnv`` over one :class:`BatchedAirspace`; see the module docstring."""
 
@@ -323,9 +311,10 @@ class AirspaceParallelEnv(ParallelEnv):
         order = np.argsort(ids, kind="stable")
         return {agent_name(ids[i]): int(slots[i]) for i in order}
 
-    def _observe(self, sim) -> np.ndarray:
-        """``[M, obs_dim]`` observations of airspace 0 of ``sim`` (the core or a final view)."""
-        return self.obs.compute(sim)[0]
+    def _observe(self, departed: np.ndarray | None = None) -> np.ndarray:
+        """``[M, obs_dim]`` observations of airspace 0; ``departed`` ``[1, M]``: just-departed
+        slots, observed in their final own state (``ObsSpec.compute``)."""
+        return self.obs.compute(self.sim, departed)[0]
 
     def _info(self, slot: int, mask_row: np.ndarray) -> dict[str, Any]:
         sim = self.sim
@@ -404,7 +393,7 @@ class AirspaceParallelEnv(ParallelEnv):
         self._crash_marks = []
         self._slot = self._live_slots()
         self.agents = list(self._slot)
-        obs_all = self._observe(self.sim)
+        obs_all = self._observe()
         obs = {a: obs_all[s] for a, s in self._slot.items()}
         infos = {a: self._info(s, self._mask_row(s)) for a, s in self._slot.items()}
         if self.render_mode == "human":
@@ -435,8 +424,7 @@ class AirspaceParallelEnv(ParallelEnv):
         spawned = {agent_name(sim.agent_id[0, s]): int(s)
                    for s in np.flatnonzero(res.spawned[0])}
         gone = res.terminated[0]
-        view = _FinalView(sim, sim.present | res.terminated)
-        obs_all = self._observe(view)
+        obs_all = self._observe(departed=res.terminated)
 
         obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
         for agent, s in before.items():
@@ -451,7 +439,7 @@ class AirspaceParallelEnv(ParallelEnv):
         # Final observations are taken before skipping, which may hand freed slots to newcomers.
         late = self._skip_empty()
         if late:
-            obs_all = self._observe(sim)
+            obs_all = self._observe()
             spawned.update(late)
         for agent, s in spawned.items():
             obs[agent] = obs_all[s]

@@ -1,26 +1,46 @@
 """Run a per-slot graph network on the present aircraft only.
 
 The environments pad every airspace to a fixed number of slots ``M`` (training traffic: 20 slots
-for at most 10 aircraft; a Poisson day: 64 slots for ~16 aircraft on average), and a dense graph
-layer costs ``O(M)`` in its projections and ``O(M²)`` in its attention.  :func:`compacted` moves
-the present aircraft of every sample to the front (stable order, so slot order is kept), cuts
-the slot axis to the largest present count ``n`` in the batch, runs the network on
+for at most 10 aircraft; a Poisson day: 64 slots for ~16 aircraft on average; ``poisson_mixed``
+training traffic: 128 slots for 0–55 aircraft), and a dense graph layer costs ``O(M)`` in its
+projections and ``O(M²)`` in its attention.  :func:`compacted` moves the present aircraft of
+every sample to the front (stable order, so slot order is kept), cuts the slot axis to the
+largest present count ``n`` of the samples it runs together, runs the network on
 ``[S, n, ...]`` and scatters the outputs back to their slots (absent slots get exactly 0).
 
-This is exact, not an approximation: the networks here are permutation equivariant and ignore
-absent slots, so dropping absent slots and reordering the present ones changes nothing but
-float rounding.  ``n`` depends on the data, so this cannot run under ``torch.vmap``; callers
-fall back to the padded layout there.
+Samples whose present counts differ widely (Poisson traffic of mixed density, an episode's
+first steps beside its busy hour) are run in groups of similar counts (:func:`slot_groups`),
+each padded to its own largest count, instead of all padded to the batch's largest: a batch
+of 2048 airspace-steps with 0–28 aircraft (mean 7) is otherwise ~75 % padding.  Samples without
+any aircraft are not run at all (their outputs are 0).
+
+This is exact, not an approximation: the networks here are per sample, permutation equivariant
+and ignore absent slots, so dropping absent slots, reordering the present ones and running
+samples in separate groups changes nothing but float rounding.  ``n`` depends on the data, so
+this cannot run under ``torch.vmap``; callers fall back to the padded layout there.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ["compacted", "present_first"]
+from marl_atc.sim.compact import count_groups
+
+__all__ = ["compacted", "present_first", "slot_groups"]
+
+#: Cost model of :func:`slot_groups`, in units of one padded slot's work: a forward on ``S``
+#: samples padded to ``n`` slots costs ``S·n·(1 + n/PAIR_SLOTS) + CALL_SLOTS``.  Measured on the
+#: GAT net (CPU, one thread): a call's fixed cost (≈ 60 small ops) is that of ≈ 100 slots, and
+#: the attention's per-pair work adds little below n ≈ 100.
+CALL_SLOTS = 96.0
+PAIR_SLOTS = 128.0
+#: Padded slots per forward call at most: larger calls (a whole ``[2048, 30]`` batch) run out of
+#: cache and cost more per slot than a few calls of this size.
+MAX_CALL_SLOTS = 8192
 
 
 def present_first(mask: Tensor) -> tuple[Tensor, int]:
@@ -39,14 +59,58 @@ def present_first(mask: Tensor) -> tuple[Tensor, int]:
     return idx, n
 
 
+def _call_cost(n_samples: int, n_slots: int) -> float:
+    return n_samples * n_slots * (1.0 + n_slots / PAIR_SLOTS) + CALL_SLOTS
+
+
+def slot_groups(counts: np.ndarray) -> list[tuple[np.ndarray, int]]:
+    """Split samples into groups of similar present counts, each run padded to its largest.
+
+    Args:
+        counts: ``[S]`` int, present aircraft per sample.
+
+    Returns:
+        ``[(samples, n), ...]``: sample indices ``[S_g]`` (ascending) and their largest count
+        ``n``; every sample with a count > 0 is in exactly one group, samples with count 0 in
+        none.  The grouping minimises the cost model (``CALL_SLOTS``, ``PAIR_SLOTS``) with
+        :func:`marl_atc.sim.compact.count_groups`, groups larger than ``MAX_CALL_SLOTS``
+        padded slots cut into equal parts.
+    """
+    return count_groups(counts, _call_cost, MAX_CALL_SLOTS)
+
+
+def _run_group(forward, obs: Tensor, mask: Tensor, adjs: tuple[Tensor, ...],
+               samples: Tensor | None, n: int) -> tuple[Tensor, Tensor]:
+    """``forward`` on the ``samples`` (all when None) of ``obs [S, M, F]`` ..., compacted to
+    ``n`` slots; returns the flat row indices ``[S_g·n]`` into ``S·M`` and the outputs
+    ``[S_g·n, out]`` for them (0 on padding rows)."""
+    s, m, f = obs.shape
+    sub = mask if samples is None else mask.index_select(0, samples)
+    idx = torch.sort((~sub).to(torch.uint8), dim=-1, stable=True).indices[:, :n]   # [S_g, n]
+    base = torch.arange(s, device=idx.device) if samples is None else samples
+    # Flat rows b·M + slot: every input is read by one index_select of n of the M slot rows
+    # per sample, and of each [M, M] adjacency only those rows' n columns (M = 128 on Poisson
+    # training traffic).
+    rows = (base.unsqueeze(-1) * m + idx).reshape(-1)
+    s_g = idx.shape[0]
+    obs_c = obs.reshape(s * m, f).index_select(0, rows).view(s_g, n, f)
+    mask_c = mask.reshape(-1).index_select(0, rows).view(s_g, n)
+    cols = idx.unsqueeze(1).expand(s_g, n, n)
+    adj_c = tuple(a.reshape(s * m, m).index_select(0, rows).view(s_g, n, m).gather(2, cols)
+                  for a in adjs)                                                # K × [S_g, n, n]
+    out_c = forward(obs_c, mask_c, adj_c)                                       # [S_g, n, out]
+    return rows, out_c.reshape(s_g * n, -1)
+
+
 def compacted(forward: Callable[[Tensor, Tensor, tuple[Tensor, ...]], Tensor],
               observation: Tensor, mask: Tensor, adjs: tuple[Tensor, ...],
               out_dim: int) -> Tensor:
-    """``forward(observation, mask, adjs)`` evaluated on the present slots only.
+    """``forward(observation, mask, adjs)`` evaluated on the present slots only, in groups of
+    samples with similar present counts (:func:`slot_groups`).
 
     Args:
         forward: a per-slot network ``(obs [S, n, F], mask [S, n], adjs) -> [S, n, out_dim]``
-            whose absent-slot outputs are 0.
+            whose absent-slot outputs are 0, each sample computed on its own.
         observation: ``[..., M, F]``.
         mask: ``[..., M]`` bool.
         adjs: adjacencies ``[..., M, M]``.
@@ -60,17 +124,23 @@ def compacted(forward: Callable[[Tensor, Tensor, tuple[Tensor, ...]], Tensor],
         return forward(observation, mask, adjs)
     obs = observation.reshape(-1, m, f)
     flat_mask = mask.reshape(-1, m)
-    idx, n = present_first(flat_mask)
-    if n == m:
-        return forward(observation, mask, adjs)
+    flat_adjs = tuple(a.reshape(-1, m, m) for a in adjs)
     s = obs.shape[0]
-    obs_c = obs.gather(1, idx.unsqueeze(-1).expand(s, n, f))
-    mask_c = flat_mask.gather(1, idx)
-    stacked = torch.stack([a.reshape(-1, m, m) for a in adjs], dim=1)          # [S, K, M, M]
-    k = stacked.shape[1]
-    rows = stacked.gather(2, idx[:, None, :, None].expand(s, k, n, m))
-    adj_c = rows.gather(3, idx[:, None, None, :].expand(s, k, n, n))            # [S, K, n, n]
-    out_c = forward(obs_c, mask_c, tuple(adj_c.unbind(1)))                      # [S, n, out]
-    out = out_c.new_zeros(s, m, out_dim).scatter(1, idx.unsqueeze(-1).expand(s, n, out_dim),
-                                                  out_c)
-    return out.reshape(*lead, m, out_dim)
+    groups = slot_groups(flat_mask.sum(dim=-1).cpu().numpy())
+    if len(groups) <= 1 and (not groups or groups[0][0].size == s):
+        # One group of every sample (or nobody present: one padded slot, so that a loss on it
+        # still has a graph): the plain present-first layout.
+        n = groups[0][1] if groups else 1
+        if n == m:
+            return forward(observation, mask, adjs)
+        calls = [_run_group(forward, obs, flat_mask, flat_adjs, None, n)]
+    else:
+        calls = [_run_group(forward, obs, flat_mask, flat_adjs,
+                            torch.from_numpy(samples).to(obs.device), n)
+                 for samples, n in groups]
+    rows = torch.cat([r for r, _ in calls]) if len(calls) > 1 else calls[0][0]
+    values = torch.cat([v for _, v in calls]) if len(calls) > 1 else calls[0][1]
+    # Each flat row b·M + slot appears at most once (a sample is in one group, its slots
+    # distinct); rows never written are absent slots and stay 0.
+    out = values.new_zeros(s * m, out_dim).index_copy(0, rows, values)
+    return out.view(*lead, m, out_dim)

@@ -357,10 +357,14 @@ def fused_layers_forward(shape: FusedShape, weight: Tensor, bias: Tensor | None,
     else:
         heads = shape.heads
         width = f_out // heads
+        m = x.shape[-2]
+        lead = list(range(x.ndim - 2))         # leading dims, kept in place by the permutes
         z = grouped_linear(x, weight).unflatten(-1, (k, f_out + 2 * heads))
         h, score_src, score_dst = z.split([f_out, heads, heads], dim=-1)    # [..., M, K, *]
-        # [..., K·H, M, C]: layers and heads share one batched softmax and aggregation.
-        h = h.unflatten(-1, (heads, width)).flatten(-3, -2).transpose(-3, -2)
+        # Messages [..., H, K·M_j, C]: each head's aggregation over all K layers' senders is
+        # one matmul, and the sum over layers happens inside it (as for the GCN above).
+        v = h.unflatten(-1, (heads, width)).permute(*lead, -2, -3, -4, -1)   # [..., H, K, Mj, C]
+        v = v.reshape(*v.shape[:-4], heads, k * m, width)
         score_src = score_src.flatten(-2).transpose(-1, -2)                 # [..., K·H, M]
         score_dst = score_dst.flatten(-2).transpose(-1, -2)
         # Scores in source-major layout [..., K·H, M_j, M_i]: the softmax then reduces over a
@@ -371,9 +375,11 @@ def fused_layers_forward(shape: FusedShape, weight: Tensor, bias: Tensor | None,
         allowed_t = allowed.transpose(-1, -2).unsqueeze(-3)                  # [..., K, 1, Mj, Mi]
         scores = scores.unflatten(-3, (k, heads)).masked_fill(~allowed_t, float("-inf"))
         # Every column holds its self-loop, so the -inf fill cannot empty a softmax.
-        alpha_t = torch.softmax(scores.flatten(-4, -3), dim=-2)               # [..., K·H, Mj, Mi]
-        out = torch.matmul(alpha_t.transpose(-1, -2), h)                     # [..., K·H, M, C]
-        out = out.transpose(-3, -2).unflatten(-2, (k, heads)).flatten(-2).sum(dim=-2)
+        alpha_t = torch.softmax(scores, dim=-2)                              # [..., K, H, Mj, Mi]
+        alpha = alpha_t.permute(*lead, -3, -1, -4, -2)                       # [..., H, Mi, K, Mj]
+        alpha = alpha.reshape(*alpha.shape[:-4], heads, m, k * m)
+        out = torch.matmul(alpha, v)                                         # [..., H, Mi, C]
+        out = out.transpose(-3, -2).flatten(-2)                              # [..., M, H·C]
     if bias is not None:
         out = out + (bias if bias.ndim == 1 else bias.reshape(bias.shape[0], *[1] * (out.ndim - 2),
                                                                bias.shape[-1]))

@@ -70,7 +70,16 @@ from .layout import (
     XY,
     Z_HDG,
 )
-from .pairs import NEIGHBOUR_SKIN_M, Neighbours, cpa_dense, dense_geometry, offdiag, update_pairs
+from .pairs import (
+    NEIGHBOUR_SKIN_M,
+    Neighbours,
+    PresentCPA,
+    cpa_present,
+    dense_geometry,
+    offdiag,
+    present_pair_term,
+    update_pairs,
+)
 from .records import OUTCOME_CRASH, OUTCOME_EXIT, OUTCOME_TRUNCATED, RECORD_DTYPE, RecordLog
 from .reward import compute as compute_reward
 from .reward import potential, predicted_threat, safety_cost, separation_potential
@@ -180,7 +189,7 @@ class BatchedAirspace:
         self._nl_age = 0
         self._nl_dirty = np.ones(b, bool)
         self._pp_cache = None     # present-pair indices of the CPA prediction, per presence
-        self._cpa_cache = None    # dense CPA of the current state (see pairs.cpa_dense)
+        self._cpa_cache = None    # CPA of the present pairs per lookahead (pairs.cpa_present)
 
     def _grow(self, m_new: int) -> None:
         """Pad every per-slot array to ``m_new`` slots (new slots empty)."""
@@ -416,13 +425,22 @@ class BatchedAirspace:
                          self.controllable, c.rew,
                          self._separation_potential() if c.rew.separation else None)
 
+    def present_cpa(self, lookahead_s: float | None = None) -> list[PresentCPA]:
+        """The straight-line CPA of every pair of present aircraft at the current state,
+        per group of airspaces (``pairs.cpa_present``: ``[B_g, P, P]`` blocks), within
+        ``lookahead_s`` (default ``config.cpa_lookahead_s``); computed once per state and
+        lookahead, so that the reward's predicted terms and the observation's CPA features
+        share it."""
+        return cpa_present(self, lookahead_s)
+
     def _separation_potential(self) -> np.ndarray:
-        """``reward.separation_potential`` over the present pairs (dense ``[B, M, M]``; only
-        computed when ``reward.predicted_conflict_potential > 0``)."""
+        """``reward.separation_potential`` ``[B, M]`` over the present pairs (computed on the
+        present aircraft, ``pairs.cpa_present``, and scattered back: its value in an empty
+        slot, never read since Φ is 0 there, is 0; only computed when
+        ``reward.predicted_conflict_potential > 0``)."""
         cfg = self.config
-        t, miss_h, miss_z, valid = cpa_dense(self)
-        with np.errstate(invalid="ignore", divide="ignore"):   # empty slots hold stale values
-            return separation_potential(t, miss_h, miss_z, valid, cfg.airspace, cfg.reward)
+        return present_pair_term(self, lambda t, miss_h, miss_z, valid: separation_potential(
+            t, miss_h, miss_z, valid, cfg.airspace, cfg.reward))
 
     def _safety_cost(self, n_conf0: np.ndarray | None) -> np.ndarray:
         """``reward.safety_cost`` of every slot at the current state; ``n_conf0``: the
@@ -436,9 +454,9 @@ class BatchedAirspace:
                 n_conf0 = np.pad(n_conf0, ((0, 0), (0, self.n_slots - n_conf0.shape[1])))
             new_los = self.n_conflicts - n_conf0
         if c.rew.predicted_cost:
-            t, miss_h, miss_z, valid = cpa_dense(self)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                depth = predicted_threat(t, miss_h, miss_z, valid, cfg.airspace)
+            # on the present aircraft, scattered back (an empty slot has no pair: depth 0)
+            depth = present_pair_term(self, lambda t, miss_h, miss_z, valid: predicted_threat(
+                t, miss_h, miss_z, valid, cfg.airspace))
         else:
             depth = c.zero
         return safety_cost(new_los, self._near, depth, cfg.reward)

@@ -100,12 +100,14 @@ class ObsSpec:
         return observation_bounds(airspace, self.n_intruders, self.intruder_features)
 
     # ------------------------------------------------------------------ values
-    def compute(self, sim) -> np.ndarray:
+    def compute(self, sim, departed: np.ndarray | None = None) -> np.ndarray:
         """``[B, M, dim]`` float32 observations of every slot of ``sim`` (a
-        :class:`~marl_atc.sim.core.BatchedAirspace`, or a view of one with the same
-        attributes), zeros in empty slots; geometry from ``sim.config.airspace``."""
+        :class:`~marl_atc.sim.core.BatchedAirspace`, or an object with the same state
+        attributes), zeros in empty slots; geometry from ``sim.config.airspace``.
+        ``departed`` (``[B, M]`` bool, optional): just-departed aircraft observed in their
+        final state too (:func:`~marl_atc.sim.observation.observations`)."""
         return observations(sim, sim.config.airspace, self.n_intruders, self.intruder_features,
-                            self.cpa_lookahead_s)
+                            self.cpa_lookahead_s, departed)
 
     # ------------------------------------------------------------------ plain data
     def to_dict(self) -> dict[str, Any]:

@@ -42,10 +42,14 @@ speed_max, dt = decision step.
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
+from .compact import PresentSlots, present_groups
 from .config import INTRUDER_KINDS, AirspaceConfig
 from .kinematics import extrapolate, horizontal_cpa, horizontal_velocity, pairwise_delta
+from .pairs import dense_hdist
 
 OWN_FEATURES = ("x", "y", "z", "sin_h", "cos_h", "s", "z_diff", "s_diff", "h_diff")
 INTRUDER_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist", "valid")
@@ -103,8 +107,9 @@ def observation_bounds(air: AirspaceConfig, n_intruders: int, kind: str = "basic
             np.concatenate([own_hi, np.tile(in_hi, n_intruders)]))
 
 
-def own_features(sim, air: AirspaceConfig) -> np.ndarray:
-    """``[B, M, 9]`` normalised own state (zeros in empty slots)."""
+def own_features(sim, air: AirspaceConfig, present: np.ndarray | None = None) -> np.ndarray:
+    """``[B, M, 9]`` normalised own state, zeros in the slots outside ``present`` ``[B, M]``
+    (default ``sim.present``)."""
     z_d, s_d, h_d = sim.diffs()
     alt_mid = 0.5 * (air.alt_min_m + air.alt_max_m)
     alt_half = 0.5 * (air.alt_max_m - air.alt_min_m)
@@ -125,7 +130,7 @@ def own_features(sim, air: AirspaceConfig) -> np.ndarray:
     np.divide(z_d, 2 * alt_half, out=feats[6])
     np.divide(s_d, 2 * spd_half, out=feats[7])
     np.divide(h_d, 180.0, out=feats[8])
-    np.copyto(feats, 0.0, where=~sim.present)
+    np.copyto(feats, 0.0, where=~(sim.present if present is None else present))
     return np.moveaxis(feats, 0, -1)
 
 
@@ -157,10 +162,81 @@ def goal_cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     return miss_h, miss_z
 
 
+class PresentView:
+    """The state that the pairwise observation code (:func:`cpa_blocks`,
+    :func:`goal_cpa_blocks`, :func:`dense_intruder_features`) reads, for the present aircraft
+    of some airspaces of ``sim`` only, in the present-first layout ``slots`` (one group of
+    :func:`marl_atc.sim.compact.present_groups`).
+
+    Each state array (``x_m``, ``speed_mps``, ``desired_alt_m``, ...) is ``sim``'s gathered to
+    ``[B_g, P]`` on first access; ``present`` is ``slots.valid`` and ``hdist_m``
+    ``[B_g, P, P]`` is computed from the positions with the core's dense formula
+    (``pairs.dense_hdist``: +inf unless both entries hold present aircraft), so every pair's
+    numbers are those of ``sim``.
+    """
+
+    _STATE = frozenset(("x_m", "y_m", "z_m", "vz_mps", "speed_mps", "heading_deg",
+                        "desired_speed_mps", "desired_heading_deg", "desired_alt_m"))
+
+    def __init__(self, sim, slots: PresentSlots):
+        self._sim = sim
+        self.slots = slots
+        self.present = slots.valid
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        # Only reached for attributes not set yet: gather a state array once, then keep it.
+        if name not in PresentView._STATE:
+            raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+        value = self.slots.gather(getattr(self._sim, name))
+        setattr(self, name, value)
+        return value
+
+    @cached_property
+    def hdist_m(self) -> np.ndarray:
+        """``[B, P, P]`` horizontal distance of each pair of present aircraft (+inf
+        otherwise and on the diagonal)."""
+        return dense_hdist(self.x_m, self.y_m, self.present)
+
+
 def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
-                      lookahead_s: float = 300.0) -> np.ndarray:
+                      lookahead_s: float = 300.0, out: np.ndarray | None = None) -> np.ndarray:
     """``[B, M, K·F]`` features of each aircraft's K intruders (F = 7; 10 for ``"cpa"``; 12 for
-    ``"cpa_goal"``)."""
+    ``"cpa_goal"``), zeros in empty slots.
+
+    Computed on the present aircraft only, airspaces of similar counts together
+    (:class:`PresentView`: pairwise blocks ``[B_g, P, P]`` instead of ``[B, M, M]``) and
+    scattered back; bit for bit :func:`dense_intruder_features` of ``sim``, since airspaces
+    are independent, an empty slot neither has intruders nor is one and the present-first
+    layout keeps the slot order that breaks ties (``tests/test_observation.py``).
+
+    ``out`` (optional): a zero ``[B, M, K·F]`` array (any float dtype) the features are written
+    into and returned; default a new float64 one."""
+    b, m = sim.present.shape
+    if out is None:
+        out = np.zeros((b, m, k * len(intruder_feature_names(kind))))
+    if k == 0:
+        return out
+    shared = getattr(sim, "present_cpa", None)
+    if kind != "basic" and shared is not None:
+        # The core's CPA of the present pairs (BatchedAirspace.present_cpa), which its
+        # reward terms may already have computed for this state: the same numbers.
+        for cpa in shared(lookahead_s):
+            cpa.view.slots.scatter_into(out, dense_intruder_features(
+                cpa.view, air, k, kind, lookahead_s, cpa=cpa[1:]))
+    else:
+        for group in present_groups(sim.present):
+            group.scatter_into(out, dense_intruder_features(PresentView(sim, group), air, k,
+                                                            kind, lookahead_s))
+    return out
+
+
+def dense_intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
+                            lookahead_s: float = 300.0, cpa: tuple | None = None
+                            ) -> np.ndarray:
+    """:func:`intruder_features` on every slot pair ``[B, M, M]`` of ``sim`` (the reference
+    that the compact path is checked against; ``sim`` may be a :class:`PresentView`).  The
+    aircraft with a finite ``sim.hdist_m`` to each other are intruders of each other.
+    ``cpa`` (optional): ``cpa_blocks(sim, air, lookahead_s)``, already computed."""
     names = intruder_feature_names(kind)
     b, m = sim.present.shape
     if k == 0:
@@ -170,7 +246,8 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
     if kk > 0:
         hd = sim.hdist_m
         if kind != "basic":
-            t_cpa, miss_h, miss_z, pred = cpa_blocks(sim, air, lookahead_s)
+            t_cpa, miss_h, miss_z, pred = cpa if cpa is not None else cpa_blocks(sim, air,
+                                                                                 lookahead_s)
             # Three tiers (absent aircraft have hd = inf and stay last): predicted C2 intrusions
             # by time to CPA; other approaching aircraft by how close their CPA comes
             # (max(miss_h/R_C2, |miss_z|/H_C2) >= 1: just-resolved conflicts first, which a
@@ -214,10 +291,19 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
 
 
 def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
-                 lookahead_s: float = 300.0) -> np.ndarray:
+                 lookahead_s: float = 300.0, departed: np.ndarray | None = None) -> np.ndarray:
     """``[B, M, obs_dim(k, kind)]`` float32 observations of every slot (zeros in empty
-    slots)."""
-    obs = own_features(sim, air)
+    slots).
+
+    ``departed`` (optional ``[B, M]`` bool): slots whose aircraft just left (the PettingZoo
+    face's final observations), observed too: their own features from their final state, no
+    intruders, and they are nobody's intruder (they are no longer in the airspace)."""
+    b, m = sim.present.shape
+    # Written into the float32 result directly (the same rounding as a float64 concatenation
+    # cast afterwards, without two [B, M, F] float64 copies of mostly empty slots).
+    obs = np.zeros((b, m, obs_dim(k, kind)), np.float32)
+    obs[..., :len(OWN_FEATURES)] = own_features(sim, air, None if departed is None
+                                                else sim.present | departed)
     if k > 0:
-        obs = np.concatenate([obs, intruder_features(sim, air, k, kind, lookahead_s)], axis=-1)
-    return obs.astype(np.float32, order="C")
+        intruder_features(sim, air, k, kind, lookahead_s, out=obs[..., len(OWN_FEATURES):])
+    return obs

@@ -6,7 +6,8 @@ the pairs within C1 or crash reach plus a :data:`NEIGHBOUR_SKIN_M` skin, maintai
 steps by :func:`neighbours`) with the same per-pair arithmetic as the dense formulas, scatters
 the ``[B, M, M]`` boolean matrices (``in_c1``, ``in_c2``, ``los_ever``) from it, counts new
 conflicts and applies the uncontrollable rule, and (optionally) the CPA prediction.  The dense
-``[B, M, M]`` views (:func:`dense_geometry`, :func:`cpa_dense`) are computed only on demand.
+``[B, M, M]`` views (:func:`dense_geometry`) and the CPA of the present pairs (:func:`cpa_present`)
+are computed only on demand.
 
 The functions take the :class:`~marl_atc.sim.core.BatchedAirspace` and read and write its
 arrays in place; its neighbour-list state is ``_nl`` (the list, or None), ``_nl_age`` (updates
@@ -16,15 +17,17 @@ since the last full rebuild) and ``_nl_dirty`` (``[B]``: airspaces whose list mu
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from .compact import present_groups
 from .kinematics import cpa_time_and_distance, horizontal_velocity, pair_delta, pairwise_delta
 from .layout import XY, XYZ
 
 if TYPE_CHECKING:
     from .core import BatchedAirspace
+    from .observation import PresentView
 
 #: Extra horizontal margin of the neighbour list beyond the largest distance a step looks at
 #: (C1 or the crash reach).  Aircraft move at most ``speed_max·dt`` per step, so a list stays
@@ -300,32 +303,73 @@ def _predict_conflicts(sim: BatchedAirspace) -> None:
 
 
 # ------------------------------------------------------------------ dense views, on demand
-def dense_geometry(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray,
-                   present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(hdist_m, dz_abs_m)`` ``[B, M, M]`` of the positions ``[B, M]``: the horizontal
-    distance of each pair of present aircraft (+inf otherwise and on the diagonal) and the
-    absolute altitude difference of each slot pair (the dense formulas)."""
+def dense_hdist(x_m: np.ndarray, y_m: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """``[B, M, M]`` horizontal distance of each pair of present aircraft (+inf otherwise and
+    on the diagonal) from the positions ``[B, M]`` (the dense formula)."""
     dx = pairwise_delta(x_m)
     dy = pairwise_delta(y_m)
     hd = np.sqrt(dx * dx + dy * dy)
     valid = present[:, :, None] & present[:, None, :]
     diag = np.arange(present.shape[1])
     valid[:, diag, diag] = False
-    return np.where(valid, hd, np.inf), np.abs(pairwise_delta(z_m))
+    return np.where(valid, hd, np.inf)
 
 
-def cpa_dense(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(t_cpa_s, miss_h_m, miss_z_m, valid)`` ``[B, M, M]`` of the current state:
-    ``observation.cpa_blocks`` (lookahead ``cpa_lookahead_s``) and the present-pair mask;
-    computed once per state and cached in ``sim._cpa_cache`` (the predicted-separation
-    potential and the predicted-intrusion cost share it; :func:`update_pairs` drops it)."""
+def dense_geometry(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray,
+                   present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(hdist_m, dz_abs_m)`` ``[B, M, M]`` of the positions ``[B, M]``: :func:`dense_hdist`
+    and the absolute altitude difference of each slot pair (the dense formulas)."""
+    return dense_hdist(x_m, y_m, present), np.abs(pairwise_delta(z_m))
+
+
+class PresentCPA(NamedTuple):
+    """The straight-line CPA of one group of airspaces' present pairs (:func:`cpa_present`):
+    ``observation.cpa_blocks`` of the group's :class:`~marl_atc.sim.observation.PresentView`
+    (``view.slots``: its present-first layout), each ``[B_g, P, P]``."""
+
+    view: PresentView
+    t_cpa_s: np.ndarray
+    miss_h_m: np.ndarray
+    miss_z_m: np.ndarray
+    predicted: np.ndarray
+
+
+def cpa_present(sim: BatchedAirspace, lookahead_s: float | None = None) -> list[PresentCPA]:
+    """The CPA (lookahead ``lookahead_s``, default ``cpa_lookahead_s``) of every pair of
+    present aircraft of the current state, one :class:`PresentCPA` per group of airspaces of
+    ``compact.present_groups``.
+
+    Each pair's numbers are those of the dense ``[B, M, M]`` blocks (the same element-wise
+    operations); empty slots and empty airspaces, whose dense entries every caller masks out,
+    are left out.  Computed once per state and lookahead and cached in ``sim._cpa_cache``: the
+    predicted-separation potential, the predicted-intrusion cost and the observation's CPA
+    features share it; :func:`update_pairs` drops it."""
+    if lookahead_s is None:
+        lookahead_s = sim.config.cpa_lookahead_s
     if sim._cpa_cache is None:
-        from .observation import cpa_blocks
+        sim._cpa_cache = {}
+    blocks = sim._cpa_cache.get(lookahead_s)
+    if blocks is None:
+        from .observation import PresentView, cpa_blocks
 
-        cfg = sim.config
-        p = sim.present
-        valid = p[:, :, None] & p[:, None, :] & ~np.eye(sim.n_slots, dtype=bool)
-        with np.errstate(invalid="ignore", divide="ignore"):   # empty slots: stale values
-            t, miss_h, miss_z, _ = cpa_blocks(sim, cfg.airspace, cfg.cpa_lookahead_s)
-        sim._cpa_cache = (t, miss_h, miss_z, valid)
-    return sim._cpa_cache
+        blocks = []
+        for group in present_groups(sim.present):
+            view = PresentView(sim, group)
+            with np.errstate(invalid="ignore", divide="ignore"):   # padding: empty slots
+                blocks.append(PresentCPA(view, *cpa_blocks(view, sim.config.airspace,
+                                                           lookahead_s)))
+        sim._cpa_cache[lookahead_s] = blocks
+    return blocks
+
+
+def present_pair_term(sim: BatchedAirspace, term) -> np.ndarray:
+    """``[B, M]``: ``term(t_cpa_s, miss_h_m, miss_z_m, valid) -> [B_g, P]`` of every group of
+    :func:`cpa_present` (``valid``: ``PresentSlots.pair_valid``) scattered into its slots, 0
+    in empty slots (which have no pair)."""
+    out = np.zeros(sim.present.shape)
+    for cpa in cpa_present(sim):
+        group = cpa.view.slots
+        with np.errstate(invalid="ignore", divide="ignore"):   # padding holds stale values
+            group.scatter_into(out, term(cpa.t_cpa_s, cpa.miss_h_m, cpa.miss_z_m,
+                                         group.pair_valid()))
+    return out

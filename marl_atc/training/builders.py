@@ -140,12 +140,19 @@ def build_optimizer(training: TrainingConfig, modules: Modules) -> torch.optim.A
     ])
 
 
-def build_collector(cfg: TrainConfig, env_maker, policy: ProbabilisticActor):
+def build_collector(cfg: TrainConfig, env_maker, policy: ProbabilisticActor,
+                    reuse_batch: bool = False):
     """A synchronous collector yielding ``[B, T]`` batches (``T = training.steps_per_batch``).
 
     ``sync`` runs in this process over the batched env (one ``env.step`` advances all B
     airspaces).  ``ray`` hands ``num_collectors`` env constructors to TorchRL's Ray collector
     (``Collector(backend="ray", sync=True)``); each worker then steps its own batched env.
+
+    ``reuse_batch`` (``sync`` only): yield the collector's own rollout buffer, which the next
+    batch overwrites, instead of a copy of it (TorchRL's ``return_same_td``) - for a caller
+    that is done with each batch before it asks for the next, as the training loop is.  The
+    copy is of every ``[B, T, M, M]`` adjacency, root and next (M = 128 slots on Poisson
+    training traffic), so skipping it saves a large part of collection.
     """
     from torchrl.collectors import Collector
 
@@ -155,7 +162,7 @@ def build_collector(cfg: TrainConfig, env_maker, policy: ProbabilisticActor):
                   storing_device=cfg.device, exploration_type=InteractionType.RANDOM,
                   auto_register_policy_transforms=False)
     if training.collector_backend == "sync":
-        return Collector(env_maker(), policy, **kwargs)
+        return Collector(env_maker(), policy, return_same_td=reuse_batch, **kwargs)
     # frames_per_batch is the total over workers; the Ray collector splits it evenly.
     kwargs["frames_per_batch"] = frames * training.num_collectors
     # RayCollector does not take the single collector's options itself: they go to the Collector

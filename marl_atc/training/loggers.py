@@ -56,7 +56,7 @@ class EpisodeTracker:
         term = nxt.get(K.TERMINATED_KEY).squeeze(-1).cpu() & mask
         crashed = term & (reward <= self.crash_threshold)
         next_mask = nxt.get(K.MASK_KEY).cpu()
-        in_c2 = (nxt.get(K.ADJ_C2_KEY).cpu() & next_mask.unsqueeze(-1)).any(-1) & next_mask
+        in_c2 = nxt.get(K.ADJ_C2_KEY).cpu().any(-1) & next_mask
         per_step = {
             "return": torch.where(mask, reward, 0.0).sum(-1),
             "aircraft": slot_done.sum(-1).double(),

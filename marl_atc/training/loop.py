@@ -272,7 +272,8 @@ def _run(cfg, env, env_maker, modules, loss, optimizer, counters, logger, checkp
     t = cfg.training
     device = next(modules.actor_net.parameters()).device
     if t.collector_backend == "sync":
-        collector = build_collector(cfg, lambda: env, modules.policy)
+        # Each batch is consumed within its iteration: the collector need not copy it.
+        collector = build_collector(cfg, lambda: env, modules.policy, reuse_batch=True)
     else:
         env.close()
         collector = build_collector(cfg, env_maker, modules.policy)

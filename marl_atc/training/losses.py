@@ -7,6 +7,9 @@ every loss mean (``loss_mask_key``).
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -58,13 +61,12 @@ def fill_values(critic: TensorDictModuleBase, batch: TensorDictBase) -> TensorDi
     need_next = batch.get(("next", "done")).reshape(b, t).clone()
     need_next[:, -1] = True
     keys = critic.in_keys
-    states = torch.cat([batch.select(*keys).reshape(-1),
-                        batch.get("next").select(*keys)[need_next]], dim=0)
-    values = critic(states).get(VALUE_KEY)
-    v_root = values[:b * t].unflatten(0, (b, t))
+    # Two calls rather than one on the concatenated states: concatenating would copy every
+    # [M, M] adjacency of the batch once more (the critic is per sample, so this is the same).
+    v_root = critic(batch.select(*keys)).get(VALUE_KEY)
     v_next = torch.empty_like(v_root)
     v_next[:, :-1] = v_root[:, 1:]
-    v_next[need_next] = values[b * t:]
+    v_next[need_next] = critic(batch.get("next").select(*keys)[need_next]).get(VALUE_KEY)
     batch.set(VALUE_KEY, v_root)
     batch.set(("next", VALUE_KEY), v_next)
     return batch
@@ -90,29 +92,52 @@ def compute_advantage(loss: LossModule, batch: TensorDictBase, training: Trainin
     return batch
 
 
-def anchor_kl(actor_net: torch.nn.Module, data: TensorDictBase) -> Tensor:
+def anchor_kl(actor_net: torch.nn.Module, data: TensorDictBase,
+              logits: Tensor | None = None) -> Tensor:
     """Mean over present aircraft of KL(π_anchor ‖ π_θ) over the valid actions.
 
     ``data`` holds the frozen anchor's logits under :data:`ANCHOR_LOGITS_KEY` (written by
-    :func:`compute_advantage`); π_θ is ``actor_net`` on the same states, with gradient.
+    :func:`compute_advantage`); π_θ is ``actor_net`` on the same states, with gradient, or
+    ``logits`` ``[..., M, 7]`` when given (the actor's output on ``data``, e.g. from the loss's
+    own actor pass).
     """
-    logits = actor_net(*(data.get(k) for k in NET_IN_KEYS))
-    valid = data.get(K.ACTION_MASK_KEY)
-    log_p = torch.log_softmax(logits.masked_fill(~valid, float("-inf")), dim=-1)
-    log_q = torch.log_softmax(data.get(ANCHOR_LOGITS_KEY).masked_fill(~valid, float("-inf")),
-                              dim=-1)
-    zero = torch.zeros((), dtype=log_p.dtype)
-    kl = torch.where(valid, log_q.exp() * (log_q - log_p), zero).sum(dim=-1)   # [..., M]
+    if logits is None:
+        logits = actor_net(*(data.get(k) for k in NET_IN_KEYS))
     mask = data.get(K.MASK_KEY)
-    return torch.where(mask, kl, zero).sum() / mask.sum().clamp_min(1)
+    # On the present aircraft's rows [N, 7] only: most slots of Poisson traffic are empty, and
+    # a softmax over 7 actions costs about as much per row as the network's output layer.
+    valid = data.get(K.ACTION_MASK_KEY)[mask]
+    log_p = torch.log_softmax(logits[mask].masked_fill(~valid, float("-inf")), dim=-1)
+    log_q = torch.log_softmax(data.get(ANCHOR_LOGITS_KEY)[mask].masked_fill(~valid,
+                                                                            float("-inf")), dim=-1)
+    zero = torch.zeros((), dtype=log_p.dtype)
+    kl = torch.where(valid, log_q.exp() * (log_q - log_p), zero).sum(dim=-1)   # [N]
+    return kl.sum() / max(1, kl.numel())
+
+
+@contextlib.contextmanager
+def _outputs_of(net: torch.nn.Module) -> Iterator[list[Tensor]]:
+    """Collect the outputs of every ``net`` forward inside the block (a forward hook)."""
+    outputs: list[Tensor] = []
+    handle = net.register_forward_hook(lambda _net, _args, out: outputs.append(out))
+    try:
+        yield outputs
+    finally:
+        handle.remove()
 
 
 def _step(loss: LossModule, optimizer: torch.optim.Optimizer, modules: Modules,
           data: TensorDictBase, max_grad_norm: float, anchor_coef: float = 0.0
           ) -> dict[str, float]:
-    out = dict(loss(data))
     if anchor_coef > 0:
-        out["loss_anchor"] = anchor_coef * anchor_kl(modules.actor_net, data)
+        # TorchRL's loss runs the actor once on ``data``'s states; the anchor KL reuses those
+        # logits (the same numbers as a second pass, and one actor forward and backward fewer).
+        with _outputs_of(modules.actor_net) as logits:
+            out = dict(loss(data))
+        out["loss_anchor"] = anchor_coef * anchor_kl(
+            modules.actor_net, data, logits[0] if len(logits) == 1 else None)
+    else:
+        out = dict(loss(data))
     total = sum(v for k, v in out.items() if k.startswith("loss_"))
     optimizer.zero_grad(set_to_none=True)
     total.backward()
@@ -142,7 +167,9 @@ def update(loss: LossModule, optimizer: torch.optim.Optimizer, modules: Modules,
     if training.algorithm == "a2c":
         return _step(loss, optimizer, modules, batch, training.max_grad_norm,
                      training.anchor_kl_coef)
-    flat = batch.reshape(-1)
+    # The loss reads the root states and the stored advantages and targets only: leaving the
+    # next states out halves what every minibatch copies (adjacencies are [M, M] per sample).
+    flat = batch.exclude("next").reshape(-1)
     n = flat.shape[0]
     sums: dict[str, float] = {}
     count = 0
