@@ -342,10 +342,16 @@ class TrainConfig:
 
 
 def config_to_dict(cfg: Any) -> dict[str, Any]:
-    """A plain, picklable dict of a (nested) config dataclass, as stored in checkpoints."""
+    """A plain, picklable dict of a (nested) config dataclass, as stored in checkpoints.  An
+    ``obs`` field is stored in its own plain-data form (``ObsSpec.to_dict``: opt-in flags only
+    when set, so a default observation is stored as before they existed)."""
     if not is_dataclass(cfg):
         raise TypeError(f"expected a config dataclass, got {type(cfg).__name__}")
-    return asdict(cfg)
+    out = asdict(cfg)
+    obs = getattr(cfg, "obs", None)
+    if hasattr(obs, "to_dict"):
+        out["obs"] = obs.to_dict()
+    return out
 
 
 def _from_dict(cls: type, data: dict[str, Any], where: str) -> Any:
