@@ -21,11 +21,11 @@ if [ ! -x .venv/bin/python ]; then
   .venv/bin/pip install -q -e '.[test]'
 fi
 run_dir=runs/quickstart
-shipped=results/learned-avoidance/checkpoints/gat-avoid_gat_free_seed0.pt
+shipped=results/learned-control/checkpoints/gat-distil_goalhold_body_seed0.pt
 rm -rf "$run_dir"
 .venv/bin/python train/train.py variant=dagger_k0 training=grid hydra.run.dir="$run_dir"
 .venv/bin/python eval/evaluate.py checkpoints="[$run_dir/final.pt,$shipped]" learned_density=all \
-    baselines="[noop,nominal,mvp]" densities="[1.0]" seeds="[0,1]" duration_s=7200 \
+    baselines="[noop,nominal,mvp,mvp_goalhold]" densities="[1.0]" seeds="[0,1]" duration_s=7200 \
     out_dir=results/quickstart overwrite=true
 cat >> results/quickstart/summary.md <<'EOF'
 
@@ -35,10 +35,12 @@ cat >> results/quickstart/summary.md <<'EOF'
   resolver with the paper's observation. It learns MVP's navigation (few extra maneuvers, high
   correct-exit rate) but not its avoidance: about the nominal controller's share of conflicts
   solved. That is the known limit of imitation with this observation (docs/variants.md).
-- **GAT-avoid_gat_free** is the shipped learned-avoidance policy (training seed 0 of 5; recipe
-  `variant=avoid_gat_free`, ~15 minutes of one core of PPO per seed after the imitation): the best pure learned row of
-  `results/learned-avoidance/` (24-hour days, 25 runs per cell; README "Results").
-- **noop / nominal / mvp** are the rule-based baselines. Two 2-hour days are a demonstration,
+- **GAT-distil_goalhold_body** is the shipped learned policy (training seed 0 of 5; recipe
+  `variant=distil_goalhold_body`: DAgger from the memoryless MVP with own summaries and
+  heading-frame intruder features): the best pure learned row of `results/learned-control/`
+  (82.5 % of potential conflicts solved at 1x on 24-hour days, 25 runs; README "Results").
+- **noop / nominal / mvp / mvp_goalhold** are the rule-based baselines (`mvp_goalhold`: MVP
+  whose hold is decided from the present geometry, the shipped policy's teacher). Two 2-hour days are a demonstration,
   not the protocol: the first hour starts from an empty sky, so every figure here is kinder
   than on the 24-hour day.
 EOF
