@@ -263,6 +263,18 @@ from .options import build_config
 
 AGENT_PREFIX = "aircraft_"
 #: Per-aircraft columns of ``state()``.
+def did_you_mean(name: Any, candidates: list[str]) -> str:
+    """``"; did you mean 'a', 'b'?"`` for the names of ``candidates`` closest to ``name``, or
+    ``""`` when none is close."""
+    close = difflib.get_close_matches(str(name), candidates, n=3)
+    return f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+
+
+def not_live_error(agent: Any, why: str) -> ValueError:
+    """The error of an action addressed to ``agent``, which is not a live agent (``why``)."""
+    return ValueError(f"step() got an action for {agent!r}, which is not a live agent ({why})")
+
+
 STATE_FEATURES = (*OWN_FEATURES, "present", "controllable")
 #: Keys of ``infos[agent]`` (besides ``action_mask``): the raw physical state, SI units.
 INFO_KEYS = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "desired_alt_m",
@@ -430,11 +442,8 @@ class AirspaceParallelEnv(ParallelEnv):
             why = ("it already left the airspace" if agent_id < int(self.sim.n_spawned[0])
                    else "it has not entered yet")
         else:
-            close = difflib.get_close_matches(str(agent), self.agents, n=3)
-            why = "no such agent" + (f"; did you mean {', '.join(map(repr, close))}?"
-                                     if close else "")
-        return ValueError(f"step() got an action for {agent!r}, which is not a live agent "
-                          f"({why})")
+            why = "no such agent" + did_you_mean(agent, self.agents)
+        return not_live_error(agent, why)
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None

@@ -52,7 +52,6 @@ empty).
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping
 from typing import Any
 
@@ -70,6 +69,8 @@ from .airspace import (
     INFO_KEYS,
     STATE_FEATURES,
     AirspaceParallelEnv,
+    did_you_mean,
+    not_live_error,
     parse_action,
 )
 from .options import build_config
@@ -234,11 +235,8 @@ class FixedAgentParallelEnv(ParallelEnv):
         if agent in self._possible:
             why = "the episode is over; call reset()"
         else:
-            close = difflib.get_close_matches(str(agent), self.possible_agents, n=3)
-            why = "no such slot" + (f"; did you mean {', '.join(map(repr, close))}?"
-                                    if close else "")
-        return ValueError(f"step() got an action for {agent!r}, which is not a live agent "
-                          f"({why})")
+            why = "no such slot" + did_you_mean(agent, self.possible_agents)
+        return not_live_error(agent, why)
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None

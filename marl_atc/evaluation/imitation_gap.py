@@ -95,8 +95,8 @@ def agreement(teacher, student, density: float = 1.0, hours: float = 1.0,
     sim.reset(seeds=seeds)
     teacher.reset(sim, seeds)
     student.reset(sim, seeds)
-    counts = np.zeros(7, np.int64)   # all, agree, resolve, agree_resolve, hold, agree_hold, conf
-    agree_conf = 0
+    # all, agree, resolve, agree_resolve, hold, agree_hold, conflict, agree_conflict
+    counts = np.zeros(8, np.int64)
     with torch.no_grad():
         while not sim.done.all():
             label = teacher.act(sim)
@@ -107,9 +107,8 @@ def agreement(teacher, student, density: float = 1.0, hours: float = 1.0,
             conflict = resolve & teacher.last_in_conflict
             hold = resolve & ~teacher.last_in_conflict
             for k, m in enumerate((live, same, resolve, same & resolve, hold, same & hold,
-                                   conflict)):
+                                   conflict, same & conflict)):
                 counts[k] += int(np.count_nonzero(m))
-            agree_conf += int(np.count_nonzero(same & conflict))
             sim.step(label)
 
     def share(num, den):
@@ -119,5 +118,5 @@ def agreement(teacher, student, density: float = 1.0, hours: float = 1.0,
                      all_steps=share(counts[1], counts[0]),
                      resolution_steps=share(counts[3], counts[2]),
                      hold_steps=share(counts[5], counts[4]),
-                     conflict_steps=share(agree_conf, counts[6]),
+                     conflict_steps=share(counts[7], counts[6]),
                      hold_share=share(counts[4], counts[2]))
