@@ -427,3 +427,36 @@ def test_predicted_separation_potential_against_loop_and_in_reward():
     assert res.reward[0, 0] == pytest.approx(0.99 * sim.phi[0, 0] - (-2.0), abs=1e-9)
     with pytest.raises(ValueError, match="predicted_conflict_potential"):
         RewardConfig(predicted_conflict_potential=-1.0).validate()
+
+
+@pytest.mark.parametrize("copier", ["pickle", "deepcopy"])
+@pytest.mark.parametrize("fixed_agents", [False, True])
+def test_env_copied_mid_episode_flies_on_like_the_original(copier, fixed_agents):
+    """A pickled (SuperSuit's ``concat_vec_envs_v1`` cloudpickles its env) or deep-copied env
+    continues exactly as the original: the simulator's per-slot row views are re-bound to the
+    copied buffers, not copied into arrays that the buffers no longer write."""
+    import copy
+    import pickle
+
+    import marl_atc
+
+    env = marl_atc.parallel_env(step_limit=40, fixed_agents=fixed_agents)
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        env.step({a: int(rng.integers(7)) for a in env.agents})
+    twin = pickle.loads(pickle.dumps(env)) if copier == "pickle" else copy.deepcopy(env)
+    assert twin.sim.x_m.base is twin.sim._fbuf                  # a view again, of the copy
+    for _ in range(40):
+        if not env.agents:
+            break
+        actions = {a: int(rng.integers(7)) for a in env.agents}
+        out, out_twin = env.step(actions), twin.step(dict(actions))
+        for d, d_twin in zip(out[:4], out_twin[:4], strict=True):
+            assert d.keys() == d_twin.keys()
+            for a in d:
+                np.testing.assert_array_equal(d[a], d_twin[a])
+    assert not env.agents and not twin.agents
+    obs, _ = env.reset(seed=5)
+    obs_twin, _ = twin.reset(seed=5)
+    assert obs.keys() == obs_twin.keys() and len(obs) > 0

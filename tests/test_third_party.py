@@ -1,7 +1,11 @@
-"""Third-party MARL libraries on the PettingZoo env: RLlib's multi-agent PPO (``[rllib]`` extra).
+"""Third-party MARL libraries on the PettingZoo env: RLlib's multi-agent PPO (``[rllib]`` extra)
+on the dynamic env; TorchRL's multi-agent PPO and Stable-Baselines3 PPO through SuperSuit
+(``[sb3]`` extra) on the fixed-agent view.
 
-Skipped where RLlib is not installed.  The env's aircraft enter and leave mid-episode; RLlib
-sees it through ``marl_atc.env.rllib.RLlibAirspaceEnv``.
+Each library's test skips where it is not installed.  The env's aircraft enter and leave
+mid-episode; RLlib sees it through ``marl_atc.env.rllib.RLlibAirspaceEnv``, TorchRL and SB3
+through ``marl_atc.parallel_env(..., fixed_agents=True)``.  Run the slow ones with
+``python -m pytest tests/test_third_party.py -m slow -p no:xdist``.
 """
 
 from __future__ import annotations
@@ -47,16 +51,18 @@ def test_rllib_adapter_has_spaces_for_late_aircraft():
     assert seen - at_reset, "no aircraft entered mid-episode"
 
 
-def _run_script(*args: str) -> list[dict[str, float]]:
+def _run_script(script: str, *args: str, first: int = 1) -> list[dict[str, float]]:
+    """Run ``train/<script>`` and parse its ``iteration k: key=value ...`` lines, numbered from
+    ``first``."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-    proc = subprocess.run([sys.executable, str(ROOT / "train" / "rllib_ppo.py"), *args],
+    proc = subprocess.run([sys.executable, str(ROOT / "train" / script), *args],
                           capture_output=True, text=True, timeout=600, env=env, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-4000:]
     rows = []
     for line in proc.stdout.splitlines():
         m = re.match(r"iteration (\d+): (.*)", line)
         if m:
-            assert int(m.group(1)) == len(rows) + 1
+            assert int(m.group(1)) == len(rows) + first
             rows.append({k: float(v) for k, v in (kv.split("=") for kv in m.group(2).split())})
     return rows
 
@@ -66,7 +72,8 @@ def test_rllib_multi_agent_ppo_trains_on_short_episodes():
     """``train/rllib_ppo.py`` as a user runs it: three PPO iterations, one shared policy, on
     10-minute Poisson episodes (one pair at reset, more pairs entering all the time)."""
     pytest.importorskip("ray.rllib")
-    rows = _run_script("--iterations", "3", "--traffic", "poisson", "--density", "2",
+    rows = _run_script("rllib_ppo.py", "--iterations", "3", "--traffic", "poisson",
+                       "--density", "2",
                        "--duration-s", "600", "--train-batch-size", "256",
                        "--minibatch-size", "64", "--num-epochs", "2", "--seed", "0",
                        "--num-cpus", "2")
@@ -83,3 +90,79 @@ def test_rllib_multi_agent_ppo_trains_on_short_episodes():
     # the pair present at reset were sampled: aircraft entering mid-episode were trained on.
     assert last["aircraft_steps"] > 3 * 256
     assert last["aircraft_names"] > 4
+
+
+# ------------------------------------------------------------ fixed-agent view: TorchRL, SB3
+#: Two aircraft far apart, each off its desired altitude, speed and heading: no conflicts, so a
+#: few PPO iterations visibly learn to steer toward the goal (the training traffic's crashes
+#: need far more samples before its returns move).
+OFF_GOAL_SCENARIO = """\
+- {x_m: -60000, y_m: -60000, z_m: 8000, heading_deg: 90, speed_mps: 230,
+   desired_alt_m: 8500, desired_speed_mps: 240, desired_heading_deg: 120}
+- {x_m: -60000, y_m: 60000, z_m: 8000, heading_deg: 90, speed_mps: 230,
+   desired_alt_m: 7500, desired_speed_mps: 220, desired_heading_deg: 60}
+"""
+#: Shared flags of the two fixed-view tests: 24-step episodes of the scenario above.
+FIXED_VIEW_ARGS = ("--n-slots", "2", "--step-limit", "24", "--lr", "3e-3", "--gamma", "0.9",
+                   "--seed", "0")
+
+
+def _check_learns(rows: list[dict[str, float]], loss_keys: tuple[str, ...]) -> None:
+    """Losses finite and moving; the return of the batches the policy collected, and its
+    greedy return on the fixed evaluation episode (row 0: before training), both rise."""
+    before, trained = rows[0], rows[1:]
+    for row in trained:
+        for key in loss_keys:
+            assert math.isfinite(row[key]), (key, row)
+    for key in loss_keys:
+        assert len({row[key] for row in trained}) == len(trained), (key, trained)
+    collected = [row["reward_per_aircraft_step"] for row in trained]
+    assert sum(collected[-3:]) / 3 > collected[0] + 0.01, collected
+    assert trained[-1]["eval_return"] > before["eval_return"] + 1.0, (before, trained[-1])
+
+
+@pytest.mark.slow
+def test_torchrl_mappo_learns_on_the_fixed_agent_view(tmp_path):
+    """``train/torchrl_mappo.py`` as a user runs it: TorchRL's MAPPO (``PettingZooWrapper``,
+    ``MultiAgentMLP``, ``ClipPPOLoss``, GAE, collector) on the fixed-agent view."""
+    pytest.importorskip("torchrl.envs.libs.pettingzoo")
+    scenario = tmp_path / "off_goal.yaml"
+    scenario.write_text(OFF_GOAL_SCENARIO)
+    rows = _run_script("torchrl_mappo.py", "--scenario", str(scenario), *FIXED_VIEW_ARGS,
+                       "--iterations", "6", "--frames-per-batch", "240",
+                       "--minibatch-size", "60", "--num-epochs", "4", "--lmbda", "0.8",
+                       first=0)
+    assert len(rows) == 7
+    _check_learns(rows, ("loss_objective", "loss_critic", "loss_entropy"))
+    entropy = [-row["loss_entropy"] for row in rows[1:]]   # entropy_coef * entropy
+    assert entropy[-1] < entropy[0], entropy               # the policy sharpens
+
+
+@pytest.mark.slow
+def test_sb3_ppo_through_supersuit_learns_on_the_fixed_agent_view(tmp_path):
+    """``train/sb3_ppo.py`` as a user runs it: SB3's PPO on SuperSuit's parameter-sharing vector
+    env over the fixed-agent view (``[sb3]`` extra)."""
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("supersuit")
+    scenario = tmp_path / "off_goal.yaml"
+    scenario.write_text(OFF_GOAL_SCENARIO)
+    rows = _run_script("sb3_ppo.py", "--scenario", str(scenario), *FIXED_VIEW_ARGS,
+                       "--iterations", "12", "--n-steps", "120", "--batch-size", "60",
+                       "--n-epochs", "4", first=0)
+    assert len(rows) == 13
+    _check_learns(rows, ("loss", "policy_loss", "value_loss", "entropy_loss"))
+    assert rows[-1]["entropy_loss"] > rows[1]["entropy_loss"]   # -entropy: the policy sharpens
+
+
+@pytest.mark.parametrize("script", ["torchrl_mappo.py", "sb3_ppo.py"])
+def test_fixed_view_scripts_help_and_bad_input(script):
+    """``--help`` works without the extras; a bad flag value is a clear argparse error."""
+    run = [sys.executable, str(ROOT / "train" / script)]
+    proc = subprocess.run([*run, "--help"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and "--scenario" in proc.stdout and "--n-slots" in proc.stdout
+    proc = subprocess.run([*run, "--iterations", "0"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and "positive integer" in proc.stderr
+    proc = subprocess.run([*run, "--scenario", "no/such.yaml"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and "no such file" in proc.stderr

@@ -21,6 +21,8 @@ from __future__ import annotations
 import argparse
 import math
 
+from marl_atc.env.train_scripts import add_env_arguments, env_kwargs
+
 ENV_NAME = "marl_atc_airspace"
 POLICY = "aircraft"
 
@@ -28,16 +30,7 @@ POLICY = "aircraft"
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--iterations", type=int, default=10, help="RLlib train() calls")
-    p.add_argument("--traffic", choices=["training", "poisson"], default="training",
-                   help="the paper's training scenario, or Poisson traffic (--density)")
-    p.add_argument("--density", type=float, default=1.0,
-                   help="Poisson traffic density (1.0 = 1300 flights/day)")
-    p.add_argument("--duration-s", type=float, default=3600.0,
-                   help="Poisson episode length in seconds")
-    p.add_argument("--step-limit", type=int, default=None,
-                   help="training traffic: truncate episodes after this many steps")
-    p.add_argument("--n-intruders", type=int, default=4,
-                   help="nearest intruders in each observation")
+    add_env_arguments(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--train-batch-size", type=int, default=2000,
                    help="env steps per iteration")
@@ -54,14 +47,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def env_config(args: argparse.Namespace) -> dict:
-    """Keyword arguments of ``marl_atc.parallel_env``."""
-    # ObsSpec.to_dict() form: env_config stays plain data (parallel_env accepts either).
-    cfg = {"traffic": args.traffic, "obs": {"n_intruders": args.n_intruders}}
-    if args.traffic == "poisson":
-        cfg.update(density=args.density, duration_s=args.duration_s)
-    elif args.step_limit is not None:
-        cfg["step_limit"] = args.step_limit
-    return cfg
+    """Keyword arguments of ``marl_atc.parallel_env`` (plain data, as RLlib's env_config)."""
+    return env_kwargs(args)
 
 
 def build_config(args: argparse.Namespace):
@@ -99,12 +86,12 @@ def summarize(result: dict) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> list[dict[str, float]]:
+    args = parse_args(argv)     # first: --help and bad flags need no Ray
     import ray
     from ray.tune.registry import register_env
 
     from marl_atc.env.rllib import make_rllib_env
 
-    args = parse_args(argv)
     register_env(ENV_NAME, make_rllib_env)
     if args.address:
         ray.init(address=args.address)

@@ -48,6 +48,23 @@ empty).
 
 ``state()`` is ``[N · 11]``: per slot the 9 own features, ``present`` and ``controllable``
 (zeros for an empty slot), in slot order.
+
+Per library (tested in ``tests/test_fixed_agents.py`` and ``tests/test_third_party.py``):
+
+* **TorchRL** ``PettingZooWrapper`` (``train/torchrl_mappo.py``): one group ``slot``; the
+  infos' ``action_mask`` becomes ``("slot", "action_mask")`` (a ``MaskedCategorical`` over it);
+  the episode end is the wrapper's ``done`` (``done_on_any`` and all-done agree); an aircraft's
+  exit or crash is not a done, so the script or-s ``info.ended_terminated`` into
+  ``("next", "slot", "terminated"/"done")`` before GAE and masks the loss to occupied slots;
+  at the step limit ``truncated`` bootstraps.
+* **Stable-Baselines3 via SuperSuit** (``train/sb3_ppo.py``): ``pettingzoo_env_to_vec_env_v1``
+  makes each slot a vector entry and resets all at the episode end; SuperSuit folds
+  ``truncated`` into ``done`` and passes no masks (SB3 samples all 7 actions; the env ignores
+  them for empty slots), so the script's ``AircraftEnds`` wrapper sets SB3's
+  ``TimeLimit.truncated`` from ``ended_truncated`` (bootstrap at the step limit) and marks a
+  slot ``done`` at ``ended_terminated`` (its aircraft's return stops there).
+  ``concat_vec_envs_v1`` cloudpickles the env, which the simulator supports (its row views are
+  re-bound on unpickling).
 """
 
 from __future__ import annotations

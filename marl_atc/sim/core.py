@@ -167,10 +167,7 @@ class BatchedAirspace:
         self._ibuf[:] = INT_INIT
         self._bbuf = np.zeros((len(BOOL_SLOTS), b, m), bool)
         self._pbuf = np.zeros((len(PAIR_SLOTS), b, m, m), bool)
-        for buf, names in ((self._fbuf, FLOAT_SLOTS), (self._ibuf, INT_SLOTS),
-                           (self._bbuf, BOOL_SLOTS), (self._pbuf, PAIR_SLOTS)):
-            for k, name in enumerate(names):
-                setattr(self, name, buf[k])
+        self._bind_row_views()
         self._next = np.empty((len(DYN_SLOTS), b, m))   # the next dynamic state, per step
         self.phi = np.zeros((b, m))
         self.controllable = np.zeros((b, m), bool)
@@ -190,6 +187,32 @@ class BatchedAirspace:
         self._nl_dirty = np.ones(b, bool)
         self._pp_cache = None     # present-pair indices of the CPA prediction, per presence
         self._cpa_cache = None    # CPA of the present pairs per lookahead (pairs.cpa_present)
+
+    def _row_views(self):
+        """``(buffer, names)`` of the stacked buffers whose rows are public attributes."""
+        return ((self._fbuf, FLOAT_SLOTS), (self._ibuf, INT_SLOTS), (self._bbuf, BOOL_SLOTS),
+                (self._pbuf, PAIR_SLOTS))
+
+    def _bind_row_views(self) -> None:
+        """Point each public per-slot attribute (``x_m``, ``present``, ...) at its buffer row."""
+        for buf, names in self._row_views():
+            for k, name in enumerate(names):
+                setattr(self, name, buf[k])
+
+    def __getstate__(self) -> dict:
+        # Pickle and deepcopy copy each array on its own, so the row views would come back as
+        # independent arrays that the buffer writes no longer reach (a copied env then resets
+        # to an empty sector: SuperSuit's concat_vec_envs_v1 cloudpickles the env it is given).
+        # The rows are left out here and re-bound to the copied buffers in __setstate__.
+        state = self.__dict__.copy()
+        for _, names in self._row_views():
+            for name in names:
+                state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_row_views()
 
     def _grow(self, m_new: int) -> None:
         """Pad every per-slot array to ``m_new`` slots (new slots empty)."""

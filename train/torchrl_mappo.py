@@ -1,0 +1,250 @@
+"""Multi-agent PPO from TorchRL on the fixed-agent view: one MLP policy shared by all slots.
+
+TorchRL's own multi-agent PPO recipe (``PettingZooWrapper``, ``MultiAgentMLP``, ``ClipPPOLoss``,
+``GAE``, a collector: ``SyncDataCollector``, ``Collector`` since torchrl 0.13) on
+``marl_atc.parallel_env(..., fixed_agents=True)``, as a TorchRL user would write it; no extra
+package (torchrl is a dependency)::
+
+    python train/torchrl_mappo.py --iterations 20                   # training traffic, MAPPO
+    python train/torchrl_mappo.py --critic local                    # IPPO: per-slot critic
+    python train/torchrl_mappo.py --traffic poisson --density 1.5 --duration-s 3600
+    python train/torchrl_mappo.py --iterations 4 --frames-per-batch 400 --step-limit 100 \
+        --minibatch-size 100 --num-epochs 4                         # the test: seconds
+
+What the recipe adapts to this env (the env card's "Fixed-agent view"):
+
+* the action mask: the wrapper reads ``infos[slot]["action_mask"]`` into
+  ``("slot", "action_mask")``; the policy is a ``MaskedCategorical`` over it, so an empty slot
+  always takes no-op (log-prob 0: no policy gradient from it);
+* empty slots: the loss is a mean over occupied slots only (``loss_mask_key``, from the
+  observation's ``active`` flag), so value and entropy terms see aircraft, not padding;
+* aircraft ends: a slot stays alive when its aircraft exits or crashes, so the slot's
+  ``("next", "slot", "terminated"/"done")`` are or-ed with ``info.ended_terminated`` before GAE:
+  an aircraft's return stops at its end (the per-aircraft objective) instead of flowing into the
+  next aircraft of the slot; at the step limit the wrapper's ``truncated`` bootstraps.
+
+The critic is centralised (MAPPO, all slots' observations) unless ``--critic local`` (IPPO).
+Each iteration prints one line: PPO's mean losses over the iteration's minibatches, the mean
+reward per aircraft-step of the batch it trained on (collected by the current policy), the mean
+return of episodes that ended in the batch (summed over slots; nan if none), the greedy
+policy's return on one fixed evaluation episode (``--eval-seed``; line 0: before training; the
+same traffic each time, so it moves with the policy only) and frames so far.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from marl_atc.env.train_scripts import add_env_arguments, env_kwargs, greedy_return, positive_int
+
+GROUP = "slot"
+ACTIVE_KEY = (GROUP, "active")
+LOG_PROB_KEY = (GROUP, "action_log_prob")
+ADVANTAGE_KEY = (GROUP, "advantage")
+LOSS_TERMS = ("loss_objective", "loss_critic", "loss_entropy")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--iterations", type=positive_int, default=10,
+                   help="collect-then-train rounds")
+    add_env_arguments(p, fixed_agents=True, step_limit=200)
+    p.add_argument("--frames-per-batch", type=positive_int, default=2000,
+                   help="env steps collected per iteration (each has n_slots agent-steps)")
+    p.add_argument("--minibatch-size", type=positive_int, default=200,
+                   help="env steps per SGD minibatch")
+    p.add_argument("--num-epochs", type=positive_int, default=4, help="passes over a batch")
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--clip-epsilon", type=float, default=0.2)
+    p.add_argument("--entropy-coef", type=float, default=0.01)
+    p.add_argument("--gamma", type=float, default=0.99)
+    p.add_argument("--lmbda", type=float, default=0.95, help="GAE lambda")
+    p.add_argument("--max-grad-norm", type=float, default=1.0)
+    p.add_argument("--hidden", type=positive_int, default=64, help="MLP width (2 layers)")
+    p.add_argument("--critic", choices=["centralised", "local"], default="centralised",
+                   help="MAPPO (critic sees every slot) or IPPO (critic sees its own slot)")
+    p.add_argument("--seed", type=int, default=0, help="env and torch seed")
+    p.add_argument("--eval-seed", type=int, default=None,
+                   help="seed of the one evaluation episode (default: 1000 + --seed)")
+    p.add_argument("--num-threads", type=positive_int, default=1, help="torch CPU threads")
+    args = p.parse_args(argv)
+    if args.eval_seed is None:
+        args.eval_seed = 1000 + args.seed
+    if args.minibatch_size > args.frames_per_batch:
+        p.error(f"--minibatch-size ({args.minibatch_size}) exceeds --frames-per-batch "
+                f"({args.frames_per_batch})")
+    return args
+
+
+def build(args: argparse.Namespace):
+    """The wrapped env, the sampling policy, the PPO loss (with its GAE) and the policy's bare
+    logits network for ``args``."""
+    import torch
+    from tensordict.nn import TensorDictModule
+    from torchrl.envs import PettingZooWrapper
+    from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
+    from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+    import marl_atc
+
+    env = PettingZooWrapper(env=marl_atc.parallel_env(**env_kwargs(args)), seed=args.seed)
+    n_agents = len(env.group_map[GROUP])
+    obs_dim = env.observation_spec[GROUP, "observation"].shape[-1]
+    n_actions = env.full_action_spec[GROUP, "action"].space.n
+
+    def mlp(n_out: int, centralised: bool) -> MultiAgentMLP:
+        # share_params=True: one network for every slot (slots are interchangeable).
+        return MultiAgentMLP(n_agent_inputs=obs_dim, n_agent_outputs=n_out, n_agents=n_agents,
+                             centralised=centralised, share_params=True, depth=2,
+                             num_cells=args.hidden, activation_class=torch.nn.Tanh)
+
+    logits_net = mlp(n_actions, centralised=False)
+    logits = TensorDictModule(logits_net,
+                              in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "logits")])
+    policy = ProbabilisticActor(logits, in_keys={"logits": (GROUP, "logits"),
+                                                 "mask": (GROUP, "action_mask")},
+                                out_keys=[(GROUP, "action")], distribution_class=MaskedCategorical,
+                                return_log_prob=True, log_prob_key=LOG_PROB_KEY)
+    critic = TensorDictModule(mlp(1, centralised=args.critic == "centralised"),
+                              in_keys=[(GROUP, "observation")],
+                              out_keys=[(GROUP, "state_value")])
+    loss = ClipPPOLoss(policy, critic, clip_epsilon=args.clip_epsilon,
+                       entropy_coeff=args.entropy_coef, normalize_advantage=False)
+    loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"),
+                  sample_log_prob=LOG_PROB_KEY, value=(GROUP, "state_value"),
+                  done=(GROUP, "done"), terminated=(GROUP, "terminated"),
+                  advantage=ADVANTAGE_KEY, value_target=(GROUP, "value_target"))
+    loss.loss_mask_key = ACTIVE_KEY
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=args.gamma, lmbda=args.lmbda)
+    return env, policy, loss, logits_net
+
+
+def greedy_act(logits_net):
+    """``act(obs, mask)`` for :func:`greedy_return`: the most likely allowed action per slot."""
+    import torch
+
+    def act(obs, mask):
+        with torch.no_grad():
+            logits = logits_net(torch.as_tensor(obs))
+        return logits.masked_fill(~torch.as_tensor(mask), -torch.inf).argmax(-1).numpy()
+
+    return act
+
+
+def mark_aircraft_ends(batch) -> None:
+    """Per-aircraft episode bounds for GAE, and the occupied-slot loss mask, in place.
+
+    ``ended_terminated`` (an exit or crash in the step) becomes the slot's ``terminated`` and
+    ``done``: no bootstrap into the empty slot or the next aircraft.  ``("slot", "active")``
+    [T, N] marks slots that held an aircraft at the step's start.
+    """
+    from marl_atc.env.fixed_agents import ACTIVE_INDEX
+
+    ended = batch["next", GROUP, "info", "ended_terminated"].bool().unsqueeze(-1)
+    for key in ("terminated", "done"):
+        batch["next", GROUP, key] = batch["next", GROUP, key] | ended
+    batch[ACTIVE_KEY] = batch[GROUP, "observation"][..., ACTIVE_INDEX] > 0
+
+
+def batch_returns(batch) -> tuple[float, float]:
+    """Mean reward per aircraft-step, and the mean summed-over-slots return of the episodes
+    that ended in ``batch`` (nan if none did)."""
+    import torch
+
+    reward = batch["next", GROUP, "reward"].squeeze(-1)           # [T, N]
+    active = batch[ACTIVE_KEY]
+    per_step = float(reward[active].mean()) if active.any() else math.nan
+    # Per-episode sums: cumulative reward since the last episode end, read at each end.
+    step_sum = reward.sum(-1)
+    ends = batch["next", "done"].squeeze(-1)
+    returns, acc = [], 0.0
+    for r, end in zip(step_sum.tolist(), ends.tolist(), strict=True):
+        acc += r
+        if end:
+            returns.append(acc)
+            acc = 0.0
+    # The first episode of a batch may have started in the previous one: its sum is partial.
+    if returns and not bool(batch["done"][0]):
+        returns = returns[1:]
+    return per_step, float(torch.tensor(returns).mean()) if returns else math.nan
+
+
+def train(args: argparse.Namespace) -> list[dict[str, float]]:
+    """Run ``args.iterations`` rounds; returns the printed row of each (``eval_return``: the
+    greedy policy's return on the ``--eval-seed`` episode after the round's update; line 0 has
+    it before training)."""
+    import torch
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+
+    import marl_atc
+    from marl_atc.training.losses import masked_normalize
+
+    env, policy, loss, logits_net = build(args)
+    eval_env, act = marl_atc.parallel_env(**env_kwargs(args)), greedy_act(logits_net)
+    before = greedy_return(eval_env, act, args.eval_seed)
+    print(f"iteration 0: eval_return={before:.4g}", flush=True)
+    # The policy is feed-forward: no recurrent-state transforms to add to the env (False also
+    # silences torchrl 0.15's warning about the default changing in 0.16).
+    collector = Collector(env, policy, frames_per_batch=args.frames_per_batch,
+                          total_frames=args.frames_per_batch * args.iterations,
+                          auto_register_policy_transforms=False)
+    # Minibatch indices come from the buffer's own seeded generator.
+    buffer = ReplayBuffer(storage=LazyTensorStorage(args.frames_per_batch),
+                          sampler=SamplerWithoutReplacement(), batch_size=args.minibatch_size,
+                          generator=torch.Generator().manual_seed(args.seed))
+    optim = torch.optim.Adam(loss.parameters(), lr=args.lr)
+    n_minibatches = max(1, args.frames_per_batch // args.minibatch_size)
+    rows, frames = [], 0
+    for it, batch in enumerate(collector, start=1):
+        mark_aircraft_ends(batch)
+        with torch.no_grad():
+            loss.value_estimator(batch, params=loss.critic_network_params,
+                                 target_params=loss.target_critic_network_params)
+        # Standardised over occupied slots (ClipPPOLoss's own option would count empty ones):
+        # crashes (-100) would otherwise swamp the +-0.1 goal-shaping advantages.
+        batch[ADVANTAGE_KEY] = masked_normalize(batch[ADVANTAGE_KEY], batch[ACTIVE_KEY])
+        buffer.extend(batch.reshape(-1))
+        sums = dict.fromkeys(LOSS_TERMS, 0.0)
+        for _ in range(args.num_epochs):
+            for _ in range(n_minibatches):
+                terms = loss(buffer.sample())
+                total = sum(terms[k] for k in LOSS_TERMS)
+                total.backward()
+                torch.nn.utils.clip_grad_norm_(loss.parameters(), args.max_grad_norm)
+                optim.step()
+                optim.zero_grad()
+                for k in LOSS_TERMS:
+                    sums[k] += float(terms[k])
+        collector.update_policy_weights_()
+        frames += batch.numel()
+        per_step, episode_return = batch_returns(batch)
+        row = {k: v / (args.num_epochs * n_minibatches) for k, v in sums.items()}
+        row.update(reward_per_aircraft_step=per_step, episode_return_mean=episode_return,
+                   eval_return=greedy_return(eval_env, act, args.eval_seed),
+                   frames=float(frames))
+        rows.append(row)
+        print(f"iteration {it}: " + " ".join(f"{k}={v:.4g}" for k, v in row.items()),
+              flush=True)
+    collector.shutdown()
+    return rows
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, float]]:
+    """Parse ``argv`` and train; torch draws (weights, sampling) come from a generator seeded
+    with ``--seed`` inside ``fork_rng``, so the caller's torch RNG state is left as it was."""
+    import torch
+
+    args = parse_args(argv)
+    torch.set_num_threads(args.num_threads)
+    # TorchRL's modules and distributions draw from torch's default generator (no way to pass
+    # one), so it is seeded here, inside fork_rng, rather than globally for the process.
+    with torch.random.fork_rng():
+        torch.manual_seed(args.seed)
+        return train(args)
+
+
+if __name__ == "__main__":
+    main()
