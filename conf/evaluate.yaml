@@ -8,29 +8,24 @@ defaults:
   - override hydra/job_logging: stdout
   - _self_
 
-sweep_dir: null          # every final.pt below it; grouped by stored method (layer-variant) and density
-checkpoints: []          # explicit checkpoint paths (grouped the same way)
-baselines: [noop, nominal, mvp]   # any of noop, random, nominal, mvp
-densities: [1.0, 1.5]
-seeds: [0, 1, 2, 3, 4]   # evaluation seeds: identical traffic for every method at a seed
-duration_s: 86400        # the 24-hour day (17 280 decision steps)
-sample: false            # learned actors: argmax (false) or sample the masked softmax
-out_dir: results/eval
-overwrite: false         # refuse to write into an out_dir that already holds results
-learned_density: checkpoint   # checkpoint: each checkpoint at its stored density; all: every density
-hybrid: false            # also fly each learned method behind the MVP safety filter ("<method>+MVP filter (hybrid)")
-traffic_preset: spec     # spec: 650 pairs/day at 1x; paper_count: 442 (paper's mean count)
-dep_twin: noop           # DEP's no-resolution reference: noop (docs/model.md) or nominal (no avoidance)
-device: cpu
-num_threads: 1
-progress: true
-plots: true
-plot_hour: 1             # traffic picture of hour [1, 2) of the first seed (clamped to the day)
-mvp:
-  lookahead_s: 300.0
-  margin: 1.05
-  mode: both             # both | horizontal | vertical
-  headon_miss_m: 10.0
+# Every value is the schema's default (`python eval/evaluate.py --cfg job` shows them); the keys:
+#   sweep_dir        every final.pt below it; grouped by stored method (layer-variant) and density
+#   checkpoints      explicit checkpoint paths (grouped the same way)
+#   baselines        any of noop, random, nominal, mvp
+#   densities
+#   seeds            evaluation seeds: identical traffic for every method at a seed
+#   duration_s       by default the 24-hour day (17 280 decision steps)
+#   sample           learned actors: argmax (false) or sample the masked softmax
+#   out_dir
+#   overwrite        false: refuse to write into an out_dir that already holds results
+#   learned_density  checkpoint: each checkpoint at its stored density; all: every density
+#   hybrid           also fly each learned method behind the MVP safety filter ("<method>+MVP filter (hybrid)")
+#   traffic_preset   spec: 650 pairs/day at 1x; paper_count: 442 (paper's mean count)
+#   dep_twin         DEP's no-resolution reference: noop (docs/model.md) or nominal (no avoidance)
+#   device, num_threads, progress, plots
+#   plot_hour        traffic picture of hour [plot_hour, plot_hour + 1) of the first seed (clamped to the day)
+#   mvp.*            the MVP resolver (and the hybrid's filter): lookahead_s, margin, headon_miss_m,
+#                    mode (both | horizontal | vertical), tie_break
 
 # Nothing is written outside out_dir: no Hydra output folder, log to stdout only.
 hydra:

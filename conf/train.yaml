@@ -14,14 +14,12 @@ defaults:
   - logger: csv
   - _self_
 
-seed: 0
-device: cpu            # cpu | cuda[:N] | auto
-num_threads: 1         # torch threads per job (a sweep runs several jobs side by side)
-resume: false          # continue from <run_dir>/last.pt
-checkpoint_every: 10   # updates between last.pt writes
-# Density of the 24-hour evaluation day this run belongs to (1.0 = 1300 flights/day), stored in
-# the checkpoint.  Training traffic is the `traffic` group's (default: the paper's scenario).
-density: 1.0
+# Top-level keys, with their defaults in the schema (`python train/train.py --cfg job` shows
+# every composed value): seed; device (cpu | cuda[:N] | auto); num_threads (torch threads per
+# job: a sweep runs several jobs side by side); resume (continue from <run_dir>/last.pt);
+# checkpoint_every (updates between last.pt writes); density (of the 24-hour evaluation day this
+# run belongs to, 1.0 = 1300 flights/day, stored in the checkpoint; training traffic is the
+# `traffic` group's, by default the paper's scenario).
 run_dir: ${hydra:runtime.output_dir}
 sim:
   reward:

@@ -18,6 +18,7 @@ import sys
 from marl_atc.evaluation.bluesky_export import RESOLVERS, GeoReference, export_day
 from marl_atc.evaluation.config import TRAFFIC_PRESETS
 from marl_atc.evaluation.protocol import DAY_S
+from marl_atc.sim.config import CPA_LOOKAHEAD_S
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -41,8 +42,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ref-lon", type=float, default=0.0,
                    help="longitude of the airspace centre, degrees (default 0)")
     p.add_argument("--actype", default="B744", help="BlueSky aircraft type (default B744)")
-    p.add_argument("--dtlook", type=float, default=300.0,
-                   help="BlueSky conflict look-ahead DTLOOK, s (default 300)")
+    p.add_argument("--dtlook", type=float, default=CPA_LOOKAHEAD_S,
+                   help="BlueSky conflict look-ahead DTLOOK, s (default %(default)g: our CPA "
+                        "look-ahead)")
     area = p.add_mutually_exclusive_group()
     area.add_argument("--delete-area", action="store_true",
                       help="define the sector as BlueSky deletion area, so BlueSky deletes an "

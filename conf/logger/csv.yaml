@@ -1,4 +1,2 @@
 # TorchRL CSVLogger: <run_dir>/<exp_name>/scalars/<metric>.csv, rows "update,value".
-backend: csv
-exp_name: train
-progress_bar: true
+# The schema's default logger (LoggerConfig), so nothing is restated here.

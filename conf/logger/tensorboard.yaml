@@ -1,4 +1,2 @@
 # TorchRL TensorboardLogger under <run_dir>/<exp_name>; needs `pip install -e .[tensorboard]`.
 backend: tensorboard
-exp_name: train
-progress_bar: true

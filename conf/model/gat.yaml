@@ -1,6 +1,3 @@
-# Fig. 4 network with graph-attention layers (schema: marl_atc.models.ModelConfig).
-layer: gat
-hidden_dims: [64, 128]
-head_hidden_dim: 64
-gat_heads: 4
-gat_negative_slope: 0.2
+# Fig. 4 network with graph-attention layers (schema: marl_atc.models.ModelConfig).  The GAT is
+# the schema's default network (widths [64, 128], head 64, 4 heads, slope 0.2), so nothing is
+# restated here; `python train/train.py --cfg job` shows the composed values.

@@ -6,7 +6,7 @@
 # RewardConfig defaults, not restated) stay;
 # the safety terms below dwarf them and are paid by both aircraft of a pair, the uncontrollable
 # one included.
-conflict_penalty: -1.0       # per step in C2 while controllable (instead of the goal reward)
+# conflict_penalty keeps its default: per step in C2 while controllable (instead of the goal reward)
 crash_penalty: -500.0        # five LoS
 los_penalty: -100.0          # once per entry into another aircraft's C2 (about 100 goal steps)
 intrusion_penalty: -10.0     # per step x intrusion depth 1 - max(d_h/R_C2, d_z/H_C2)

@@ -22,7 +22,6 @@ defaults:
 n_airspaces: 128
 max_slots: 64
 ppo_epochs: 1
-ppo_minibatches: 8
 critic_warmup_updates: 2
 # ≥ 10 M aircraft-steps (4 096 airspace-steps of 10-15 aircraft each per update)
 max_updates: 250

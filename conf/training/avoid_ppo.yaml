@@ -4,14 +4,12 @@
 # policy), a wall-time budget, and the periodic safety evaluation that shows whether a run is
 # learning to avoid (safety/* scalars: LoS/h, % solved, correct exits on seeds the final
 # evaluation never uses).
+# The batch shape (16 airspaces x 32 steps), the 4 PPO epochs and the critic's learning rate are
+# the schema's defaults (TrainingConfig).
 algorithm: ppo
-n_airspaces: 16
-steps_per_batch: 32
-ppo_epochs: 4
 ppo_minibatches: 8
 clip_epsilon: 0.1
 lr_actor: 3.0e-5
-lr_critic: 1.0e-3
 entropy_coef: 0.001
 # The safety reward's costs (-100 per LoS, -500 per crash) scaled to a critic-friendly range.
 reward_scale: 0.1
@@ -22,8 +20,6 @@ episodes: 1000000
 # machine's load: ~15 min of one core for GAT on dense Poisson traffic (45 RL updates after
 # 15 critic-only ones).
 max_updates: 60
+# The safety evaluation every 30 updates flies SafetyEvalConfig's default: 2 seeds of one hour at 1x.
 safety_eval:
   every: 30
-  hours: 1.0
-  density: 1.0
-  n_seeds: 2

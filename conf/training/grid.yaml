@@ -6,4 +6,3 @@ defaults:
   - quick
 lr_actor: 1.0e-3
 max_updates: 5000
-episodes: 5000

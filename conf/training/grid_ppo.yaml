@@ -3,8 +3,5 @@
 defaults:
   - grid
 algorithm: ppo
-ppo_epochs: 4
-ppo_minibatches: 4
-clip_epsilon: 0.2
 max_updates: null
 max_wall_time_s: 540

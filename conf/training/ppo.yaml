@@ -1,5 +1,3 @@
-# Clipped PPO on the same data layout (not the paper's algorithm).
+# Clipped PPO on the same data layout (not the paper's algorithm); its epochs, minibatches and
+# clip range are the schema's defaults (TrainingConfig: 4 x 4, epsilon 0.2).
 algorithm: ppo
-ppo_epochs: 4
-ppo_minibatches: 4
-clip_epsilon: 0.2

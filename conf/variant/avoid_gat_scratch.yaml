@@ -8,10 +8,8 @@ training:
   init_from: null
   imitation:
     rounds: 4
-    expert: mvp
     steps_per_round: 720
     epochs: 6
     traffic: poisson
-    density: 1.0
     episode_s: 7200.0
     n_airspaces: 8

@@ -7,11 +7,9 @@ training:
   critic_warmup_updates: 1
   imitation:
     rounds: 4
-    expert: mvp
     steps_per_round: 720
     epochs: 6
     traffic: poisson
-    density: 1.0
     episode_s: 7200.0
     n_airspaces: 8
 obs:

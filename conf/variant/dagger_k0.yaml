@@ -9,5 +9,4 @@ training:
   critic_warmup_updates: 1
   imitation:
     rounds: 4
-    expert: mvp
     steps_per_round: 400

@@ -6,8 +6,8 @@ model.md §9.  Every decision step, for every ordered pair (own i, intruder j) o
 extrapolation of the current velocities; the horizontal intrusion interval
 ``[t_in_h, t_out_h]`` (miss distance below ``R_C2``) is intersected with the vertical one
 (|Δz| below ``H_C2``); a conflict exists when the intersection is non-empty, ends after now and
-starts within the lookahead (300 s).  Pairs already in loss of separation are conflicts too.
-``t_LOS`` = start of the intersection.
+starts within the lookahead (``MVPConfig.lookahead_s``, default ``CPA_LOOKAHEAD_S``, 300 s).
+Pairs already in loss of separation are conflicts too.  ``t_LOS`` = start of the intersection.
 
 **Resolution** (BlueSky ``MVP.MVP``), with d = p_j − p_i, v_r = v_j − v_i, horizontal
 t_cpa = −(d·v_r)/|v_r|², miss vector d_c = d + v_r·t_cpa of horizontal norm m,
@@ -50,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from marl_atc.sim.config import CPA_LOOKAHEAD_S
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.dynamics import N_ACTIONS
 from marl_atc.sim.kinematics import (
@@ -82,7 +83,7 @@ _MIN_REL_SPEED_SQ = 1e-9
 class MVPConfig:
     """MVP settings (docs/model.md §9)."""
 
-    lookahead_s: float = 300.0
+    lookahead_s: float = CPA_LOOKAHEAD_S
     # R' = margin·R_C2, H' = margin·H_C2 (BlueSky resofach / resofacv).
     margin: float = 1.05
     # "both" (model.md: horizontal + half vertical), or BlueSky's horizontal-only / vertical-only.
@@ -149,7 +150,7 @@ def present_pairs(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndar
     return np.nonzero(sim.present[:, :, None] & sim.present[:, None, :] & upper)
 
 
-def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = 300.0) -> PairGeometry:
+def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S) -> PairGeometry:
     """BlueSky-style state-based conflict detection over all present pairs (module docstring).
 
     Vectorised over the K present pairs (not the M² slot pairs)."""
@@ -185,7 +186,7 @@ def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = 300.0) -> PairGe
                         tcpa=tcpa, tlos=tin, conflict=conflict)
 
 
-def conflict_matrix(sim: BatchedAirspace, lookahead_s: float = 300.0) -> np.ndarray:
+def conflict_matrix(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S) -> np.ndarray:
     """Dense symmetric ``[B, M, M]`` bool of :func:`detect_conflicts` (for inspection/tests)."""
     geo = detect_conflicts(sim, lookahead_s)
     out = np.zeros((sim.n_airspaces, sim.n_slots, sim.n_slots), bool)

@@ -75,7 +75,7 @@ from pathlib import Path
 import numpy as np
 
 from marl_atc.atomic_io import atomic_write_text
-from marl_atc.sim.config import SimConfig
+from marl_atc.sim.config import CPA_LOOKAHEAD_S, SimConfig
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.traffic import SPAWN_FIELDS
 
@@ -233,7 +233,7 @@ def _num(value: float, digits: int) -> str:
 
 def scenario_lines(day: DayTraffic, resolver: str = "none", targets: bool = True,
                    ref: GeoReference | None = None, actype: str = "B744",
-                   dtlook_s: float = 300.0, delete_at_exit: bool = False) -> list[str]:
+                   dtlook_s: float = CPA_LOOKAHEAD_S, delete_at_exit: bool = False) -> list[str]:
     """The scenario's lines (no newlines): header at 00:00:00.00, then per aircraft, at its
     entry time, ``CRE`` followed (``targets``) by ``ALT``/``SPD``/``HDG`` to its desired
     state.  ``delete_at_exit`` adds the sector deletion area (module docstring: it fails on
@@ -287,7 +287,7 @@ def write_scenario(path: str | os.PathLike, lines: list[str]) -> Path:
 def export_day(path: str | os.PathLike, density: float = 1.0, seed: int = 0,
                traffic_preset: str = "spec", duration_s: float = DAY_S, resolver: str = "none",
                targets: bool = True, ref: GeoReference | None = None, actype: str = "B744",
-               dtlook_s: float = 300.0, delete_at_exit: bool = False,
+               dtlook_s: float = CPA_LOOKAHEAD_S, delete_at_exit: bool = False,
                base: SimConfig | None = None) -> DayTraffic:
     """Write the evaluation day (``traffic_preset``, ``density``, ``seed``, ``duration_s``) as a
     BlueSky scenario to ``path``; returns the exported :class:`DayTraffic`."""

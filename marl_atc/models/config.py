@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from marl_atc.models.layers import GRAPH_LAYERS
-from marl_atc.sim.config import SimConfig
+from marl_atc.sim.config import CPA_LOOKAHEAD_S
 
 __all__ = ["EDGE_GAT_LAYER", "MODEL_LAYERS", "GraphLayerConfig", "ModelConfig"]
 
@@ -43,7 +43,7 @@ class ModelConfig:
     gat_heads: int = 4
     gat_negative_slope: float = 0.2
     edge_att_dim: int = 16
-    edge_lookahead_s: float = SimConfig.cpa_lookahead_s
+    edge_lookahead_s: float = CPA_LOOKAHEAD_S
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""

@@ -25,11 +25,10 @@ from torch._C._functorch import is_batchedtensor
 from marl_atc.models.compact import compacted
 from marl_atc.models.config import ModelConfig
 from marl_atc.models.layers import _as_bool, build_graph_layer, parallel_graph_layers
+from marl_atc.sim.dynamics import N_ACTIONS
 
+# N_ACTIONS is the simulator's (marl_atc.sim.dynamics), re-exported: the actor's output width.
 __all__ = ["N_ACTIONS", "GraphNet", "make_actor_net", "make_critic_net", "per_slot_forward"]
-
-#: Size of the discrete action set (docs/model.md §2).
-N_ACTIONS = 7
 
 
 class GraphNet(nn.Module):

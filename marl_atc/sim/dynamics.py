@@ -18,9 +18,11 @@ import numpy as np
 from .config import AirspaceConfig
 from .geometry import wrap_deg_180, wrap_deg_360
 
-N_ACTIONS = 7
+#: The discrete actions of docs/model.md §2, by index.
 ACTION_NAMES = ("no_action", "climb", "descend", "speed_up", "slow_down", "turn_left",
                 "turn_right")
+#: Size of the discrete action set: the one definition (the models' output width reads it).
+N_ACTIONS = len(ACTION_NAMES)
 
 
 def apply_actions(actions: np.ndarray, alt_cmd_m: np.ndarray, speed_cmd_mps: np.ndarray,

@@ -64,7 +64,7 @@ from functools import cached_property
 import numpy as np
 
 from .compact import PresentSlots, present_groups
-from .config import INTRUDER_KINDS, AirspaceConfig
+from .config import CPA_LOOKAHEAD_S, INTRUDER_KINDS, AirspaceConfig
 from .kinematics import extrapolate, horizontal_cpa, horizontal_velocity, pairwise_delta
 from .pairs import dense_hdist
 
@@ -279,7 +279,7 @@ def dense_summary_features(sim, air: AirspaceConfig, blocks: PairBlocks) -> np.n
     return np.where(sim.present[..., None], out, 0.0)
 
 
-def summary_features(sim, air: AirspaceConfig, lookahead_s: float = 300.0) -> np.ndarray:
+def summary_features(sim, air: AirspaceConfig, lookahead_s: float = CPA_LOOKAHEAD_S) -> np.ndarray:
     """``[B, M, 3]`` own summaries over all present intruders (module docstring; zeros in
     empty slots), computed on the present aircraft only (as :func:`intruder_features`)."""
     out = np.zeros(sim.present.shape + (len(SUMMARY_FEATURES),))
@@ -291,7 +291,8 @@ def summary_features(sim, air: AirspaceConfig, lookahead_s: float = 300.0) -> np
 
 
 def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
-                      lookahead_s: float = 300.0, out: np.ndarray | None = None) -> np.ndarray:
+                      lookahead_s: float = CPA_LOOKAHEAD_S, out: np.ndarray | None = None
+                      ) -> np.ndarray:
     """``[B, M, K·F]`` features of each aircraft's K intruders (F = 7; 10 for ``"cpa"``; 12 for
     ``"cpa_goal"``), zeros in empty slots.
 
@@ -323,7 +324,7 @@ def intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
 
 
 def dense_intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic",
-                            lookahead_s: float = 300.0, cpa: tuple | None = None
+                            lookahead_s: float = CPA_LOOKAHEAD_S, cpa: tuple | None = None
                             ) -> np.ndarray:
     """:func:`intruder_features` on every slot pair ``[B, M, M]`` of ``sim`` (the reference
     that the compact path is checked against; ``sim`` may be a :class:`PresentView`).  The
@@ -401,7 +402,7 @@ def dense_intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic
 
 
 def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
-                 lookahead_s: float = 300.0, departed: np.ndarray | None = None,
+                 lookahead_s: float = CPA_LOOKAHEAD_S, departed: np.ndarray | None = None,
                  summary: bool = False, prev_action: bool = False) -> np.ndarray:
     """``[B, M, obs_dim(k, kind, summary, prev_action)]`` float32 observations of every slot
     (zeros in empty slots).

@@ -35,8 +35,8 @@ import torch
 from tensordict import TensorDict
 
 from marl_atc.baselines.simple import sim_nominal_actions
-from marl_atc.models import N_ACTIONS
 from marl_atc.rl import keys as K
+from marl_atc.sim import N_ACTIONS
 from marl_atc.training.builders import NET_IN_KEYS, Modules
 
 __all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_env", "imitation_loss",

@@ -43,8 +43,8 @@ import numpy as np
 import torch
 
 from marl_atc.baselines.checkpoint import FORMAT_VERSION, load_checkpoint
-from marl_atc.models import N_ACTIONS
 from marl_atc.rl import keys as K
+from marl_atc.sim import N_ACTIONS
 from marl_atc.training.builders import (
     build_collector,
     build_env,
