@@ -62,3 +62,23 @@ def test_reward_compute_against_loop(shaping):
         if crashed[idx]:
             r = -500.0 - (phi0[idx] if shaping else 0.0)
         assert full[idx] == pytest.approx(r, abs=1e-12)
+
+
+@pytest.mark.parametrize("part", ["pairs", "crashes", "records", "constants", "state"])
+def test_core_parts_take_named_state_and_do_not_import_the_core(part):
+    """The step's parts read the airspace's public arrays and the state passed to them
+    (``PairState``, ``StepConstants``): no private attribute of another object, and no import
+    of :mod:`marl_atc.sim.core` (not even for type checking), so core -> parts is one way."""
+    import ast
+    from pathlib import Path
+
+    import marl_atc.sim as sim_pkg
+
+    path = Path(sim_pkg.__file__).parent / f"{part}.py"
+    tree = ast.parse(path.read_text())
+    private = [f"{node.value.id}.{node.attr}" for node in ast.walk(tree)
+               if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+               and node.value.id == "sim" and node.attr.startswith("_")]
+    assert private == []
+    imported = [node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)]
+    assert "core" not in imported and "marl_atc.sim.core" not in imported

@@ -307,7 +307,7 @@ def test_present_only_intruder_features_of_tiny_and_empty_airspaces():
     for keep in (0, 1):
         sim.present[:] = False
         sim.present[:, 5:5 + keep] = True
-        sim.hdist_m = sim._cpa_cache = None      # drop what was derived from the old state
+        sim.pair_state.forget_derived()          # drop what was derived from the old state
         got = intruder_features(sim, air, 3, "cpa_goal")
         assert got.shape == (8, sim.n_slots, 36) and not got.any()
         assert np.array_equal(got, dense_intruder_features(sim, air, 3, "cpa_goal"))
@@ -323,7 +323,7 @@ def test_departed_aircraft_are_observed_alone():
     gone[0, np.flatnonzero(sim.present[0])[:2]] = True
     before = spec.compute(sim)
     sim.present &= ~gone                         # as if they had just left
-    sim.hdist_m = sim._cpa_cache = None          # drop what was derived from the old state
+    sim.pair_state.forget_derived()              # drop what was derived from the old state
     obs = spec.compute(sim, departed=gone)
     np.testing.assert_array_equal(obs[gone][:, :9], before[gone][:, :9])
     assert not obs[gone][:, 9:].any()

@@ -199,11 +199,11 @@ def test_present_pair_cpa_terms_equal_the_dense_computation(monkeypatch):
             t, mh, mz, _ = cpa_blocks(sim, cfg.airspace, cfg.cpa_lookahead_s)
             depth = predicted_threat(t, mh, mz, valid, cfg.airspace)
             sep = separation_potential(t, mh, mz, valid, cfg.airspace, rew)
-        groups = [c.view.slots for c in cpa_present(sim)]
+        groups = [c.view.slots for c in cpa_present(sim, sim.pair_state)]
         assert max((g.n for g in groups), default=0) < sim.n_slots // 2
         seen_groups = max(seen_groups, len(groups))
-        got = present_pair_term(sim, lambda t, mh, mz, v: predicted_threat(t, mh, mz, v,
-                                                                           cfg.airspace))
+        got = present_pair_term(sim, sim.pair_state, lambda t, mh, mz, v: predicted_threat(
+            t, mh, mz, v, cfg.airspace))
         assert np.array_equal(got, depth)
         assert np.array_equal(sim._separation_potential()[p], sep[p])
         threats += np.count_nonzero(depth)

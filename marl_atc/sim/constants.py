@@ -13,8 +13,13 @@ import numpy as np
 from .config import SimConfig
 from .dynamics import N_ACTIONS
 from .layout import CMD_SLOTS, GOAL_SLOTS
-from .pairs import NEIGHBOUR_SKIN_M
 from .reward import RewardConstants
+
+#: Extra horizontal margin of the neighbour list (:mod:`marl_atc.sim.pairs`) beyond the largest
+#: distance a step looks at (C1 or the crash reach).  Aircraft move at most ``speed_max·dt`` per
+#: step, so a list stays complete for ``(skin/2)/(speed_max·dt)`` steps (7 at 250 m/s); an
+#: airspace's list is also rebuilt when aircraft spawn there or it is reset.
+NEIGHBOUR_SKIN_M = 20_000.0
 
 
 class StepConstants:

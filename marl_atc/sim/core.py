@@ -27,8 +27,13 @@ This module holds :class:`BatchedAirspace` (allocation and growth of the state, 
 spawning, the step and its sub-steps, the reward call, adjacency); its parts live beside it:
 :mod:`~marl_atc.sim.layout` (which buffer row holds what), :mod:`~marl_atc.sim.constants` (the
 step's per-config constants), :mod:`~marl_atc.sim.crashes` (step 3),
-:mod:`~marl_atc.sim.pairs` (step 6: neighbour list, pair geometry, new conflicts, the dense
-views) and :mod:`~marl_atc.sim.records` (finished-aircraft records, ``RECORD_DTYPE``).
+:mod:`~marl_atc.sim.pairs` (step 6: neighbour list, pair geometry, new conflicts, the CPA of
+the present pairs) and :mod:`~marl_atc.sim.records` (finished-aircraft records,
+``RECORD_DTYPE``).  The parts import nothing of this module: they take the airspace as the
+structural :class:`~marl_atc.sim.state.AirspaceState`, and what they keep between steps
+(:class:`~marl_atc.sim.pairs.PairState`, held here as ``pair_state``) and the step's constants
+as named arguments; :func:`~marl_atc.sim.crashes.crashes` returns the crashed pairs, which
+:meth:`BatchedAirspace._note_crashes` writes into ``crash_with`` and ``crash_events``.
 """
 
 from __future__ import annotations
@@ -38,9 +43,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import SimConfig
-from .constants import StepConstants, step_constants
-from .crashes import crashes
+from .constants import NEIGHBOUR_SKIN_M, StepConstants, step_constants
+from .crashes import Crashes, crashes
 from .dynamics import N_ACTIONS, StepMotion, fly_step, mod360_inplace, wrap180_inplace
+from .kinematics import dense_geometry
 from .layout import (
     ACTUAL,
     BOOL_ROW,
@@ -68,14 +74,13 @@ from .layout import (
     SPAWN_DST,
     SPAWN_SRC,
     XY,
+    XYZ,
     Z_HDG,
 )
 from .pairs import (
-    NEIGHBOUR_SKIN_M,
-    Neighbours,
+    PairState,
     PresentCPA,
     cpa_present,
-    dense_geometry,
     offdiag,
     present_pair_term,
     update_pairs,
@@ -133,7 +138,6 @@ class BatchedAirspace:
             np.random.SeedSequence()) for _ in range(n_airspaces)]
         b = n_airspaces
         self.step_count = np.zeros(b, np.int64)
-        self._nl_dirty = np.ones(b, bool)
         self._allocate(self.n_slots)
         self.n_spawned = np.zeros(b, np.int64)
         self.n_exited = np.zeros(b, np.int64)
@@ -178,28 +182,20 @@ class BatchedAirspace:
         self.freed = np.zeros((b, m), bool)
         self.in_c1 = np.zeros((b, m, m), bool)
         self.in_c2 = np.zeros((b, m, m), bool)
-        self._near = np.full((b, m), np.inf)
-        self._any_c2 = False
-        # hdist_m / dz_abs_m / nearest_c2_norm: computed on demand (see the properties).
-        self._hd_cache = np.full((b, m, m), np.inf)
-        self._dz_cache = np.full((b, m, m), np.inf)
-        self._near_cache = np.full((b, m), np.inf)
-        # neighbour-list state (pairs.neighbours): the list, its age, airspaces to rebuild
-        self._nl: Neighbours | None = None
-        self._nl_age = 0
-        self._nl_dirty = np.ones(b, bool)
-        self._pp_cache = None     # present-pair indices of the CPA prediction, per presence
-        self._cpa_cache = None    # CPA of the present pairs per lookahead (pairs.cpa_present)
+        # what the pair module keeps between steps: neighbour list, nearest-C2 norm, the dense
+        # views (hdist_m / dz_abs_m / nearest_c2_norm, computed on demand) and the CPA cache
+        self.pair_state = PairState.empty(b, m)
 
     def _grow(self, m_new: int) -> None:
         """Pad every per-slot array to ``m_new`` slots (new slots empty)."""
         old = {name: getattr(self, name) for name in
                ("_fbuf", "_ibuf", "_bbuf", "_pbuf", "phi", "controllable", "any_c1", "freed",
-                "in_c1", "in_c2", "_near")}
+                "in_c1", "in_c2")}
+        old["near"] = self.pair_state.near
         m_old = self.n_slots
         self._allocate(m_new)
         for name, arr in old.items():
-            target = getattr(self, name)
+            target = self.pair_state.near if name == "near" else getattr(self, name)
             if name == "_pbuf":
                 target[..., :m_old, :m_old] = arr
             elif arr.ndim == 3 and name in ("in_c1", "in_c2"):
@@ -254,7 +250,7 @@ class BatchedAirspace:
         for arr in (self.step_count, self.n_spawned, self.n_exited, self.n_crashed,
                     self.crash_events, self.los_events, self.los_pairs, self.predicted_pairs):
             arr[mask] = 0
-        self._nl_dirty |= mask
+        self.pair_state.dirty |= mask
         self.done[mask] = False
         air = self.config.airspace
         for b in np.flatnonzero(mask):
@@ -262,7 +258,7 @@ class BatchedAirspace:
             self.queues[b] = self.traffic_mode.queue(self.rngs[b], air)
             self._sync_queue(b)
         spawned = self._spawn(mask)
-        update_pairs(self, spawned)
+        update_pairs(self, self.pair_state, self._c, spawned)
         self.phi[:] = self._potential()
         return spawned if spawned is not None else np.zeros(self.present.shape, bool)
 
@@ -357,46 +353,52 @@ class BatchedAirspace:
     # hdist_m / dz_abs_m / nearest_c2_norm are public but the step never needs them whole (it
     # works on the neighbour list): they are computed on first access, with the original dense
     # formula, from the state (which only step() and reset() change, both refreshing them).
+    # They are kept in ``pair_state``; setting one (None: recompute) sets it there.
+    @property
+    def positions_m(self) -> np.ndarray:
+        """``[3, B, M]`` the stacked positions ``x_m, y_m, z_m`` (a view: the same memory)."""
+        return self._fbuf[XYZ]
+
     @property
     def hdist_m(self) -> np.ndarray:
         """``[B, M, M]`` horizontal distance of each pair of present aircraft (+inf otherwise,
         and on the diagonal)."""
-        if self._hd_cache is None:
+        if self.pair_state.hdist_m is None:
             self._dense_geometry()
-        return self._hd_cache
+        return self.pair_state.hdist_m
 
     @hdist_m.setter
     def hdist_m(self, value: np.ndarray) -> None:
-        self._hd_cache = value
+        self.pair_state.hdist_m = value
 
     @property
     def dz_abs_m(self) -> np.ndarray:
         """``[B, M, M]`` absolute altitude difference of each slot pair."""
-        if self._dz_cache is None:
+        if self.pair_state.dz_abs_m is None:
             self._dense_geometry()
-        return self._dz_cache
+        return self.pair_state.dz_abs_m
 
     @dz_abs_m.setter
     def dz_abs_m(self, value: np.ndarray) -> None:
-        self._dz_cache = value
+        self.pair_state.dz_abs_m = value
 
     @property
     def nearest_c2_norm(self) -> np.ndarray:
         """``[B, M]`` min over neighbours of max(d_h/R_C2, |dz|/H_C2) (≥ 1 when none is in
         C2, +inf without neighbours)."""
-        if self._near_cache is None:
+        if self.pair_state.nearest_c2_norm is None:
             air = self.config.airspace
             norm = np.maximum(self.hdist_m / air.c2_radius_m, self.dz_abs_m / air.c2_half_height_m)
-            self._near_cache = norm.min(axis=2, initial=np.inf)
-        return self._near_cache
+            self.pair_state.nearest_c2_norm = norm.min(axis=2, initial=np.inf)
+        return self.pair_state.nearest_c2_norm
 
     @nearest_c2_norm.setter
     def nearest_c2_norm(self, value: np.ndarray) -> None:
-        self._near_cache = value
+        self.pair_state.nearest_c2_norm = value
 
     def _dense_geometry(self) -> None:
-        self._hd_cache, self._dz_cache = dense_geometry(self.x_m, self.y_m, self.z_m,
-                                                        self.present)
+        ps = self.pair_state
+        ps.hdist_m, ps.dz_abs_m = dense_geometry(self.x_m, self.y_m, self.z_m, self.present)
 
     # ------------------------------------------------------------------ derived state
     def _diff_stack(self) -> np.ndarray:
@@ -421,7 +423,8 @@ class BatchedAirspace:
         q = abs_diff / c.goal_step
         steps = q[D_ALT] + q[D_SPD]       # |z|/100 + |s|/5 + |h|/5, in that order
         steps += q[D_HDG]
-        return potential(steps, self._near if self._any_c2 else None, self.any_c1,
+        ps = self.pair_state
+        return potential(steps, ps.near if ps.any_c2 else None, self.any_c1,
                          self.controllable, c.rew,
                          self._separation_potential() if c.rew.separation else None)
 
@@ -431,7 +434,7 @@ class BatchedAirspace:
         ``lookahead_s`` (default ``config.cpa_lookahead_s``); computed once per state and
         lookahead, so that the reward's predicted terms and the observation's CPA features
         share it."""
-        return cpa_present(self, lookahead_s)
+        return cpa_present(self, self.pair_state, lookahead_s)
 
     def _separation_potential(self) -> np.ndarray:
         """``reward.separation_potential`` ``[B, M]`` over the present pairs (computed on the
@@ -439,8 +442,10 @@ class BatchedAirspace:
         slot, never read since Φ is 0 there, is 0; only computed when
         ``reward.predicted_conflict_potential > 0``)."""
         cfg = self.config
-        return present_pair_term(self, lambda t, miss_h, miss_z, valid: separation_potential(
-            t, miss_h, miss_z, valid, cfg.airspace, cfg.reward))
+        def term(t, miss_h, miss_z, valid):
+            return separation_potential(t, miss_h, miss_z, valid, cfg.airspace, cfg.reward)
+
+        return present_pair_term(self, self.pair_state, term)
 
     def _safety_cost(self, n_conf0: np.ndarray | None) -> np.ndarray:
         """``reward.safety_cost`` of every slot at the current state; ``n_conf0``: the
@@ -455,11 +460,13 @@ class BatchedAirspace:
             new_los = self.n_conflicts - n_conf0
         if c.rew.predicted_cost:
             # on the present aircraft, scattered back (an empty slot has no pair: depth 0)
-            depth = present_pair_term(self, lambda t, miss_h, miss_z, valid: predicted_threat(
-                t, miss_h, miss_z, valid, cfg.airspace))
+            def term(t, miss_h, miss_z, valid):
+                return predicted_threat(t, miss_h, miss_z, valid, cfg.airspace)
+
+            depth = present_pair_term(self, self.pair_state, term)
         else:
             depth = c.zero
-        return safety_cost(new_los, self._near, depth, cfg.reward)
+        return safety_cost(new_los, self.pair_state.near, depth, cfg.reward)
 
     def action_mask(self) -> np.ndarray:
         """``[B, M, 7]`` bool: all actions for controllable aircraft (and empty slots, so a
@@ -503,9 +510,11 @@ class BatchedAirspace:
         # 1–2. commands and the closed-form flight, into the next state
         motion, x1, y1, z1 = self._command_and_fly(live, acting)
         # 3. crashes along the step
-        crashed = crashes(self, motion, acting, x1, y1, z1)
-        any_crash = crashed is not None
-        if not any_crash:
+        hits = crashes(self, c, self.pair_state.neighbours, motion, acting, x1, y1, z1)
+        any_crash = hits is not None
+        if any_crash:
+            crashed = self._note_crashes(hits)
+        else:
             crashed = np.zeros(acting.shape, bool)
         np.copyto(self._fbuf[DYN], self._next, where=acting)
         if done_any:
@@ -536,14 +545,15 @@ class BatchedAirspace:
         spawned = self._spawn(active & ~limit if done_any or limit_any else None)
         if spawned is None:
             spawned = np.zeros(acting.shape, bool)
-            update_pairs(self, None, gone_any)
+            update_pairs(self, self.pair_state, self._c, None, gone_any)
         else:
             if spawned.shape[1] != was_present.shape[1]:  # slots grew during spawning
                 pad = ((0, 0), (0, spawned.shape[1] - was_present.shape[1]))
                 was_present, was_controllable, crashed, exited, goal = (
                     np.pad(a, pad) for a in (was_present, was_controllable, crashed, exited,
                                              goal))
-            update_pairs(self, spawned, gone_any)
+            # self._c, not c: spawning may have grown the slots, which rebuilds the constants
+            update_pairs(self, self.pair_state, self._c, spawned, gone_any)
             abs_d = np.abs(self._diff_stack())   # the newcomers' own; everybody else unchanged
 
         # 7. rewards of the aircraft present at the step's start, with Φ(s') from step 6
@@ -596,6 +606,15 @@ class BatchedAirspace:
         np.copyto(nxt[ROW_VZ], vz1)
         return motion, x1, y1, nxt[ROW_Z]
 
+    def _note_crashes(self, hits: Crashes) -> np.ndarray:
+        """Write each crashed aircraft's partner into ``crash_with`` and count the crashes per
+        airspace in ``crash_events``; returns ``hits.crashed`` ``[B, M]``."""
+        bs, is_, js = hits.b, hits.i, hits.j
+        self.crash_with[bs, is_] = self.agent_id[bs, js]
+        self.crash_with[bs, js] = self.agent_id[bs, is_]
+        np.add.at(self.crash_events, bs, 1)
+        return hits.crashed
+
     def _remove(self, gone: np.ndarray, crashed: np.ndarray, exited: np.ndarray,
                 goal: np.ndarray, any_crash: bool) -> None:
         """Record the aircraft in ``gone`` ``[B, M]`` (exits and crashes) and clear their slots
@@ -625,7 +644,8 @@ class BatchedAirspace:
         phi_before = np.where(was_present, self.phi, c.zero) if done_any else self.phi
         # the safety terms are paid by controllable and uncontrollable aircraft alike
         safety = self._safety_cost(n_conf0) if c.rew.safety else None
-        reward = compute_reward(goal, self._near < c.one if self._any_c2 else None,
+        ps = self.pair_state
+        reward = compute_reward(goal, ps.near < c.one if ps.any_c2 else None,
                                 was_controllable, phi_before, phi_after, c.rew, crashed=crashed,
                                 safety=safety, was_present=was_present)
         self.phi = phi_after

@@ -10,34 +10,46 @@ of those, pairs whose start and end distances prove that the sampled track canno
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
+from .constants import NEIGHBOUR_SKIN_M, StepConstants
 from .dynamics import StepMotion, position_at
 from .kinematics import segment_min_distance
-from .pairs import NEIGHBOUR_SKIN_M
+from .pairs import Neighbours
 
 if TYPE_CHECKING:
-    from .core import BatchedAirspace
+    from .state import AirspaceState
 
 
-def crashes(sim: BatchedAirspace, motion: StepMotion, acting: np.ndarray, x1: np.ndarray,
-            y1: np.ndarray, z1: np.ndarray) -> np.ndarray | None:
-    """``[B, M]`` bool: the aircraft of ``acting`` ``[B, M]`` whose 3-D distance to another
-    drops below ``crash_distance_m`` during the step flown as ``motion`` from the current state
-    to the end positions ``x1, y1, z1`` ``[B, M]`` (m); None when there are none.  Writes
-    ``crash_with`` of the crashed aircraft and counts ``crash_events`` per airspace.
+class Crashes(NamedTuple):
+    """The crashes of one step: ``crashed`` ``[B, M]`` bool, and the crashed pairs ``[K]`` as
+    airspace ``b`` and slots ``i < j``, in ``(b, i, j)`` order."""
+
+    crashed: np.ndarray
+    b: np.ndarray
+    i: np.ndarray
+    j: np.ndarray
+
+
+def crashes(sim: AirspaceState, c: StepConstants, nl: Neighbours | None, motion: StepMotion,
+            acting: np.ndarray, x1: np.ndarray, y1: np.ndarray, z1: np.ndarray
+            ) -> Crashes | None:
+    """The aircraft of ``acting`` ``[B, M]`` whose 3-D distance to another drops below
+    ``crash_distance_m`` during the step flown as ``motion`` from the current state of
+    ``sim`` to the end positions ``x1, y1, z1`` ``[B, M]`` (m); None when there are none.
+    Candidates come from the neighbour list ``nl`` of the step's start (the pair module's;
+    with its geometry of that instant) when it covers the crash reach of the constants ``c``,
+    else from the dense distances.
 
     A pair's relative position moves at most ``(v_i + v_j)`` m/s, so no point of the sampled
     polyline is closer than ``(|r0| + |r1| − (v_i + v_j)·dt)/2`` minus half a sample chord;
     pairs where that bound is at least ``crash_distance_m`` are not sampled."""
     air = sim.config.airspace
     dt = air.decision_dt_s
-    c = sim._c
     reach_h, reach_v = c.reach_h, c.reach_v
     m = sim.n_slots
-    nl = sim._nl
     if (nl is not None and nl.hd is not None and nl.key[0] == m
             and reach_h <= nl.key[1] - NEIGHBOUR_SKIN_M):
         near = nl.hd < c.reach_h0
@@ -87,7 +99,4 @@ def crashes(sim: BatchedAirspace, motion: StepMotion, acting: np.ndarray, x1: np
     is_, js = fi[hit] - bs * m, fj[hit] - bs * m
     crashed[bs, is_] = True
     crashed[bs, js] = True
-    sim.crash_with[bs, is_] = sim.agent_id[bs, js]
-    sim.crash_with[bs, js] = sim.agent_id[bs, is_]
-    np.add.at(sim.crash_events, bs, 1)
-    return crashed
+    return Crashes(crashed, bs, is_, js)

@@ -86,6 +86,25 @@ def pair_delta(values: np.ndarray, i, j) -> np.ndarray:
     return values[jj] - values[ii]
 
 
+def dense_hdist(x_m: np.ndarray, y_m: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """``[B, M, M]`` horizontal distance of each pair of present aircraft (+inf otherwise and
+    on the diagonal) from the positions ``[B, M]`` (the dense formula)."""
+    dx = pairwise_delta(x_m)
+    dy = pairwise_delta(y_m)
+    hd = np.sqrt(dx * dx + dy * dy)
+    valid = present[:, :, None] & present[:, None, :]
+    diag = np.arange(present.shape[1])
+    valid[:, diag, diag] = False
+    return np.where(valid, hd, np.inf)
+
+
+def dense_geometry(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray,
+                   present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(hdist_m, dz_abs_m)`` ``[B, M, M]`` of the positions ``[B, M]``: :func:`dense_hdist`
+    and the absolute altitude difference of each slot pair (the dense formulas)."""
+    return dense_hdist(x_m, y_m, present), np.abs(pairwise_delta(z_m))
+
+
 def extrapolate(pos: np.ndarray, vel: np.ndarray, t_s: np.ndarray) -> np.ndarray:
     """``pos + t_s·vel``: a (relative) position component flown straight for ``t_s`` seconds;
     broadcast shapes."""

@@ -65,8 +65,13 @@ import numpy as np
 
 from .compact import PresentSlots, present_groups
 from .config import CPA_LOOKAHEAD_S, INTRUDER_KINDS, AirspaceConfig
-from .kinematics import extrapolate, horizontal_cpa, horizontal_velocity, pairwise_delta
-from .pairs import dense_hdist
+from .kinematics import (
+    dense_hdist,
+    extrapolate,
+    horizontal_cpa,
+    horizontal_velocity,
+    pairwise_delta,
+)
 
 OWN_FEATURES = ("x", "y", "z", "sin_h", "cos_h", "s", "z_diff", "s_diff", "h_diff")
 INTRUDER_FEATURES = ("dx", "dy", "dz", "dvx", "dvy", "dist", "valid")

@@ -6,12 +6,14 @@ the pairs within C1 or crash reach plus a :data:`NEIGHBOUR_SKIN_M` skin, maintai
 steps by :func:`neighbours`) with the same per-pair arithmetic as the dense formulas, scatters
 the ``[B, M, M]`` boolean matrices (``in_c1``, ``in_c2``, ``los_ever``) from it, counts new
 conflicts and applies the uncontrollable rule, and (optionally) the CPA prediction.  The dense
-``[B, M, M]`` views (:func:`dense_geometry`) and the CPA of the present pairs (:func:`cpa_present`)
-are computed only on demand.
+``[B, M, M]`` views (:func:`~marl_atc.sim.kinematics.dense_geometry`) and the CPA of the
+present pairs (:func:`cpa_present`) are computed only on demand.
 
-The functions take the :class:`~marl_atc.sim.core.BatchedAirspace` and read and write its
-arrays in place; its neighbour-list state is ``_nl`` (the list, or None), ``_nl_age`` (updates
-since the last full rebuild) and ``_nl_dirty`` (``[B]``: airspaces whose list must be rebuilt).
+The functions take the airspace as an :class:`~marl_atc.sim.state.AirspaceState` (its public
+arrays, read and updated in place), the state this module keeps between steps as a
+:class:`PairState` (the neighbour list, its age and the airspaces to rebuild, the nearest-C2
+norm, the caches of the dense views and of the CPA) and the step's
+:class:`~marl_atc.sim.constants.StepConstants`, all passed in by the core that owns them.
 """
 
 from __future__ import annotations
@@ -22,18 +24,20 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from .compact import present_groups
-from .kinematics import cpa_time_and_distance, horizontal_velocity, pair_delta, pairwise_delta
-from .layout import XY, XYZ
+from .constants import NEIGHBOUR_SKIN_M, StepConstants
+from .kinematics import (
+    cpa_time_and_distance,
+    horizontal_velocity,
+    pair_delta,
+    pairwise_delta,
+)
 
 if TYPE_CHECKING:
-    from .core import BatchedAirspace
     from .observation import PresentView
+    from .state import AirspaceState
 
-#: Extra horizontal margin of the neighbour list beyond the largest distance a step looks at
-#: (C1 or the crash reach).  Aircraft move at most ``speed_max·dt`` per step, so a list stays
-#: complete for ``(skin/2)/(speed_max·dt)`` steps (7 at 250 m/s); an airspace's list is also
-#: rebuilt when aircraft spawn there or it is reset.
-NEIGHBOUR_SKIN_M = 20_000.0
+__all__ = ["NEIGHBOUR_SKIN_M", "Neighbours", "PairState", "PresentCPA", "cpa_present",
+           "neighbours", "offdiag", "present_pair_term", "triu", "update_pairs"]
 
 _OFFDIAG: dict[int, np.ndarray] = {}
 _TRIU: dict[int, np.ndarray] = {}
@@ -72,42 +76,85 @@ class Neighbours:
     dz: np.ndarray | None = None
 
 
+@dataclass
+class PairState:
+    """What this module keeps between steps for ``B`` airspaces of ``M`` slots (the core holds
+    one as ``BatchedAirspace.pair_state`` and makes a fresh one when its slots change).
+
+    Attributes:
+        dirty: ``[B]`` bool, airspaces whose neighbour list must be rebuilt (reset, spawns).
+        near: ``[B, M]`` nearest-C2 norm max(d_h/R_C2, |dz|/H_C2): exact where a neighbour is
+            inside C2 (the only place the reward reads it), +inf elsewhere.
+        any_c2: whether any pair is inside C2 (else ``near`` is all +inf).
+        neighbours: the neighbour list (:func:`neighbours`), None before the first update.
+        age: updates since the list's last full rebuild.
+        present_pairs: the CPA prediction's pair indices, for one presence mask (a cache).
+        cpa: the CPA of the present pairs per lookahead (:func:`cpa_present`; a cache).
+        hdist_m, dz_abs_m: ``[B, M, M]`` dense views of the current state, None until asked
+            for (``BatchedAirspace.hdist_m``); ``nearest_c2_norm``: ``[B, M]``, the same.
+    """
+
+    dirty: np.ndarray
+    near: np.ndarray
+    any_c2: bool = False
+    neighbours: Neighbours | None = None
+    age: int = 0
+    present_pairs: tuple | None = None
+    cpa: dict | None = None
+    hdist_m: np.ndarray | None = None
+    dz_abs_m: np.ndarray | None = None
+    nearest_c2_norm: np.ndarray | None = None
+
+    @classmethod
+    def empty(cls, b: int, m: int) -> PairState:
+        """The state of ``b`` empty airspaces of ``m`` slots: no pairs, every list to build."""
+        return cls(dirty=np.ones(b, bool), near=np.full((b, m), np.inf),
+                   hdist_m=np.full((b, m, m), np.inf), dz_abs_m=np.full((b, m, m), np.inf),
+                   nearest_c2_norm=np.full((b, m), np.inf))
+
+    def forget_derived(self) -> None:
+        """Drop what was derived from the previous positions (the dense views and the CPA);
+        they are recomputed from the current state on first access."""
+        self.hdist_m = self.dz_abs_m = self.nearest_c2_norm = self.cpa = None
+
+
 # ------------------------------------------------------------------ neighbour list
-def neighbours(sim: BatchedAirspace, spawned: np.ndarray | None, gone_any: bool) -> Neighbours:
-    """The neighbour list, valid for the current positions: rebuilt in full every
-    ``max_steps`` updates (or when slots or the config changed), rebuilt for the airspaces
-    that reset, purged of leavers and extended by the pairs of newcomers (``spawned``
-    ``[B, M]`` or None; ``gone_any``: somebody left since the last update)."""
-    c = sim._c
+def neighbours(sim: AirspaceState, state: PairState, c: StepConstants,
+               spawned: np.ndarray | None, gone_any: bool) -> Neighbours:
+    """The neighbour list of ``state``, made valid for the current positions: rebuilt in full
+    every ``max_steps`` updates (or when slots or the config ``c`` changed), rebuilt for the
+    airspaces that reset, purged of leavers and extended by the pairs of newcomers
+    (``spawned`` ``[B, M]`` or None; ``gone_any``: somebody left since the last update)."""
     key = (sim.n_slots, c.list_radius, c.list_steps)
-    nl = sim._nl
-    if nl is None or nl.key != key or sim._nl_age >= nl.max_steps:
-        _rebuild_neighbours(sim, None, key)
-        return sim._nl
-    sim._nl_age += 1
+    nl = state.neighbours
+    if nl is None or nl.key != key or state.age >= nl.max_steps:
+        _rebuild_neighbours(sim, state, None, key)
+        return state.neighbours
+    state.age += 1
     if gone_any:
         pf = sim.present.reshape(-1)
         keep = pf[nl.row] & pf[nl.col]
         nl.row, nl.col, nl.f, nl.upper = nl.row[keep], nl.col[keep], nl.f[keep], \
             nl.upper[keep]
-    if np.count_nonzero(sim._nl_dirty):
-        need = sim._nl_dirty if spawned is None else sim._nl_dirty | spawned.any(axis=1)
-        _rebuild_neighbours(sim, need, key)
+    if np.count_nonzero(state.dirty):
+        need = state.dirty if spawned is None else state.dirty | spawned.any(axis=1)
+        _rebuild_neighbours(sim, state, need, key)
     elif spawned is not None:
-        _add_newcomers(sim, spawned, key[1])
-    return sim._nl
+        _add_newcomers(sim, nl, spawned, key[1])
+    return state.neighbours
 
 
-def _add_newcomers(sim: BatchedAirspace, spawned: np.ndarray, radius_m: float) -> None:
+def _add_newcomers(sim: AirspaceState, nl: Neighbours, spawned: np.ndarray,
+                   radius_m: float) -> None:
     """Append the pairs of newly spawned aircraft (``spawned`` ``[B, M]``) within ``radius_m``
     (their slots have no entries: leavers are purged when they leave, and a freed slot is not
     reused in the same step)."""
-    nl = sim._nl
     m = sim.n_slots
     s = spawned.reshape(-1).nonzero()[0]          # b·M + i of each newcomer
     bs = s // m
-    pos = sim._fbuf[XY].reshape(2, -1)
-    others = sim._fbuf[XY, bs]                    # [2, S, M]: everybody in its airspace
+    xy = sim.positions_m[:2]
+    pos = xy.reshape(2, -1)
+    others = xy[:, bs]                            # [2, S, M]: everybody in its airspace
     dx = others[0] - pos[0, s, None]
     dy = others[1] - pos[1, s, None]
     close = (dx * dx + dy * dy < radius_m * radius_m) & sim.present[bs]
@@ -124,12 +171,13 @@ def _add_newcomers(sim: BatchedAirspace, spawned: np.ndarray, radius_m: float) -
     nl.upper = np.concatenate([nl.upper, i < j, (j < i)[back]])
 
 
-def _rebuild_neighbours(sim: BatchedAirspace, need: np.ndarray | None, key: tuple) -> None:
+def _rebuild_neighbours(sim: AirspaceState, state: PairState, need: np.ndarray | None,
+                        key: tuple) -> None:
     """Rebuild the list of the airspaces in ``need`` ``[B]`` (all of them, and reset the age,
-    when None or all True) from the current positions; clears ``_nl_dirty``."""
+    when None or all True) from the current positions; clears ``state.dirty``."""
     m = sim.n_slots
     radius = key[1]
-    old = sim._nl
+    old = state.neighbours
     if need is None or need.all():
         bs = None
         x, y, p = sim.x_m, sim.y_m, sim.present
@@ -159,28 +207,29 @@ def _rebuild_neighbours(sim: BatchedAirspace, need: np.ndarray | None, key: tupl
         upper = np.concatenate([old.upper[keep], upper])
         max_steps = old.max_steps
     else:
-        sim._nl_age = 0
+        state.age = 0
         max_steps = key[2]
-    sim._nl = Neighbours(key=key, max_steps=max_steps, row=row, col=col, f=f, upper=upper)
-    sim._nl_dirty = np.zeros(sim.n_airspaces, bool)
+    state.neighbours = Neighbours(key=key, max_steps=max_steps, row=row, col=col, f=f,
+                                  upper=upper)
+    state.dirty = np.zeros(sim.n_airspaces, bool)
 
 
 # ------------------------------------------------------------------ geometry of one instant
-def update_pairs(sim: BatchedAirspace, spawned: np.ndarray | None,
-                 gone_any: bool = False) -> None:
+def update_pairs(sim: AirspaceState, state: PairState, c: StepConstants,
+                 spawned: np.ndarray | None, gone_any: bool = False) -> None:
     """Pairwise geometry at the current instant; new conflicts and the uncontrollable rule.
 
-    Evaluated on the neighbour list (``spawned``, ``gone_any``: see :func:`neighbours`); the
-    ``[B, M, M]`` boolean matrices are scattered from it (a pair outside the list is not in
-    C1, hence not in C2).  Replaces ``in_c1``, ``any_c1``, ``in_c2``, ``controllable`` and the
-    internal nearest-C2 norm, updates ``lock`` and ``los_ever`` in place and drops the dense
-    caches of the previous state."""
+    Evaluated on the neighbour list of ``state`` (``spawned``, ``gone_any``: see
+    :func:`neighbours`; ``c``: the step's constants); the ``[B, M, M]`` boolean matrices are
+    scattered from it (a pair outside the list is not in C1, hence not in C2).  Replaces
+    ``sim.in_c1``, ``any_c1``, ``in_c2``, ``controllable`` and ``state.near`` /
+    ``state.any_c2``, updates ``lock``, ``los_ever`` and the conflict counters in place and
+    drops what ``state`` derived from the previous positions."""
     air = sim.config.airspace
-    c = sim._c
     b, m = sim.n_airspaces, sim.n_slots
-    sim._hd_cache = sim._dz_cache = sim._near_cache = sim._cpa_cache = None
-    nl = neighbours(sim, spawned, gone_any)
-    pos = sim._fbuf[XYZ].reshape(3, -1)
+    state.forget_derived()
+    nl = neighbours(sim, state, c, spawned, gone_any)
+    pos = sim.positions_m.reshape(3, -1)
     d = pair_delta(pos, nl.row, nl.col)        # [x, y, z]_j − [x, y, z]_i
     sq = d[:2] * d[:2]                         # rows of the XYZ stack: x, y | z
     hd = np.sqrt(sq[0] + sq[1])
@@ -211,8 +260,8 @@ def update_pairs(sim: BatchedAirspace, spawned: np.ndarray | None,
         sim.los_ever.reshape(-1)[f2] = True
     # Internal nearest-C2 norm: exact where a neighbour is inside C2 (the only place the
     # reward reads it), +inf elsewhere.
-    sim._near = near.reshape(b, m)
-    sim._any_c2 = k2.size > 0
+    state.near = near.reshape(b, m)
+    state.any_c2 = k2.size > 0
     if not air.uncontrollable_permanent:
         sim.lock &= in_c2
         # every lock now sits on a C2 pair, i.e. on an entry of k2
@@ -228,10 +277,10 @@ def update_pairs(sim: BatchedAirspace, spawned: np.ndarray | None,
     else:
         sim.controllable = sim.present.copy()
     if sim.config.track_predicted_conflicts:
-        _predict_conflicts(sim)
+        _predict_conflicts(sim, state)
 
 
-def _new_conflicts(sim: BatchedAirspace, nl: Neighbours, new: np.ndarray) -> None:
+def _new_conflicts(sim: AirspaceState, nl: Neighbours, new: np.ndarray) -> None:
     """Count new C2 entries (``new``: list entries with i < j) and make one member of each
     new pair uncontrollable."""
     m = sim.n_slots
@@ -265,20 +314,20 @@ def _new_conflicts(sim: BatchedAirspace, nl: Neighbours, new: np.ndarray) -> Non
         sim.lock[bb, own, other] = True
 
 
-def _predict_conflicts(sim: BatchedAirspace) -> None:
+def _predict_conflicts(sim: AirspaceState, state: PairState) -> None:
     """State-based CPA (lookahead ``cpa_lookahead_s``) of every pair of present aircraft;
     counts new pairs whose predicted miss falls inside C2 (the IPR denominator).  The pair
-    indices are cached per presence mask in ``sim._pp_cache``."""
+    indices are cached per presence mask in ``state.present_pairs``."""
     air = sim.config.airspace
     b, m = sim.n_airspaces, sim.n_slots
-    pairs = sim._pp_cache
+    pairs = state.present_pairs
     p = sim.present
     if pairs is None or pairs[0].shape != p.shape or not np.array_equal(pairs[0], p):
         f = (p[:, :, None] & p[:, None, :] & triu(m)).reshape(-1).nonzero()[0]
         fi = f // m
         bs = f // (m * m)
         fj = bs * m + (f - fi * m)
-        pairs = sim._pp_cache = (p.copy(), f, fi, fj, bs, fj * m + fi % m)
+        pairs = state.present_pairs = (p.copy(), f, fi, fj, bs, fj * m + fi % m)
     _, f, fi, fj, bs, fji = pairs
     if f.size == 0:
         return
@@ -286,7 +335,7 @@ def _predict_conflicts(sim: BatchedAirspace) -> None:
     horizontal_velocity(sim.speed_mps, sim.heading_deg, out=vel[:2])
     vel[2] = sim.vz_mps
     vel = vel.reshape(3, -1)
-    pos = sim._fbuf[XYZ].reshape(3, -1)
+    pos = sim.positions_m.reshape(3, -1)
     # [P, 3] C-contiguous, as the dense original's last axis (einsum sums the same way)
     rel_p = np.ascontiguousarray(pair_delta(pos, fi, fj).T)
     rel_v = np.ascontiguousarray(pair_delta(vel, fi, fj).T)
@@ -302,26 +351,7 @@ def _predict_conflicts(sim: BatchedAirspace) -> None:
     ever[fji[pred]] = True
 
 
-# ------------------------------------------------------------------ dense views, on demand
-def dense_hdist(x_m: np.ndarray, y_m: np.ndarray, present: np.ndarray) -> np.ndarray:
-    """``[B, M, M]`` horizontal distance of each pair of present aircraft (+inf otherwise and
-    on the diagonal) from the positions ``[B, M]`` (the dense formula)."""
-    dx = pairwise_delta(x_m)
-    dy = pairwise_delta(y_m)
-    hd = np.sqrt(dx * dx + dy * dy)
-    valid = present[:, :, None] & present[:, None, :]
-    diag = np.arange(present.shape[1])
-    valid[:, diag, diag] = False
-    return np.where(valid, hd, np.inf)
-
-
-def dense_geometry(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray,
-                   present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(hdist_m, dz_abs_m)`` ``[B, M, M]`` of the positions ``[B, M]``: :func:`dense_hdist`
-    and the absolute altitude difference of each slot pair (the dense formulas)."""
-    return dense_hdist(x_m, y_m, present), np.abs(pairwise_delta(z_m))
-
-
+# ------------------------------------------------------------------ present-pair CPA, on demand
 class PresentCPA(NamedTuple):
     """The straight-line CPA of one group of airspaces' present pairs (:func:`cpa_present`):
     ``observation.cpa_blocks`` of the group's :class:`~marl_atc.sim.observation.PresentView`
@@ -334,21 +364,22 @@ class PresentCPA(NamedTuple):
     predicted: np.ndarray
 
 
-def cpa_present(sim: BatchedAirspace, lookahead_s: float | None = None) -> list[PresentCPA]:
+def cpa_present(sim: AirspaceState, state: PairState,
+                lookahead_s: float | None = None) -> list[PresentCPA]:
     """The CPA (lookahead ``lookahead_s``, default ``cpa_lookahead_s``) of every pair of
     present aircraft of the current state, one :class:`PresentCPA` per group of airspaces of
     ``compact.present_groups``.
 
     Each pair's numbers are those of the dense ``[B, M, M]`` blocks (the same element-wise
     operations); empty slots and empty airspaces, whose dense entries every caller masks out,
-    are left out.  Computed once per state and lookahead and cached in ``sim._cpa_cache``: the
+    are left out.  Computed once per state and lookahead and cached in ``state.cpa``: the
     predicted-separation potential, the predicted-intrusion cost and the observation's CPA
     features share it; :func:`update_pairs` drops it."""
     if lookahead_s is None:
         lookahead_s = sim.config.cpa_lookahead_s
-    if sim._cpa_cache is None:
-        sim._cpa_cache = {}
-    blocks = sim._cpa_cache.get(lookahead_s)
+    if state.cpa is None:
+        state.cpa = {}
+    blocks = state.cpa.get(lookahead_s)
     if blocks is None:
         from .observation import PresentView, cpa_blocks
 
@@ -358,16 +389,16 @@ def cpa_present(sim: BatchedAirspace, lookahead_s: float | None = None) -> list[
             with np.errstate(invalid="ignore", divide="ignore"):   # padding: empty slots
                 blocks.append(PresentCPA(view, *cpa_blocks(view, sim.config.airspace,
                                                            lookahead_s)))
-        sim._cpa_cache[lookahead_s] = blocks
+        state.cpa[lookahead_s] = blocks
     return blocks
 
 
-def present_pair_term(sim: BatchedAirspace, term) -> np.ndarray:
+def present_pair_term(sim: AirspaceState, state: PairState, term) -> np.ndarray:
     """``[B, M]``: ``term(t_cpa_s, miss_h_m, miss_z_m, valid) -> [B_g, P]`` of every group of
     :func:`cpa_present` (``valid``: ``PresentSlots.pair_valid``) scattered into its slots, 0
     in empty slots (which have no pair)."""
     out = np.zeros(sim.present.shape)
-    for cpa in cpa_present(sim):
+    for cpa in cpa_present(sim, state):
         group = cpa.view.slots
         with np.errstate(invalid="ignore", divide="ignore"):   # padding holds stale values
             group.scatter_into(out, term(cpa.t_cpa_s, cpa.miss_h_m, cpa.miss_z_m,
