@@ -103,3 +103,102 @@ def test_fast_step_equals_general_closed_form(seed):
     np.testing.assert_allclose(fz, gz, rtol=0, atol=1e-9)
     np.testing.assert_allclose((fh - gh + 180) % 360 - 180, 0.0, atol=1e-9)
     np.testing.assert_array_equal(fvz, vertical_rate_at_end(m, AIR))
+
+
+# ----------------------------------------------------------------- the stages of fly_step
+def _batch(path: str, n: int, seed: int = 0):
+    """Start states and commands whose batch takes ``fly_phases``' path ``path``."""
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(-1e5, 1e5, n), rng.uniform(-1e5, 1e5, n)
+    z = 6000.0 + 100.0 * rng.integers(5, 36, n) + rng.choice([0.0, 37.5], n)
+    h = rng.choice([0.0, 5.0, 355.0, 180.0, 92.5], n)
+    dz = rng.choice([-300.0, -100.0, 0.0, 100.0, 250.0], n)
+    dh = rng.choice([-10.0, -5.0, 5.0, 12.5], n)
+    spd_c = rng.choice([215.0, 230.0, 250.0], n)
+    turns = np.ones(n, bool) if path == "turn_and_climb" else (
+        np.zeros(n, bool) if path == "straight" else rng.random(n) < 0.5)
+    climbs = np.ones(n, bool) if path == "turn_and_climb" else ~turns
+    alt_c = z + np.where(climbs, dz, 0.0)
+    hdg_c = (h + np.where(turns, dh, 0.0)) % 360.0
+    return x, y, z, h, alt_c, spd_c, hdg_c
+
+
+PATHS = [("turn_and_climb", 40), ("straight", 40), ("one_at_a_time", 40),
+         ("one_at_a_time", 600)]   # 600 >= WRAP_SHIFT_MIN_SIZE: the large-array branch
+
+
+def test_plan_phases_is_plan_step_stacked():
+    """Stage 1: the stacked plan is :func:`plan_step` (checked against the 0.1 s reference
+    above) to the bit, and its ``times`` rows are the motion's phase durations."""
+    from marl_atc.sim.dynamics import CLIMB, TURN, plan_phases
+
+    for path, n in PATHS:
+        x, y, z, h, alt_c, spd_c, hdg_c = _batch(path, n)
+        motion, times = plan_phases(x, y, z, h, alt_c, spd_c, hdg_c, AIR)
+        ref = plan_step(x, y, z, h, alt_c, spd_c, hdg_c, AIR)
+        for name in ref.__dataclass_fields__:
+            np.testing.assert_array_equal(getattr(motion, name), getattr(ref, name), name)
+        np.testing.assert_array_equal(times[TURN], motion.turn_time_s)
+        np.testing.assert_array_equal(times[CLIMB], motion.climb_time_s)
+
+
+@pytest.mark.parametrize("path, n", PATHS)
+def test_each_phase_path_flies_the_general_closed_form_and_the_reference(path, n):
+    """Stage 2: each path of ``fly_phases`` ends the phases (at t2) where the general closed
+    form does, with the heading after the turn, and picks that path for its batch; the whole
+    step then ends within the tolerance above of the literal 0.1 s integrator."""
+    from marl_atc.sim import dynamics as D
+
+    x, y, z, h, alt_c, spd_c, hdg_c = _batch(path, n)
+    m, _ = D.plan_phases(x, y, z, h, alt_c, spd_c, hdg_c, AIR)
+    max_rate = np.array(AIR.max_turn_rate_dps)
+    rt = m.turn_dir * max_rate * m.turn_time_s
+    t2 = np.maximum(m.turn_time_s, m.climb_time_s)
+    own = {"turn_and_climb": lambda: D.phases_turn_and_climb(m, rt, t2, max_rate),
+           "straight": lambda: D.phases_straight(m, t2, np.stack([x, y])),
+           "one_at_a_time": lambda: D.phases_one_at_a_time(m, rt, t2, np.stack([x, y]))}
+    xy, unit = own[path]()
+    chosen, chosen_unit = D.fly_phases(m, rt, t2, np.stack([x, y]), max_rate)
+    np.testing.assert_array_equal(chosen, xy)
+    np.testing.assert_array_equal(chosen_unit, unit)
+    gx, gy, _, gh = position_at(m, t2, AIR)
+    np.testing.assert_allclose(xy, np.stack([gx, gy]), rtol=0, atol=1e-6)
+    ang = np.deg2rad(gh)
+    np.testing.assert_allclose(unit, np.stack([np.sin(ang), np.cos(ang)]), rtol=0, atol=1e-12)
+    _, fx, fy, fz, fh, _ = D.fly_step(x, y, z, h, alt_c, spd_c, hdg_c, AIR)
+    for k in range(0, n, max(1, n // 8)):
+        _, rx, ry, rz, rh = reference_fly(x[k], y[k], z[k], h[k], spd_c[k], alt_c[k], spd_c[k],
+                                          hdg_c[k], AIR.decision_dt_s)[-1]
+        assert np.hypot(fx[k] - rx, fy[k] - ry) < 3.0
+        # mid-climb the reference lags by its trapezoid's half tick at the full vertical rate
+        lag_m = 0.5 * AIR.tick_s * m.vz_max_mps[k] + 0.1
+        assert abs(fz[k] - rz) < lag_m and abs((fh[k] - rh + 180) % 360 - 180) < 1e-6
+
+
+def test_snap_to_commands_lands_finished_phases_and_keeps_unfinished_ones():
+    """Stage 4: a phase finished inside the step ends exactly on its command (as the 0.1 s
+    reference settles on it); an unfinished one (a 300 m climb, a 12.5° turn take longer than
+    5 s) ends where the general closed form is, still climbing at vertical_rate_at_end."""
+    from marl_atc.sim import dynamics as D
+
+    x = y = np.zeros(4)
+    z, h = np.full(4, 8000.0), np.full(4, 90.0)
+    alt_c = z + np.array([100.0, 300.0, 0.0, 0.0])
+    hdg_c = h + np.array([0.0, 0.0, 5.0, 12.5])
+    spd_c = np.full(4, 230.0)
+    m, times = D.plan_phases(x, y, z, h, alt_c, spd_c, hdg_c, AIR)
+    rt = m.turn_dir * np.array(AIR.max_turn_rate_dps) * m.turn_time_s
+    z1, h1, vz1 = D.snap_to_commands(m, times, rt, alt_c, hdg_c,
+                                     np.array(AIR.decision_dt_s), None)
+    _, _, gz, gh = position_at(m, AIR.decision_dt_s, AIR)
+    assert z1[0] == alt_c[0] and h1[2] == hdg_c[2]                  # finished: on command
+    np.testing.assert_allclose([z1[1], h1[3]], [gz[1], gh[3]], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(vz1, D.vertical_rate_at_end(m, AIR))
+    for k in (0, 2):
+        _, _, _, rz, rh = reference_fly(0, 0, 8000, 90, 230, alt_c[k], 230, hdg_c[k],
+                                        AIR.decision_dt_s)[-1]
+        assert abs(z1[k] - rz) < 1.0 and abs(h1[k] - rh) < 1e-9
+    # nobody unfinished: the commands themselves come back (the core copies them in one pass)
+    z1, h1, vz1 = D.snap_to_commands(m, times, rt, alt_c, hdg_c, np.array(AIR.decision_dt_s),
+                                     np.array([True, False, True, False]))
+    assert z1 is alt_c and h1 is hdg_c and vz1.ndim == 0 and vz1 == 0.0

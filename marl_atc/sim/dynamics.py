@@ -220,6 +220,174 @@ def _sinc(x: np.ndarray) -> np.ndarray:
     return np.sin(y) / y
 
 
+#: Rows of the stacked phase arrays of :func:`fly_step` (``[2, ...]``): the turn (heading) and
+#: the climb (altitude).
+TURN, CLIMB = 0, 1
+#: Rows of an east/north stack ``[2, ...]``: a position ``(x, y)`` or a heading's unit vector
+#: ``(sin h, cos h)``.
+EAST, NORTH = 0, 1
+
+
+def plan_phases(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.ndarray,
+                alt_cmd_m: np.ndarray, speed_cmd_mps: np.ndarray, heading_cmd_deg: np.ndarray,
+                cfg: AirspaceConfig) -> tuple[StepMotion, np.ndarray]:
+    """Stage 1 of :func:`fly_step`: :func:`plan_step` with heading and altitude stacked, so
+    each operation runs once on ``[2, ...]`` (the same numbers).
+
+    Returns ``(motion, times)``: the step's :class:`StepMotion` (arrays ``[...]``) and
+    ``times`` ``[2, ...]``, the turn and climb durations capped at ``decision_dt_s`` (rows
+    ``TURN``, ``CLIMB``; ``motion.turn_time_s`` and ``motion.climb_time_s`` are its rows).
+    ``heading_deg`` and ``heading_cmd_deg`` must lie in [0, 360)."""
+    dt, max_rate, sin_g, cos_g = _fly_constants(cfg)
+    shape = x_m.shape
+    gap = np.empty((2,) + shape)                        # [heading gap, altitude gap]
+    np.subtract(heading_cmd_deg, heading_deg, out=gap[TURN])
+    wrap180_inplace(gap[TURN])
+    np.subtract(alt_cmd_m, z_m, out=gap[CLIMB])
+    rates = np.empty((2,) + shape)
+    rates[TURN] = max_rate
+    vz_max = np.multiply(speed_cmd_mps, sin_g, out=rates[CLIMB])
+    times = np.abs(gap)
+    np.divide(times, rates, out=times)
+    np.minimum(times, dt, out=times)
+    dirs = np.sign(gap)
+    motion = StepMotion(dirs[TURN], times[TURN], dirs[CLIMB], times[CLIMB], speed_cmd_mps,
+                        vz_max, speed_cmd_mps * cos_g, heading_deg, x_m, y_m, z_m)
+    return motion, times
+
+
+def _straight_chord(m: StepMotion, t2: np.ndarray) -> np.ndarray:
+    """Length flown along the phases' piece ``[0, t2]`` before any sinc factor: at the climb's
+    horizontal speed where the aircraft climbs, else at its speed (a new array)."""
+    chord = np.where(m.climb_time_s > _C0, m.v_horiz_climb_mps, m.speed_mps)
+    chord *= t2
+    return chord
+
+
+def phases_turn_and_climb(m: StepMotion, rt: np.ndarray, t2: np.ndarray, max_rate: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 2, general path: some aircraft both turns and climbs in the step (no single action
+    does that), so the phases make two pieces, ``[0, t1]`` and ``[t1, t2]``, each a turn and/or
+    a climb (:func:`position_at`'s first two pieces at ``t = dt``).
+
+    ``rt`` ``[...]``: the signed heading change rate·turn_time (deg); ``t2``: the end of the
+    longer phase.  Returns ``(xy, unit)``, both ``[2, ...]``: the position at ``t2`` and the
+    unit vector ``(sin, cos)`` of the heading after the turn."""
+    rate = m.turn_dir * max_rate
+    t1 = np.minimum(m.turn_time_s, m.climb_time_s)
+    x, y = m.x0_m, m.y0_m
+    mid = 0.5 * t1
+    v = np.where(mid < m.climb_time_s, m.v_horiz_climb_mps, m.speed_mps)
+    seg_rate = np.where(mid < m.turn_time_s, rate, 0.0)
+    dx, dy = _arc(v, t1, m.heading0_deg + rate * 0.0, seg_rate)
+    x = x + dx
+    y = y + dy
+    mid = 0.5 * (t1 + t2)
+    v = np.where(mid < m.climb_time_s, m.v_horiz_climb_mps, m.speed_mps)
+    seg_rate = np.where(mid < m.turn_time_s, rate, 0.0)
+    dx, dy = _arc(v, t2 - t1, m.heading0_deg + rate * t1, seg_rate)
+    xy = np.stack([x + dx, y + dy])
+    unit = np.empty((2,) + m.x0_m.shape)
+    ang = np.deg2rad(m.heading0_deg + rt)
+    np.sin(ang, out=unit[EAST])
+    np.cos(ang, out=unit[NORTH])
+    return xy, unit
+
+
+def phases_straight(m: StepMotion, t2: np.ndarray, xy_m: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 2 when nobody turns: every piece runs straight along the initial heading (the
+    middle one's half-angle is 0, sinc(0) = 1, and h0 + 0 = h0), so one sin/cos serves both.
+
+    ``xy_m`` ``[2, ...]``: the start positions.  Returns ``(xy, unit)`` as
+    :func:`phases_turn_and_climb`."""
+    unit = np.empty((2,) + m.x0_m.shape)
+    ang = np.deg2rad(m.heading0_deg)
+    np.sin(ang, out=unit[EAST])
+    np.cos(ang, out=unit[NORTH])
+    return xy_m + _straight_chord(m, t2) * unit, unit
+
+
+def phases_one_at_a_time(m: StepMotion, rt: np.ndarray, t2: np.ndarray, xy_m: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 2 when no aircraft both turns and climbs (t1 = 0), some turn: the one piece
+    ``[0, t2]`` is the turn (t2 = turn time), the climb (straight) or empty, so its rate is
+    ``rate`` itself and rate·t2 = ``rt``.  Small arrays take every angle for everybody; large
+    ones the initial heading's trigonometry for everybody (a non-turner's pieces run along it)
+    and the turn's own angles for the turners only (:data:`WRAP_SHIFT_MIN_SIZE`).
+
+    Returns ``(xy, unit)`` as :func:`phases_turn_and_climb`."""
+    chord = _straight_chord(m, t2)
+    heading_deg = m.heading0_deg
+    unit = np.empty((2,) + m.x0_m.shape)
+    if heading_deg.size < WRAP_SHIFT_MIN_SIZE:
+        half = _C05 * np.deg2rad(rt)
+        mid = np.deg2rad(heading_deg)
+        mid += half
+        chord *= _sinc(half / _CPI)
+        np.sin(mid, out=unit[EAST])
+        np.cos(mid, out=unit[NORTH])
+        xy = xy_m + chord * unit
+        ang = np.deg2rad(heading_deg + rt)
+        np.sin(ang, out=unit[EAST])
+        np.cos(ang, out=unit[NORTH])
+        return xy, unit
+    a0 = np.deg2rad(heading_deg)
+    np.sin(a0, out=unit[EAST])
+    np.cos(a0, out=unit[NORTH])
+    k = rt.reshape(-1).nonzero()[0]
+    rt_k = rt.reshape(-1)[k]
+    h0_k = heading_deg.reshape(-1)[k]
+    half = _C05 * np.deg2rad(rt_k)
+    mid = a0.reshape(-1)[k] + half
+    chord.reshape(-1)[k] *= _sinc(half / _CPI)
+    unit_mid = unit.copy()
+    flat = unit_mid.reshape(2, -1)
+    flat[EAST, k] = np.sin(mid)
+    flat[NORTH, k] = np.cos(mid)
+    xy = xy_m + chord * unit_mid
+    ang = np.deg2rad(h0_k + rt_k)
+    flat = unit.reshape(2, -1)
+    flat[EAST, k] = np.sin(ang)
+    flat[NORTH, k] = np.cos(ang)
+    return xy, unit
+
+
+def fly_phases(m: StepMotion, rt: np.ndarray, t2: np.ndarray, xy_m: np.ndarray,
+               max_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 2 of :func:`fly_step`: the horizontal flight through the turn and climb phases,
+    up to ``t2`` (the end of the longer one), by the cheapest path that is exact for the
+    batch; returns ``(xy, unit)`` ``[2, ...]`` (see :func:`phases_turn_and_climb`)."""
+    if np.count_nonzero(np.minimum(m.turn_time_s, m.climb_time_s)):
+        return phases_turn_and_climb(m, rt, t2, max_rate)
+    if not np.count_nonzero(rt):
+        return phases_straight(m, t2, xy_m)
+    return phases_one_at_a_time(m, rt, t2, xy_m)
+
+
+def snap_to_commands(m: StepMotion, times: np.ndarray, rt: np.ndarray, alt_cmd_m: np.ndarray,
+                     heading_cmd_deg: np.ndarray, dt: np.ndarray, active: np.ndarray | None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stage 4 of :func:`fly_step`: ``(z1, heading1, vz1)`` at the step's end.  A phase that
+    ends inside the step lands exactly on its command (``z1 = alt_cmd``, ``heading1 =
+    heading_cmd``, ``vz1 = 0``); an unfinished one (``times >= dt``) is where the climb or
+    turn has got to, still climbing at ``vz_max``.  When no aircraft of ``active`` has an
+    unfinished phase the commands themselves are returned (and ``vz1`` is the 0-d zero)."""
+    unfinished = times >= dt
+    if active is not None:
+        unfinished &= active
+    z1, vz1, h1 = alt_cmd_m, _C0, heading_cmd_deg
+    if np.count_nonzero(unfinished):
+        if np.count_nonzero(unfinished[CLIMB]):
+            late = times[CLIMB] >= dt
+            z1 = np.where(late, m.z0_m + m.climb_dir * m.vz_max_mps * m.climb_time_s,
+                          alt_cmd_m)
+            vz1 = np.where(late, m.climb_dir * m.vz_max_mps, 0.0)
+        if np.count_nonzero(unfinished[TURN]):
+            h1 = np.where(times[TURN] >= dt, wrap_deg_360(m.heading0_deg + rt), heading_cmd_deg)
+    return z1, h1, vz1
+
+
 def fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.ndarray,
              alt_cmd_m: np.ndarray, speed_cmd_mps: np.ndarray, heading_cmd_deg: np.ndarray,
              cfg: AirspaceConfig, out: tuple[np.ndarray, ...] | None = None,
@@ -237,6 +405,10 @@ def fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.
     finishes inside its step) the first piece is empty, the second one is a turn or a climb,
     and the third one is straight (``sinc(0) = 1``); when nobody turns, both share one heading.
 
+    The stages: 1. :func:`plan_phases`; 2. :func:`fly_phases` (the turn and climb pieces, by
+    one of three paths); 3. the last piece, straight at the commanded speed from the end of
+    the phases to ``dt``; 4. :func:`snap_to_commands`.
+
     ``heading_deg`` and ``heading_cmd_deg`` must lie in [0, 360) (the core's invariant).
     ``out``: optional arrays ``(x1, y1, z1, heading1, vz1)`` to write the results into; without
     one, ``z1`` / ``heading1`` may be ``alt_cmd_m`` / ``heading_cmd_deg`` themselves.
@@ -245,102 +417,18 @@ def fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.
     ``[2, ...]`` stack of ``x_m, y_m`` (saves a pass); ``out_xy``: optional ``[2, ...]`` array
     for ``(x1, y1)`` (then ``out[0]``, ``out[1]`` are ignored).
     """
-    dt, max_rate, sin_g, cos_g = _fly_constants(cfg)
-    shape = x_m.shape
-    # -- plan_step, with (heading, altitude) stacked: [dh, dz], [turn, climb] time and direction
-    g = np.empty((2,) + shape)
-    np.subtract(heading_cmd_deg, heading_deg, out=g[0])
-    wrap180_inplace(g[0])
-    np.subtract(alt_cmd_m, z_m, out=g[1])
-    rates = np.empty((2,) + shape)
-    rates[0] = max_rate
-    vz_max = np.multiply(speed_cmd_mps, sin_g, out=rates[1])
-    times = np.abs(g)
-    np.divide(times, rates, out=times)
-    np.minimum(times, dt, out=times)
-    dirs = np.sign(g)
-    turn_time, climb_time = times[0], times[1]
-    turn_dir, climb_dir = dirs[0], dirs[1]
-    v_climb = speed_cmd_mps * cos_g
-    motion = StepMotion(turn_dir, turn_time, climb_dir, climb_time, speed_cmd_mps, vz_max,
-                        v_climb, heading_deg, x_m, y_m, z_m)
-    # -- position_at(motion, dt): pieces [0, t1], [t1, t2], [t2, dt]
-    rate = turn_dir * max_rate
-    rt = rate * turn_time
-    t2 = np.maximum(turn_time, climb_time)
+    dt, max_rate, _, _ = _fly_constants(cfg)
+    motion, times = plan_phases(x_m, y_m, z_m, heading_deg, alt_cmd_m, speed_cmd_mps,
+                                heading_cmd_deg, cfg)
+    rt = motion.turn_dir * max_rate * motion.turn_time_s     # the heading change, deg
+    t2 = np.maximum(motion.turn_time_s, motion.climb_time_s)
     if xy_m is None:
         xy_m = np.stack([x_m, y_m])
-    trig = np.empty((2,) + shape)
-    if np.count_nonzero(np.minimum(turn_time, climb_time)):
-        # Some slot both turns and climbs (not from single actions): the general pieces.
-        t1 = np.minimum(turn_time, climb_time)
-        x, y = x_m, y_m
-        mid = 0.5 * t1
-        v = np.where(mid < climb_time, v_climb, speed_cmd_mps)
-        seg_rate = np.where(mid < turn_time, rate, 0.0)
-        dx, dy = _arc(v, t1, heading_deg + rate * 0.0, seg_rate)
-        x = x + dx
-        y = y + dy
-        mid = 0.5 * (t1 + t2)
-        v = np.where(mid < climb_time, v_climb, speed_cmd_mps)
-        seg_rate = np.where(mid < turn_time, rate, 0.0)
-        dx, dy = _arc(v, t2 - t1, heading_deg + rate * t1, seg_rate)
-        xy = np.stack([x + dx, y + dy])
-        ang = np.deg2rad(heading_deg + rt)
-        np.sin(ang, out=trig[0])
-        np.cos(ang, out=trig[1])
-    elif not np.count_nonzero(rt):
-        # Nobody turns: rt = 0, every piece is straight along the initial heading (the middle
-        # one's half-angle is 0, sinc(0) = 1, and h0 + 0 = h0), so one sin/cos serves both.
-        ang = np.deg2rad(heading_deg)
-        np.sin(ang, out=trig[0])
-        np.cos(ang, out=trig[1])
-        chord = np.where(climb_time > _C0, v_climb, speed_cmd_mps)
-        chord *= t2
-        xy = xy_m + chord * trig
-    else:
-        # t1 = 0: the middle piece [0, t2] is the turn (t2 = turn time, rate ≠ 0) or the climb
-        # (t2 = climb time, rate = 0: straight), or empty; mid < climb_time is climb_time > 0,
-        # the piece's rate is ``rate`` itself and rate·t2 = rate·turn_time.
-        chord = np.where(climb_time > _C0, v_climb, speed_cmd_mps)
-        chord *= t2
-        if x_m.size < WRAP_SHIFT_MIN_SIZE:
-            half = _C05 * np.deg2rad(rt)
-            mid = np.deg2rad(heading_deg)
-            mid += half
-            chord *= _sinc(half / _CPI)
-            np.sin(mid, out=trig[0])
-            np.cos(mid, out=trig[1])
-            xy = xy_m + chord * trig
-            ang = np.deg2rad(heading_deg + rt)
-            np.sin(ang, out=trig[0])
-            np.cos(ang, out=trig[1])
-        else:
-            # Large arrays: the trigonometry of the initial heading for everybody (a
-            # non-turner's pieces both run along it: half-angle 0, sinc(0) = 1, h0 + 0 = h0),
-            # the turn's own angles only for the turners.
-            a0 = np.deg2rad(heading_deg)
-            np.sin(a0, out=trig[0])
-            np.cos(a0, out=trig[1])
-            k = rt.reshape(-1).nonzero()[0]
-            rt_k = rt.reshape(-1)[k]
-            h0_k = heading_deg.reshape(-1)[k]
-            half = _C05 * np.deg2rad(rt_k)
-            mid = a0.reshape(-1)[k] + half
-            chord.reshape(-1)[k] *= _sinc(half / _CPI)
-            trig_mid = trig.copy()
-            flat = trig_mid.reshape(2, -1)
-            flat[0, k] = np.sin(mid)
-            flat[1, k] = np.cos(mid)
-            xy = xy_m + chord * trig_mid
-            ang = np.deg2rad(h0_k + rt_k)
-            flat = trig.reshape(2, -1)
-            flat[0, k] = np.sin(ang)
-            flat[1, k] = np.cos(ang)
-    # last piece: straight (rate 0, sinc(0) = 1) at the commanded speed
+    xy, unit = fly_phases(motion, rt, t2, xy_m, max_rate)
+    # 3. the last piece: straight (rate 0, sinc(0) = 1) at the commanded speed
     chord = speed_cmd_mps * (dt - t2)
-    xy = np.add(xy, chord * trig, out=xy if out_xy is None else out_xy)
-    x1, y1 = xy[0], xy[1]
+    xy = np.add(xy, chord * unit, out=xy if out_xy is None else out_xy)
+    x1, y1 = xy[EAST], xy[NORTH]
     if out is None:
         out = (None,) * 5
     if out_xy is None:
@@ -350,22 +438,12 @@ def fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.
         if out[1] is not None:
             np.copyto(out[1], y1)
             y1 = out[1]
-    unfinished = times >= dt
-    if active is not None:
-        unfinished &= active
-    z1, vz1, h1 = alt_cmd_m, _C0, heading_cmd_deg
-    if np.count_nonzero(unfinished):
-        if np.count_nonzero(unfinished[1]):
-            late = times[1] >= dt
-            z1 = np.where(late, z_m + climb_dir * vz_max * climb_time, alt_cmd_m)
-            vz1 = np.where(late, climb_dir * vz_max, 0.0)
-        if np.count_nonzero(unfinished[0]):
-            h1 = np.where(times[0] >= dt, wrap_deg_360(heading_deg + rt), heading_cmd_deg)
     results = []
-    for value, target in zip((z1, h1, vz1), out[2:], strict=True):
+    for value, target in zip(snap_to_commands(motion, times, rt, alt_cmd_m, heading_cmd_deg,
+                                              dt, active), out[2:], strict=True):
         if target is None:
             if value is _C0:
-                value = np.zeros(shape)
+                value = np.zeros(x_m.shape)
             target = value
         else:
             np.copyto(target, value)
