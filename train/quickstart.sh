@@ -21,7 +21,7 @@ if [ ! -x .venv/bin/python ]; then
   .venv/bin/pip install -q -e '.[test]'
 fi
 run_dir=runs/quickstart
-shipped=results/learned-control/checkpoints/gat-distil_goalhold_body_seed0.pt
+shipped=results/learned-control/checkpoints/gat-rl_goalhold_body_seed0.pt
 rm -rf "$run_dir"
 .venv/bin/python train/train.py variant=dagger_k0 training=grid hydra.run.dir="$run_dir"
 .venv/bin/python eval/evaluate.py checkpoints="[$run_dir/final.pt,$shipped]" learned_density=all \
@@ -35,12 +35,14 @@ cat >> results/quickstart/summary.md <<'EOF'
   resolver with the paper's observation. It learns MVP's navigation (few extra maneuvers, high
   correct-exit rate) but not its avoidance: about the nominal controller's share of conflicts
   solved. That is the known limit of imitation with this observation (docs/variants.md).
-- **GAT-distil_goalhold_body** is the shipped learned policy (training seed 0 of 5; recipe
-  `variant=distil_goalhold_body`: DAgger from the memoryless MVP with own summaries and
-  heading-frame intruder features): the best pure learned row of `results/learned-control/`
-  (82.5 % of potential conflicts solved at 1x on 24-hour days, 25 runs; README "Results").
+- **GAT-rl_goalhold_body** is the shipped learned policy (training seed 0 of 5; recipe
+  `variant=rl_goalhold_body training=avoid_fast`: DAgger from the memoryless MVP with own
+  summaries and heading-frame intruder features, then 11.5 M aircraft-steps of PPO under the
+  safety reward): the best pure learned row of `results/learned-control/` (86.2 % of potential
+  conflicts solved and 2.6 losses of separation per hour at 1x on 24-hour days, 25 runs; MVP
+  83.8 % and 3.0; README "Results").
 - **noop / nominal / mvp / mvp_goalhold** are the rule-based baselines (`mvp_goalhold`: MVP
-  whose hold is decided from the present geometry, the shipped policy's teacher). Two 2-hour days are a demonstration,
+  whose hold is decided from the present geometry, the teacher the shipped policy was distilled from). Two 2-hour days are a demonstration,
   not the protocol: the first hour starts from an empty sky, so every figure here is kinder
   than on the 24-hour day.
 EOF
