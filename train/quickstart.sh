@@ -43,7 +43,9 @@ cat >> results/quickstart/summary.md <<'EOF'
   83.8 % and 3.0; README "Results").
 - **noop / nominal / mvp / mvp_goalhold** are the rule-based baselines (`mvp_goalhold`: MVP
   whose hold is decided from the present geometry, the teacher the shipped policy was distilled from). Two 2-hour days are a demonstration,
-  not the protocol: the first hour starts from an empty sky, so every figure here is kinder
-  than on the 24-hour day.
+  not the protocol: the first hour starts from an empty sky and each day holds only a few
+  dozen potential conflicts, so a row here can differ from its 24-hour figure by several
+  points either way (on these days the shipped policy solves fewer than MVP; on the
+  protocol's 25 runs it solves more).
 EOF
 echo "results: results/quickstart/summary.csv, summary.md, plots/"
