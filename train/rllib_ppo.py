@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from marl_atc.env.train_scripts import add_env_arguments, env_kwargs
+from marl_atc.env.train_scripts import add_env_arguments, env_kwargs, format_iteration
 
 ENV_NAME = "marl_atc_airspace"
 POLICY = "aircraft"
@@ -103,8 +103,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, float]]:
         for it in range(1, args.iterations + 1):
             row = summarize(algo.train())
             rows.append(row)
-            print(f"iteration {it}: " + " ".join(f"{k}={v:.4g}" for k, v in row.items()),
-                  flush=True)
+            print(format_iteration(it, row), flush=True)
         algo.stop()
     finally:
         ray.shutdown()

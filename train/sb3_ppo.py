@@ -40,7 +40,15 @@ import random
 
 import numpy as np
 
-from marl_atc.env.train_scripts import add_env_arguments, env_kwargs, greedy_return, positive_int
+from marl_atc.env.train_scripts import (
+    add_env_arguments,
+    add_run_arguments,
+    env_kwargs,
+    fill_run_defaults,
+    format_iteration,
+    greedy_return,
+    positive_int,
+)
 
 #: SB3 logger entries printed per iteration, under shorter names.
 LOSS_TERMS = {"train/loss": "loss", "train/policy_gradient_loss": "policy_loss",
@@ -64,13 +72,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--gamma", type=float, default=0.99)
     p.add_argument("--num-vec-envs", type=positive_int, default=1,
                    help="airspaces stepped side by side (in this process)")
-    p.add_argument("--seed", type=int, default=0, help="env and SB3 seed")
-    p.add_argument("--eval-seed", type=int, default=None,
-                   help="seed of the one evaluation episode (default: 1000 + --seed)")
-    p.add_argument("--num-threads", type=positive_int, default=1, help="torch CPU threads")
-    args = p.parse_args(argv)
-    if args.eval_seed is None:
-        args.eval_seed = 1000 + args.seed
+    add_run_arguments(p, seed_help="env and SB3 seed")
+    args = fill_run_defaults(p.parse_args(argv))
     return args
 
 
@@ -189,8 +192,7 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                    eval_return=greedy_return(eval_env, act, args.eval_seed),
                    agent_steps=float(model.num_timesteps))
         rows.append(row)
-        print(f"iteration {it}: " + " ".join(f"{k}={v:.4g}" for k, v in row.items()),
-              flush=True)
+        print(format_iteration(it, row), flush=True)
     env.close()
     return rows
 

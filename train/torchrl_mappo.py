@@ -36,7 +36,15 @@ from __future__ import annotations
 import argparse
 import math
 
-from marl_atc.env.train_scripts import add_env_arguments, env_kwargs, greedy_return, positive_int
+from marl_atc.env.train_scripts import (
+    add_env_arguments,
+    add_run_arguments,
+    env_kwargs,
+    fill_run_defaults,
+    format_iteration,
+    greedy_return,
+    positive_int,
+)
 
 GROUP = "slot"
 ACTIVE_KEY = (GROUP, "active")
@@ -65,13 +73,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--hidden", type=positive_int, default=64, help="MLP width (2 layers)")
     p.add_argument("--critic", choices=["centralised", "local"], default="centralised",
                    help="MAPPO (critic sees every slot) or IPPO (critic sees its own slot)")
-    p.add_argument("--seed", type=int, default=0, help="env and torch seed")
-    p.add_argument("--eval-seed", type=int, default=None,
-                   help="seed of the one evaluation episode (default: 1000 + --seed)")
-    p.add_argument("--num-threads", type=positive_int, default=1, help="torch CPU threads")
-    args = p.parse_args(argv)
-    if args.eval_seed is None:
-        args.eval_seed = 1000 + args.seed
+    add_run_arguments(p, seed_help="env and torch seed")
+    args = fill_run_defaults(p.parse_args(argv))
     if args.minibatch_size > args.frames_per_batch:
         p.error(f"--minibatch-size ({args.minibatch_size}) exceeds --frames-per-batch "
                 f"({args.frames_per_batch})")
@@ -226,8 +229,7 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                    eval_return=greedy_return(eval_env, act, args.eval_seed),
                    frames=float(frames))
         rows.append(row)
-        print(f"iteration {it}: " + " ".join(f"{k}={v:.4g}" for k, v in row.items()),
-              flush=True)
+        print(format_iteration(it, row), flush=True)
     collector.shutdown()
     return rows
 

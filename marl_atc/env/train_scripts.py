@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["add_env_arguments", "env_kwargs", "existing_file", "greedy_return", "positive_int"]
+__all__ = ["add_env_arguments", "add_run_arguments", "env_kwargs", "existing_file",
+           "fill_run_defaults", "format_iteration", "greedy_return", "positive_int"]
 
 
 def positive_int(text: str) -> int:
@@ -61,6 +62,28 @@ def add_env_arguments(p: argparse.ArgumentParser, fixed_agents: bool = False,
         p.add_argument("--n-slots", type=int, default=None,
                        help="slots of the fixed-agent view (default: the traffic's capacity, "
                             "20 in training traffic)")
+
+
+def add_run_arguments(p: argparse.ArgumentParser, seed_help: str) -> None:
+    """Add ``--seed`` (help ``seed_help``), ``--eval-seed`` and ``--num-threads`` to ``p``;
+    :func:`fill_run_defaults` resolves ``--eval-seed`` after parsing."""
+    p.add_argument("--seed", type=int, default=0, help=seed_help)
+    p.add_argument("--eval-seed", type=int, default=None,
+                   help="seed of the one evaluation episode (default: 1000 + --seed)")
+    p.add_argument("--num-threads", type=positive_int, default=1, help="torch CPU threads")
+
+
+def fill_run_defaults(args: argparse.Namespace) -> argparse.Namespace:
+    """Give ``args.eval_seed`` its default, ``1000 + args.seed``: traffic the training seed's
+    episodes do not start from."""
+    if args.eval_seed is None:
+        args.eval_seed = 1000 + args.seed
+    return args
+
+
+def format_iteration(it: int, row: dict[str, float]) -> str:
+    """The one line the training scripts print per iteration: ``iteration N: k=v ...``."""
+    return f"iteration {it}: " + " ".join(f"{k}={v:.4g}" for k, v in row.items())
 
 
 def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
