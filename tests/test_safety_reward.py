@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from reference import loop_predicted_depth
 
+from marl_atc.baselines.simple import sim_nominal_actions
 from marl_atc.sim import BatchedAirspace, SimConfig
 from marl_atc.sim.config import RewardConfig
 from marl_atc.sim.reward import at_goal, compute, predicted_threat, safety_cost
@@ -208,3 +209,57 @@ def test_present_pair_cpa_terms_equal_the_dense_computation(monkeypatch):
         assert np.array_equal(sim._separation_potential()[p], sep[p])
         threats += np.count_nonzero(depth)
     assert threats > 0 and seen_groups > 1
+
+
+@pytest.mark.parametrize("grow", [False, True])
+def test_efficiency_terms_against_loop(grow):
+    """maneuver_penalty and exit_penalty: two sims fly the same seeded traffic and actions, one
+    with the safety reward and one that adds the efficiency terms.  Per aircraft present at the
+    step's start and not crashed, the reward difference is maneuver_penalty when it was
+    controllable and flew an action other than 0, plus exit_penalty when it exited away from
+    its desired state (read from the exit record), written out per aircraft."""
+    eff = dict(maneuver_penalty=-0.5, exit_penalty=-7.0)
+    sims = []
+    for extra in ({}, eff):
+        cfg = SimConfig(reward=RewardConfig(crash_penalty=-500.0, **SAFETY, **extra))
+        cfg.traffic.mode, cfg.traffic.density = "poisson", 3.0
+        if grow:
+            cfg.initial_slots = 2
+        sims.append(BatchedAirspace(cfg, n_airspaces=2))
+    base, eff_sim = sims
+    for s in sims:
+        s.reset(seed=3)
+    rng = np.random.default_rng(4)
+    seen = dict(maneuver=0, bad_exit=0, good_exit=0)
+    for _ in range(400):
+        # mostly nominal, so that some aircraft exit at their desired state
+        acts = np.where(rng.random((2, base.n_slots)) < 0.9, sim_nominal_actions(eff_sim),
+                        rng.integers(0, 7, (2, base.n_slots)))
+        ids = eff_sim.agent_id.copy()
+        r0, r1 = base.step(acts), eff_sim.step(acts)
+        assert np.array_equal(base.x_m, eff_sim.x_m)
+        exits = {}
+        for b in range(2):
+            for rec in eff_sim.finished_records(b):
+                exits[(b, int(rec["agent_id"]))] = bool(rec["correct_exit"])
+        for b in range(2):
+            for i in range(r1.reward.shape[1]):
+                if not r1.was_present[b, i] or r1.crashed[b, i]:
+                    assert r1.reward[b, i] == r0.reward[b, i]
+                    continue
+                ref = 0.0
+                if r1.was_controllable[b, i] and acts[b, i] != 0:
+                    ref -= 0.5
+                    seen["maneuver"] += 1
+                if r1.exited[b, i]:
+                    correct = exits[(b, int(ids[b, i]))]
+                    seen["good_exit" if correct else "bad_exit"] += 1
+                    ref -= 0.0 if correct else 7.0
+                assert r1.reward[b, i] - r0.reward[b, i] == pytest.approx(ref, abs=1e-9)
+        if eff_sim.done.any():
+            for s in sims:
+                s.reset(mask=eff_sim.done.copy())
+    assert min(seen.values()) > 0, seen
+    assert RewardConfig(maneuver_penalty=-1.0).costs and not RewardConfig(exit_penalty=-1.0).safety
+    with pytest.raises(ValueError, match="exit_penalty"):
+        RewardConfig(exit_penalty=2.0).validate()

@@ -170,6 +170,10 @@ Per aircraft per step (docs/model.md §5; paper eq. 6–9): ``r = R(s, a, s') + 
   ``los_penalty=-100``, ``intrusion_penalty=-10``, ``predicted_penalty=-3``,
   ``crash_penalty=-500``, paper goal terms; under it MVP out-scores nominal, and nominal a
   conflict-free policy that never reaches its goal (``eval/reward_ranking.py``).
+* **Efficiency terms** (opt-in, 0 by default), added like the safety terms:
+  ``maneuver_penalty`` each step a controllable aircraft flies an action other than 0 (what the
+  extra-maneuvers metric counts), ``exit_penalty`` once when it exits away from its desired
+  altitude, speed or heading (what the correct-exits metric counts as wrong).
 
 ## Termination and truncation
 
@@ -210,7 +214,8 @@ ones, with defaults:
 * ``gamma=0.99``, ``shaping=True``, ``goal_potential_k=0.1``, ``conflict_potential_b=1.0``,
   ``goal_reward=1``, ``conflict_penalty=-1``, ``crash_penalty=-100``, ``c1_potential="zero"``,
   ``predicted_conflict_potential=0``, ``predicted_margin=2``, ``los_penalty=0``,
-  ``intrusion_penalty=0``, ``predicted_penalty=0``: reward.
+  ``intrusion_penalty=0``, ``predicted_penalty=0``, ``maneuver_penalty=0``,
+  ``exit_penalty=0``: reward.
 * ``cpa_lookahead_s=300``: the simulator's CPA horizon (the predicted-separation reward terms and
   the IPR metric's predicted conflicts); the observation's is ``obs.cpa_lookahead_s``.
 
@@ -224,7 +229,8 @@ generator.  ``options`` is accepted and ignored.
   ``intruder_features="cpa"``/``"cpa_goal"``, ``c1_potential="goal"`` and
   ``predicted_conflict_potential``
   (opt-in, for the "beat it" variants of ``docs/variants.md``); the safety terms
-  ``los_penalty``, ``intrusion_penalty``, ``predicted_penalty`` (opt-in).
+  ``los_penalty``, ``intrusion_penalty``, ``predicted_penalty`` (opt-in); the efficiency terms
+  ``maneuver_penalty``, ``exit_penalty`` (opt-in).
 * v0, observation argument: the flat keywords ``n_intruders=`` and ``intruder_features=`` became
   one argument, ``obs=ObsSpec(n_intruders=..., intruder_features=..., cpa_lookahead_s=...)``
   (or its dict form), with the observation's own CPA lookahead (the flat ``cpa_lookahead_s=``

@@ -114,6 +114,13 @@ class RewardConfig:
     # SimConfig.cpa_lookahead_s, computed as the "cpa" observation features are) of the
     # neighbours j still approaching (t_cpa > 0); nonzero exactly when that CPA lies inside C2.
     predicted_penalty: float = 0.0
+    # Efficiency terms of R (each <= 0, 0 = off), added like the safety terms (a crash replaces
+    # them).  Each step a controllable aircraft flies an action other than "no action":
+    # maneuver_penalty (the extra-maneuvers metric counts exactly these actions).
+    maneuver_penalty: float = 0.0
+    # Once, the step an aircraft exits away from its desired altitude, speed or heading (the
+    # model.md §2 tolerances at s'): exit_penalty (the correct-exits metric counts the others).
+    exit_penalty: float = 0.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -125,9 +132,9 @@ class RewardConfig:
                  "> 0")
         for name in ("goal_reward", "conflict_penalty", "crash_penalty", "goal_potential_k",
                      "conflict_potential_b", "predicted_conflict_potential", "predicted_margin",
-                     *SAFETY_TERMS):
+                     *COST_TERMS):
             _require(math.isfinite(getattr(self, name)), f"reward.{name} must be finite")
-        for name in SAFETY_TERMS:
+        for name in COST_TERMS:
             _require(getattr(self, name) <= 0,
                      f"reward.{name} is a cost and must be <= 0, got {getattr(self, name)!r}")
 
@@ -136,9 +143,18 @@ class RewardConfig:
         """Whether any safety term is on."""
         return any(getattr(self, name) != 0 for name in SAFETY_TERMS)
 
+    @property
+    def costs(self) -> bool:
+        """Whether any safety or efficiency term is on."""
+        return any(getattr(self, name) != 0 for name in COST_TERMS)
+
 
 #: The safety terms of ``RewardConfig`` (0 = off).
 SAFETY_TERMS = ("los_penalty", "intrusion_penalty", "predicted_penalty")
+#: The efficiency terms of ``RewardConfig`` (0 = off).
+EFFICIENCY_TERMS = ("maneuver_penalty", "exit_penalty")
+#: Every cost term of R: each must be <= 0.
+COST_TERMS = SAFETY_TERMS + EFFICIENCY_TERMS
 
 
 @dataclass

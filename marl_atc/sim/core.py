@@ -470,9 +470,11 @@ class BatchedAirspace:
 
         return present_pair_term(self, self.pair_state, term)
 
-    def _safety_cost(self, n_conf0: np.ndarray | None) -> np.ndarray:
+    def _safety_cost(self, n_conf0: np.ndarray | None, maneuvered: np.ndarray | float,
+                     bad_exit: np.ndarray | float) -> np.ndarray:
         """``reward.safety_cost`` of every slot at the current state; ``n_conf0``: the
-        ``n_conflicts`` at the step's start (None when ``los_penalty`` is off)."""
+        ``n_conflicts`` at the step's start (None when ``los_penalty`` is off); ``maneuvered``,
+        ``bad_exit``: the step's efficiency flags ``[B, M]`` (0 when their term is off)."""
         cfg = self.config
         c = self._c
         if n_conf0 is None:
@@ -489,7 +491,7 @@ class BatchedAirspace:
             depth = present_pair_term(self, self.pair_state, term)
         else:
             depth = c.zero
-        return safety_cost(new_los, self.pair_state.near, depth, cfg.reward)
+        return safety_cost(new_los, self.pair_state.near, depth, cfg.reward, maneuvered, bad_exit)
 
     def action_mask(self) -> np.ndarray:
         """``[B, M, 7]`` bool: all actions for controllable aircraft (and empty slots, so a
@@ -563,6 +565,9 @@ class BatchedAirspace:
         if gone_any:
             self._remove(gone, crashed, exited, goal, any_crash)
         self.freed = gone
+        # the efficiency terms' flags, read by the rewards after spawning
+        maneuvered = live != 0 if c.rew.maneuver_cost else c.zero
+        bad_exit = exited & ~goal if c.rew.exit_cost and gone_any else c.zero
 
         # 5–6. newcomers, then the geometry of the new instant
         spawned = self._spawn(active & ~limit if done_any or limit_any else None)
@@ -575,13 +580,16 @@ class BatchedAirspace:
                 was_present, was_controllable, crashed, exited, goal = (
                     np.pad(a, pad) for a in (was_present, was_controllable, crashed, exited,
                                              goal))
+                maneuvered, bad_exit = (a if np.ndim(a) == 0 else np.pad(a, pad)
+                                        for a in (maneuvered, bad_exit))
             # self._c, not c: spawning may have grown the slots, which rebuilds the constants
             update_pairs(self, self.pair_state, self._c, spawned, gone_any)
             abs_d = np.abs(self._diff_stack())   # the newcomers' own; everybody else unchanged
 
         # 7. rewards of the aircraft present at the step's start, with Φ(s') from step 6
         reward = self._rewards(abs_d, goal, was_present, was_controllable,
-                               crashed if any_crash else None, n_conf0, done_any)
+                               crashed if any_crash else None, n_conf0, done_any, maneuvered,
+                               bad_exit)
         truncated, ep_term = self._end_episodes(active, limit, limit_any, was_present, crashed,
                                                 exited, goal)
         return StepResult(reward, crashed | exited if any_crash else exited, truncated, crashed,
@@ -656,17 +664,19 @@ class BatchedAirspace:
 
     def _rewards(self, abs_d: np.ndarray, goal: np.ndarray, was_present: np.ndarray,
                  was_controllable: np.ndarray, crashed: np.ndarray | None,
-                 n_conf0: np.ndarray | None, done_any: bool) -> np.ndarray:
+                 n_conf0: np.ndarray | None, done_any: bool, maneuvered: np.ndarray | float,
+                 bad_exit: np.ndarray | float) -> np.ndarray:
         """Step 7: ``reward.compute`` ``[B, M]`` of the aircraft present at the step's start,
         with Φ(s') of the new state (0 after an exit or a crash: the slot is no longer
         controllable) and Φ(s) from the last update, which it then replaces in ``phi``.
-        ``crashed``: None when nobody crashed."""
+        ``crashed``: None when nobody crashed; ``maneuvered``, ``bad_exit``: see
+        :meth:`_safety_cost`."""
         c = self._c
         phi_after = self._potential(abs_d)
         # Φ(s) is 0 in slots that were empty (phi is refreshed with Φ at every update)
         phi_before = np.where(was_present, self.phi, c.zero) if done_any else self.phi
         # the safety terms are paid by controllable and uncontrollable aircraft alike
-        safety = self._safety_cost(n_conf0) if c.rew.safety else None
+        safety = self._safety_cost(n_conf0, maneuvered, bad_exit) if c.rew.costs else None
         ps = self.pair_state
         reward = compute_reward(goal, ps.near < c.one if ps.any_c2 else None,
                                 was_controllable, phi_before, phi_after, c.rew, crashed=crashed,

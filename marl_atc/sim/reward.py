@@ -1,6 +1,7 @@
 """Reward of eq. 7 and the shaping potential of eq. 8–9 (model.md §5), on batched arrays, and the
-opt-in safety terms of R (``RewardConfig.los_penalty``, ``intrusion_penalty``,
-``predicted_penalty``: :func:`safety_cost`).
+opt-in cost terms of R: safety (``RewardConfig.los_penalty``, ``intrusion_penalty``,
+``predicted_penalty``) and efficiency (``maneuver_penalty``, ``exit_penalty``), all in
+:func:`safety_cost`.
 
 The core (:meth:`marl_atc.sim.core.BatchedAirspace.step`) gets every reward from here: Φ from
 :func:`potential` (its goal distance is :func:`goal_distance_steps` on the core's stacked diffs)
@@ -31,10 +32,12 @@ class RewardConstants:
         self.c1_zero = rew.c1_potential == "zero"
         # the predicted-separation term of Φ is on
         self.separation = rew.predicted_conflict_potential > 0
-        # safety terms of R (safety_cost): any on; the LoS count / the CPA needed
-        self.safety = rew.safety
+        # cost terms of R (safety_cost): any on; the LoS count / the CPA / each efficiency term needed
+        self.costs = rew.costs
         self.los_cost = rew.los_penalty != 0
         self.predicted_cost = rew.predicted_penalty != 0
+        self.maneuver_cost = rew.maneuver_penalty != 0
+        self.exit_cost = rew.exit_penalty != 0
 
 
 def _constants(rew: RewardConfig | RewardConstants) -> RewardConstants:
@@ -108,19 +111,27 @@ def separation_potential(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np
 
 
 def safety_cost(new_los: np.ndarray, nearest_c2_norm: np.ndarray, predicted_depth: np.ndarray,
-                rew: RewardConfig) -> np.ndarray:
-    """The safety terms of R (``RewardConfig.los_penalty`` …), per aircraft at s':
+                rew: RewardConfig, maneuvered: np.ndarray | float = 0.0,
+                bad_exit: np.ndarray | float = 0.0) -> np.ndarray:
+    """The cost terms of R (``RewardConfig.los_penalty`` …), per aircraft at s':
 
     ``los_penalty·new_los + intrusion_penalty·clip(1 − nearest_c2_norm, 0, 1)
-    + predicted_penalty·predicted_depth``.
+    + predicted_penalty·predicted_depth + maneuver_penalty·maneuvered + exit_penalty·bad_exit``.
 
     ``new_los``: how many pairs of the aircraft entered C2 during the step;
     ``nearest_c2_norm``: min over neighbours of max(d_h/R_C2, d_z/H_C2) (≥ 1, or +inf, outside
-    C2: no intrusion cost); ``predicted_depth``: :func:`predicted_threat` with margin 1.
+    C2: no intrusion cost); ``predicted_depth``: :func:`predicted_threat` with margin 1;
+    ``maneuvered``: the aircraft was controllable and flew an action other than 0;
+    ``bad_exit``: it exited during the step away from its desired state (not :func:`at_goal`).
     """
     depth = np.clip(1.0 - nearest_c2_norm, 0.0, 1.0)
-    return (rew.los_penalty * new_los + rew.intrusion_penalty * depth
+    cost = (rew.los_penalty * new_los + rew.intrusion_penalty * depth
             + rew.predicted_penalty * predicted_depth)
+    if rew.maneuver_penalty:
+        cost = cost + rew.maneuver_penalty * maneuvered
+    if rew.exit_penalty:
+        cost = cost + rew.exit_penalty * bad_exit
+    return cost
 
 
 def compute(goal: np.ndarray, in_c2: np.ndarray | None, was_controllable: np.ndarray,
