@@ -13,5 +13,5 @@ training:
   max_updates: 40
 sim:
   reward:
-    maneuver_penalty: -1.0
+    maneuver_penalty: -2.0
     exit_penalty: -20.0
