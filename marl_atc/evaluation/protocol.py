@@ -29,6 +29,7 @@ import numpy as np
 from marl_atc.baselines.simple import NominalPolicy, NoopPolicy
 from marl_atc.sim.config import SimConfig
 from marl_atc.sim.core import BatchedAirspace
+from marl_atc.sim.external import ExternalFlight
 
 from .metrics import RunRecord
 from .nominal import nominal_times_for_records
@@ -87,9 +88,14 @@ class TrackLog:
 
 def fly(policy, config: SimConfig, seeds: Sequence[int], progress=None,
         track: TrackLog | None = None, compute_nominal: bool = True,
-        nominal_cache: NominalCache | None = None, on_step=None) -> list[RunRecord]:
+        nominal_cache: NominalCache | None = None, on_step=None,
+        flight: ExternalFlight | None = None) -> list[RunRecord]:
     """Fly ``len(seeds)`` airspaces of ``config`` together under ``policy`` until every one is
     done (step limit or empty); airspace b gets ``seeds[b]``.
+
+    ``flight``: fly every step in another simulator instead of the core's closed form
+    (``BatchedAirspace.step(..., flight=)``, e.g. :class:`~.bluesky_loop.BlueSkyFlight`); the
+    records, counters and conflict log are then those of its positions.
 
     ``progress``: optional callable ``(n_steps)`` called after each step (a tqdm ``update``).
     ``on_step``: optional callable ``(sim, StepResult)`` called after each step (e.g. to sum
@@ -110,7 +116,7 @@ def fly(policy, config: SimConfig, seeds: Sequence[int], progress=None,
     if track is not None:
         track.sample(sim)
     while not sim.done.all() and n < n_max:
-        res = sim.step(policy.act(sim, None))
+        res = sim.step(policy.act(sim, None), flight=flight)
         conflicts.update(sim)
         if on_step is not None:
             on_step(sim, res)

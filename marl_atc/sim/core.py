@@ -46,6 +46,7 @@ from .config import SimConfig
 from .constants import NEIGHBOUR_SKIN_M, StepConstants, step_constants
 from .crashes import Crashes, crashes
 from .dynamics import N_ACTIONS, StepMotion, fly_step, mod360_inplace, wrap180_inplace
+from .external import ExternalFlight
 from .kinematics import dense_geometry
 from .layout import (
     ACTUAL,
@@ -505,12 +506,14 @@ class BatchedAirspace:
         return c
 
     # ------------------------------------------------------------------ step
-    def step(self, actions: np.ndarray) -> StepResult:
+    def step(self, actions: np.ndarray, flight: ExternalFlight | None = None) -> StepResult:
         """Advance every running airspace by one decision step (the order of the module
         docstring).
 
         ``actions``: int ``[B, M]`` in 0–6; entries of empty slots and uncontrollable aircraft
         are ignored.  Airspaces whose episode is over (``done``) stay frozen until reset.
+        ``flight``: fly the step elsewhere (steps 2–3, :mod:`~marl_atc.sim.external`) instead of
+        in closed form; the rest of the step is the same.
         """
         actions = self._integer_actions(actions)
         c = self._c = self._consts()
@@ -530,10 +533,13 @@ class BatchedAirspace:
         self.n_actions += live.astype(bool)
         np.copyto(self.last_action, live, where=acting)
 
-        # 1–2. commands and the closed-form flight, into the next state
-        motion, x1, y1, z1 = self._command_and_fly(live, acting)
-        # 3. crashes along the step
-        hits = crashes(self, c, self.pair_state.neighbours, motion, acting, x1, y1, z1)
+        if flight is None:
+            # 1–2. commands and the closed-form flight, into the next state
+            motion, x1, y1, z1 = self._command_and_fly(live, acting)
+            # 3. crashes along the step
+            hits = crashes(self, c, self.pair_state.neighbours, motion, acting, x1, y1, z1)
+        else:
+            hits = self._command_and_fly_external(live, acting, flight)
         any_crash = hits is not None
         if any_crash:
             crashed = self._note_crashes(hits)
@@ -608,15 +614,9 @@ class BatchedAirspace:
         action deltas of ``live`` (``dynamics.apply_actions``, same numbers), then the step is
         flown in closed form (finished phases land exactly on their command).  Returns the
         step's motion and the end positions ``x1, y1, z1`` ``[B, M]``."""
-        c = self._c
         nxt = self._next
-        cmd = nxt[CMD]                                  # speed, alt_cmd, heading_cmd
-        np.add(self._fbuf[CMD], c.action_delta[:, live], out=cmd)
-        np.maximum(cmd, c.cmd_lo, out=cmd)
-        np.minimum(cmd, c.cmd_hi, out=cmd)
+        self._command(live)
         alt_cmd, hdg_cmd = nxt[ROW_ALT_CMD], nxt[ROW_HDG_CMD]
-        mod360_inplace(hdg_cmd)                         # wrap_deg_360
-        np.copyto(hdg_cmd, c.zero, where=hdg_cmd >= c.c360)
         motion, x1, y1, z1, h1, vz1 = fly_step(self.x_m, self.y_m, self.z_m, self.heading_deg,
                                                alt_cmd, nxt[ROW_SPD], hdg_cmd,
                                                self.config.airspace, active=acting,
@@ -628,6 +628,33 @@ class BatchedAirspace:
             np.copyto(nxt[ROW_HDG], h1)
         np.copyto(nxt[ROW_VZ], vz1)
         return motion, x1, y1, nxt[ROW_Z]
+
+    def _command(self, live: np.ndarray) -> None:
+        """Step 1: the commands (rows ``CMD`` of ``self._next``) take the action deltas of
+        ``live`` (``dynamics.apply_actions``, same numbers), clamped, the heading wrapped."""
+        c = self._c
+        cmd = self._next[CMD]                           # speed, alt_cmd, heading_cmd
+        np.add(self._fbuf[CMD], c.action_delta[:, live], out=cmd)
+        np.maximum(cmd, c.cmd_lo, out=cmd)
+        np.minimum(cmd, c.cmd_hi, out=cmd)
+        hdg_cmd = self._next[ROW_HDG_CMD]
+        mod360_inplace(hdg_cmd)                         # wrap_deg_360
+        np.copyto(hdg_cmd, c.zero, where=hdg_cmd >= c.c360)
+
+    def _command_and_fly_external(self, live: np.ndarray, acting: np.ndarray,
+                                  flight: ExternalFlight) -> Crashes | None:
+        """Steps 1–3 with the flight elsewhere: the commands as :meth:`_command`, then the end
+        state of ``flight.fly`` into the next state (its speed replaces the speed command, see
+        :mod:`~marl_atc.sim.external`); returns its crashes."""
+        self._command(live)
+        flown = flight.fly(self, live, acting)
+        nxt = self._next
+        for row, value in ((FLOAT_ROW["x_m"], flown.x_m), (FLOAT_ROW["y_m"], flown.y_m),
+                           (ROW_Z, flown.z_m), (ROW_HDG, flown.heading_deg),
+                           (ROW_SPD, flown.speed_mps), (ROW_VZ, flown.vz_mps)):
+            np.copyto(nxt[row], value, where=acting)
+        mod360_inplace(nxt[ROW_HDG])
+        return flown.crashes
 
     def _note_crashes(self, hits: Crashes) -> np.ndarray:
         """Write each crashed aircraft's partner into ``crash_with`` and count the crashes per
