@@ -82,9 +82,9 @@ from marl_atc.sim.traffic import SPAWN_FIELDS
 from .config import TRAFFIC_PRESETS
 from .protocol import DAY_S, day_config
 
-__all__ = ["EARTH_RADIUS_M", "FT_M", "KNOWN_COMMANDS", "KT_MPS", "LINE_RE", "NM_M", "RESOLVERS",
-           "DayTraffic", "GeoReference", "day_traffic", "export_day", "format_time",
-           "scenario_lines", "tas_to_cas", "write_scenario"]
+__all__ = ["ACID_DIGITS", "EARTH_RADIUS_M", "FT_M", "KNOWN_COMMANDS", "KT_MPS", "LINE_RE", "NM_M",
+           "RESOLVERS", "DayTraffic", "GeoReference", "aircraft_id", "day_traffic", "export_day",
+           "format_time", "scenario_lines", "tas_to_cas", "write_scenario"]
 
 FT_M = 0.3048                 # metres per foot
 NM_M = 1852.0                 # metres per nautical mile
@@ -103,6 +103,8 @@ KNOWN_COMMANDS = ("ASAS", "RESO", "ZONER", "ZONEDH", "DTLOOK", "CIRCLE", "AREA",
 #: One scenario line: ``HH:MM:SS.hh>COMMAND args``.
 LINE_RE = re.compile(r"^(\d{2,}):([0-5]\d):([0-5]\d\.\d{2})>([A-Z]+)(?: (\S.*))?$")
 SECTOR_AREA = "SECTOR"
+#: Digits of an aircraft id (``AC00042``; more when a day has more aircraft).
+ACID_DIGITS = 5
 
 _COL = {name: k for k, name in enumerate(SPAWN_FIELDS)}
 
@@ -215,6 +217,12 @@ def day_traffic(density: float = 1.0, seed: int = 0, traffic_preset: str = "spec
                       entry_time_s=step * dt)
 
 
+def aircraft_id(agent_id: int, width: int = ACID_DIGITS) -> str:
+    """BlueSky's id of our aircraft ``agent_id``: ``AC`` and the id, zero-padded to ``width``
+    digits (``AC00042``)."""
+    return f"AC{int(agent_id):0{width}d}"
+
+
 def format_time(t_s: float) -> str:
     """``HH:MM:SS.hh`` (hours not wrapped at 24)."""
     centi = int(round(float(t_s) * 100.0))
@@ -264,11 +272,11 @@ def scenario_lines(day: DayTraffic, resolver: str = "none", targets: bool = True
     cas_kt = tas_to_cas(day.column("speed_mps"), z) / KT_MPS
     z_d = day.column("desired_alt_m")
     cas_d_kt = tas_to_cas(day.column("desired_speed_mps"), z_d) / KT_MPS
-    width = max(5, len(str(max(day.table.shape[0] - 1, 0))))
+    width = max(ACID_DIGITS, len(str(max(day.table.shape[0] - 1, 0))))
     hdg, hdg_d = day.column("heading_deg"), day.column("desired_heading_deg")
     for k in range(day.table.shape[0]):
         t = format_time(day.entry_time_s[k])
-        acid = f"AC{k:0{width}d}"
+        acid = aircraft_id(k, width)
         lines.append(f"{t}>CRE {acid},{actype},{_num(lat[k], 7)},{_num(lon[k], 7)},"
                      f"{_num(hdg[k], 2)},{_num(z[k] / FT_M, 2)},{_num(cas_kt[k], 2)}")
         if targets:

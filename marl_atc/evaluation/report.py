@@ -21,6 +21,7 @@ from .metrics import COUNT_COLUMNS, METRIC_LABELS, METRICS
 
 __all__ = ["METRIC_LABELS", "PAPER_TABLE_I", "PAPER_TRAFFIC", "RUN_KEY_COLUMNS",
            "SUMMARY_KEY_COLUMNS", "TABLE_I_METRICS", "atomic_write_bytes", "atomic_write_text",
+           "csv_table",
            "metrics_markdown", "runs_csv", "summarize", "summary_csv", "summary_markdown",
            "summary_title"]
 
@@ -73,7 +74,8 @@ def fmt(value) -> str:
     return format(v, ".10g")
 
 
-def _csv(header: Sequence[str], rows: Iterable[dict]) -> str:
+def csv_table(header: Sequence[str], rows: Iterable[dict]) -> str:
+    """CSV text of ``rows`` (dicts) under ``header``, every value through :func:`fmt`."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
@@ -95,7 +97,7 @@ def summary_columns() -> list[str]:
 
 def runs_csv(rows: Sequence[dict]) -> str:
     """runs.csv: one row per run (``run_columns()``)."""
-    return _csv(run_columns(), rows)
+    return csv_table(run_columns(), rows)
 
 
 # ---------------------------------------------------------------------------- summary
@@ -124,7 +126,7 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
 
 
 def summary_csv(summary: Sequence[dict]) -> str:
-    return _csv(summary_columns(), summary)
+    return csv_table(summary_columns(), summary)
 
 
 def _cell(value: float, iqr: float, digits: int = 1) -> str:
