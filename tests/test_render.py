@@ -72,3 +72,34 @@ def test_render_without_mode_warns_and_returns_none():
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="render_mode"):
         assert env.render() is None
+
+
+def test_trails_follow_each_aircraft_and_fade():
+    """Every frame adds each aircraft's position to its trail; positions older than TRAIL_S
+    fall off, a departed aircraft's trail goes, and a new episode starts without trails."""
+    from matplotlib.collections import LineCollection
+
+    from marl_atc.env.render import TRAIL_S
+
+    env = parallel_env(render_mode="rgb_array", scenario=TWO_AIRCRAFT)
+    env.reset(seed=0)
+    env.render()
+    renderer = env._renderer
+    n_frames = int(TRAIL_S / 5.0) + 6
+    for _ in range(n_frames):
+        env.step({})
+        env.render()
+    trails = renderer._trails
+    assert sorted(trails) == sorted(env.agents) and len(trails) == 2
+    for pts in trails.values():
+        times = [t for t, _, _ in pts]
+        assert times[-1] - times[0] < TRAIL_S and len(pts) == int(TRAIL_S / 5.0)
+        assert np.hypot(pts[-1][1] - pts[0][1], pts[-1][2] - pts[0][2]) > 20.0  # km moved
+    lines = [a for a in renderer._dynamic if isinstance(a, LineCollection)]
+    assert len(lines) == 1
+    alpha = lines[0].get_colors()[:, 3]
+    assert alpha.size == 2 * (int(TRAIL_S / 5.0) - 1) and alpha.min() < alpha.max() <= 0.9
+    env.reset(seed=1)
+    env.render()
+    assert all(len(pts) == 1 for pts in renderer._trails.values())
+    env.close()

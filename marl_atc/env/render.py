@@ -1,7 +1,8 @@
 """Radar-style rendering of one airspace with matplotlib (imported lazily, on first draw).
 
 Left: top view (east/north, km) with the sector circle, each aircraft as a marker with a heading
-vector (one minute of flight), a thinner green desired-heading hint, its C1 (dotted) and C2 (solid)
+vector (one minute of flight), a trail of where it was over the last ``TRAIL_S`` (fading with
+age), a thinner green desired-heading hint, its C1 (dotted) and C2 (solid)
 rings, a label ``aircraft_<k>`` + flight level and speed, and crash marks.  Right: side view
 (east vs altitude) with each aircraft's C2 half-height and a hint toward its desired altitude.
 Uncontrollable aircraft are drawn in orange, controllable ones in blue.
@@ -28,6 +29,9 @@ COLOURS = ("black", _CONTROLLABLE, _UNCONTROLLABLE, _DESIRED, _CRASH)
 _FEET_PER_M = 1.0 / 0.3048
 # Heading vectors show where the aircraft will be in this many seconds.
 _LEAD_TIME_S = 60.0
+# Trails show where each aircraft was over this many seconds, fading with age (frames drawn
+# within it; an aircraft's trail starts at its first drawn frame).
+TRAIL_S = 120.0
 
 
 @dataclass
@@ -97,6 +101,8 @@ class AirspaceRenderer:
         self._setup_axes()
         self._dynamic: list = []
         self._background = None
+        # name -> [(time_s, x_km, y_km), ...] of the frames drawn within TRAIL_S
+        self._trails: dict[str, list[tuple[float, float, float]]] = {}
 
     # ------------------------------------------------------------------ drawing
     def _setup_axes(self) -> None:
@@ -120,6 +126,8 @@ class AirspaceRenderer:
             Line2D([], [], color=_CONTROLLABLE, marker="o", ls="", label="controllable"),
             Line2D([], [], color=_UNCONTROLLABLE, marker="o", ls="", label="uncontrollable"),
             Line2D([], [], color=_DESIRED, label="desired heading / altitude"),
+            Line2D([], [], color=_CONTROLLABLE, alpha=0.5,
+                   label=f"trail (last {TRAIL_S / 60:g} min)"),
             Line2D([], [], color=_CRASH, marker="x", ls="", mew=2, label="crash"),
         ]
         ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.8)
@@ -135,14 +143,45 @@ class AirspaceRenderer:
         ax.set_title("side view (dashes: envelope; bars: C2 half-height)", fontsize=10)
         ax.grid(True, alpha=0.25)
 
+    def _update_trails(self, f: RenderFrame) -> None:
+        """Add this frame's positions to the trails and drop what is older than ``TRAIL_S``,
+        aircraft no longer drawn, and everything when time went back (a new episode)."""
+        newest = max((pts[-1][0] for pts in self._trails.values()), default=-np.inf)
+        if f.time_s < newest:
+            self._trails = {}
+        live = set(f.names)
+        self._trails = {n: [p for p in pts if p[0] > f.time_s - TRAIL_S]
+                        for n, pts in self._trails.items() if n in live}
+        for k, name in enumerate(f.names):
+            self._trails.setdefault(name, []).append(
+                (f.time_s, float(f.x_m[k]) / 1000.0, float(f.y_m[k]) / 1000.0))
+
+    def _draw_trails(self, f: RenderFrame, colours: np.ndarray) -> list:
+        """Each aircraft's trail as line pieces in its colour, more transparent the older."""
+        from matplotlib.collections import LineCollection
+        from matplotlib.colors import to_rgba
+
+        segments, rgba = [], []
+        for k, name in enumerate(f.names):
+            pts = self._trails.get(name, [])
+            colour = to_rgba(colours[k])
+            for (t0, x0, y0), (_, x1, y1) in zip(pts[:-1], pts[1:], strict=True):
+                segments.append(((x0, y0), (x1, y1)))
+                rgba.append((*colour[:3], 0.9 * (1.0 - (f.time_s - t0) / TRAIL_S)))
+        if not segments:
+            return []
+        return [self.ax_top.add_collection(LineCollection(segments, colors=rgba, lw=1.2,
+                                                          zorder=2))]
+
     def _draw_top(self, f: RenderFrame) -> list:
         from matplotlib.collections import PatchCollection
         from matplotlib.patches import Circle
 
         ax, air = self.ax_top, self.air
-        artists: list = []
         x, y = f.x_m / 1000.0, f.y_m / 1000.0
         colours = np.where(f.controllable, _CONTROLLABLE, _UNCONTROLLABLE)
+        self._update_trails(f)
+        artists: list = self._draw_trails(f, colours)
         if f.names:
             for radius_m, style in ((air.c2_radius_m, {"lw": 0.9, "alpha": 0.8}),
                                     (air.c1_radius_m, {"lw": 0.6, "ls": ":", "alpha": 0.6})):
