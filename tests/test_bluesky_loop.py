@@ -204,9 +204,11 @@ def test_a_short_day_in_bluesky(tmp_path):
                                   np.sort(ours.records, order="agent_id")["entry_time_s"])
     bs = flight.bs
     assert abs(bs.sim.simt - 1200.0) < 1e-6
-    # BlueSky holds the aircraft still in our airspace at the end (truncated), no others
+    # BlueSky holds the aircraft still in our airspace at the end (truncated) and those that
+    # left it in the last step (deleted at the next one), no others
     alive = {f"AC{k:05d}" for k in rec["agent_id"][rec["outcome"] == 2]}
-    assert set(bs.traf.id) == alive
+    last = {f"AC{k:05d}" for k in rec["agent_id"][rec["end_time_s"] == 1200.0]}
+    assert alive <= set(bs.traf.id) <= last
     exited = rec[rec["outcome"] == 0]
     assert exited.size > 0 and np.hypot(exited["end_x_m"], exited["end_y_m"]).min() > 150e3
     assert exited["correct_exit"].mean() > 0.5
