@@ -160,7 +160,7 @@ def test_comparison_rows_pair_ours_with_bluesky():
 
 
 def _cli(*args: str, env_extra: dict | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(ROOT), **(env_extra or {}))
+    env = {**os.environ, "PYTHONPATH": str(ROOT), **(env_extra or {})}
     return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True,
                           text=True, cwd=ROOT, env=env, timeout=300)
 

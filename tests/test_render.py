@@ -95,10 +95,14 @@ def test_trails_follow_each_aircraft_and_fade():
         times = [t for t, _, _ in pts]
         assert times[-1] - times[0] < TRAIL_S and len(pts) == int(TRAIL_S / 5.0)
         assert np.hypot(pts[-1][1] - pts[0][1], pts[-1][2] - pts[0][2]) > 20.0  # km moved
-    lines = [a for a in renderer._dynamic if isinstance(a, LineCollection)]
+    # the trail collection is the one with an alpha per segment (heading vectors and desired
+    # hints are line collections too)
+    n_seg = 2 * (int(TRAIL_S / 5.0) - 1)
+    lines = [a for a in renderer._dynamic if isinstance(a, LineCollection)
+             and len(a.get_segments()) == n_seg and len(a.get_colors()) == n_seg]
     assert len(lines) == 1
     alpha = lines[0].get_colors()[:, 3]
-    assert alpha.size == 2 * (int(TRAIL_S / 5.0) - 1) and alpha.min() < alpha.max() <= 0.9
+    assert alpha.min() < alpha.max() <= 0.9
     env.reset(seed=1)
     env.render()
     assert all(len(pts) == 1 for pts in renderer._trails.values())
