@@ -89,8 +89,9 @@ def phases_of(cfg, updates: int) -> dict[str, float]:
         build_loss,
         build_modules,
         build_optimizer,
+        frozen_copy,
+        warm_start,
     )
-    from marl_atc.training.loop import _frozen_copy, warm_start
     from marl_atc.training.losses import compute_advantage, update
 
     t = cfg.training
@@ -100,7 +101,7 @@ def phases_of(cfg, updates: int) -> dict[str, float]:
     modules = build_modules(cfg.model, obs_dim, 7, airspace=cfg.sim.airspace)
     if t.init_from:
         warm_start(modules, t.init_from, torch.device("cpu"))
-    anchor = _frozen_copy(modules.actor_net) if t.anchor_kl_coef > 0 else None
+    anchor = frozen_copy(modules.actor_net) if t.anchor_kl_coef > 0 else None
     loss = build_loss(t, modules)
     opt = build_optimizer(t, modules)
     collector = build_collector(cfg, lambda: env, modules.policy, reuse_batch=True)

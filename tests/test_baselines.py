@@ -217,7 +217,7 @@ def test_grouped_policy_equals_separate_policies():
 
 
 def test_make_policy_from_checkpoint(tmp_path):
-    from marl_atc.training.checkpoint import save_checkpoint
+    from marl_atc.checkpoint import save_checkpoint
 
     net = _actor(k=3, layer="gcn")
     cfg = {"model": dataclasses.asdict(ModelConfig(layer="gcn")), "sim": {"n_intruders": 3},
@@ -238,7 +238,7 @@ def test_make_policy_from_checkpoint(tmp_path):
 
 
 def _legacy_checkpoint(path, config, obs_dim_=9):
-    from marl_atc.training.checkpoint import save_checkpoint
+    from marl_atc.checkpoint import save_checkpoint
 
     net = GraphNet(obs_dim_, 7, "gat")
     return save_checkpoint(path, {

@@ -33,9 +33,9 @@ def read_csv(path: Path) -> list[dict]:
 
 
 def make_checkpoint(path: Path, layer: str = "gat", density: float = 1.0, seed: int = 0):
+    from marl_atc.checkpoint import save_checkpoint
     from marl_atc.models import GraphNet, ModelConfig
     from marl_atc.sim import obs_dim
-    from marl_atc.training.checkpoint import save_checkpoint
 
     torch.manual_seed(seed)
     net = GraphNet(obs_dim(0), 7, layer)

@@ -3,9 +3,11 @@
 * Soak: random valid actions for a whole Poisson day in ``marl_atc.parallel_env``; every step
   checks the API invariants and the aircraft counts, and the resident memory is sampled every
   simulated hour (it must stay flat).  The figures are printed (``pytest -s``).
-* Resume: ``marl_atc.training.loop`` promises that a resumed run is deterministic (fresh
-  episodes from an env seeded with ``(seed, updates done)``), not that it equals the
-  uninterrupted run; the tests check exactly that.
+* Resume: ``marl_atc.training.trainer`` promises that a run stopped after update k and resumed
+  equals the run that never stopped (networks, optimiser, RNG, counters and logged rows, bit for
+  bit: the checkpoint holds the simulator mid-episode and the collector's state), for A2C and
+  PPO, and that two resumes from one checkpoint agree; a checkpoint without that state (written
+  before it existed) still resumes deterministically, with fresh episodes.
 * Damaged checkpoints (truncated to half, garbage, empty): a one-line ``ValueError`` naming the
   file from ``load_checkpoint``, ``training.init_from`` and ``resume``; exit status 2, one line,
   nothing written from ``eval/evaluate.py``.
@@ -145,9 +147,11 @@ def test_soak_24_hours_at_3x_keeps_invariants_and_flat_memory():
 
 # --------------------------------------------------------------------------- resume
 
-def tiny_config(run_dir: Path, max_updates: int, resume: bool = False) -> TrainConfig:
+def tiny_config(run_dir: Path, max_updates: int, resume: bool = False, **training
+                ) -> TrainConfig:
     cfg = TrainConfig(run_dir=str(run_dir))
-    cfg.training = TrainingConfig(n_airspaces=2, steps_per_batch=16, max_updates=max_updates)
+    cfg.training = TrainingConfig(n_airspaces=2, steps_per_batch=16, max_updates=max_updates,
+                                  **training)
     cfg.logger.progress_bar = False
     cfg.checkpoint_every = 1
     cfg.resume = resume
@@ -215,23 +219,58 @@ def test_two_resumes_from_one_checkpoint_are_bit_identical(killed_run):
     assert steps and all(float(x) > float(y) for x, y in zip(steps, old, strict=True))
 
 
+def scalar_rows(run_dir: Path) -> dict[str, str]:
+    """Every logged CSV series but the wall-time rates, as text."""
+    scalars = run_dir / "train" / "scalars"
+    return {p.name: p.read_text() for p in sorted(scalars.glob("*.csv"))
+            if not p.stem.endswith("_per_s")}
+
+
+@pytest.mark.parametrize("algorithm", ["a2c", "ppo"])
+def test_resumed_run_equals_the_uninterrupted_run(tmp_path, algorithm):
+    """Stopped after N1 updates (budget max_updates=N1), resumed with the budget N2: the final
+    checkpoint equals that of a run of N2 updates that never stopped, bit for bit - actor,
+    critic, optimiser, the torch stream, counters (wall time apart) and the logged rows.
+    Episodes end inside batches (step_limit 10), so the stop falls mid-episode."""
+    extra = {"algorithm": algorithm, "ppo_epochs": 2, "ppo_minibatches": 2}
+
+    def config(name: str, max_updates: int, resume: bool = False) -> TrainConfig:
+        cfg = tiny_config(tmp_path / name, max_updates, resume, **extra)
+        cfg.sim.traffic.step_limit = 10
+        return cfg
+
+    train(config("straight", N2))
+    train(config("stopped", N1))
+    assert load_checkpoint(tmp_path / "stopped" / "final.pt")["counters"]["updates"] == N1
+    train(config("stopped", N2, resume=True))
+    straight = load_checkpoint(tmp_path / "straight" / "final.pt")
+    resumed = load_checkpoint(tmp_path / "stopped" / "final.pt")
+    for key in ("actor", "critic", "optimizer", "rng"):
+        same_tree(straight[key], resumed[key], key)
+    assert without_wall_time(straight["counters"]) == without_wall_time(resumed["counters"])
+    assert straight["counters"]["episodes"] > 0
+    assert scalar_rows(tmp_path / "straight") == scalar_rows(tmp_path / "stopped")
+
+
 @pytest.mark.slow
-def test_resumed_run_versus_uninterrupted_run(killed_run):
-    """Not promised: a resumed run equals the uninterrupted one.  The budget counters agree
-    (same updates and frames); whether the weights agree is reported, not asserted."""
-    shutil.copytree(killed_run / "killed", killed_run / "resume_c")
-    train(tiny_config(killed_run / "resume_c", N2, resume=True))
+def test_checkpoint_without_resume_state_resumes_with_fresh_episodes(killed_run):
+    """A checkpoint written before the resume state existed (simulated by dropping it) still
+    resumes: deterministic fresh episodes from an env seeded with ``(seed, updates done)``,
+    the same counters' budget, other weights than the uninterrupted run."""
+    from marl_atc.checkpoint import save_checkpoint
+
+    shutil.copytree(killed_run / "killed", killed_run / "legacy")
+    old = load_checkpoint(killed_run / "legacy" / "last.pt")
+    del old["resume"]
+    save_checkpoint(killed_run / "legacy" / "last.pt", old)
+    train(tiny_config(killed_run / "legacy", N2, resume=True))
     train(tiny_config(killed_run / "straight", N2))
-    resumed = load_checkpoint(killed_run / "resume_c" / "final.pt")
+    resumed = load_checkpoint(killed_run / "legacy" / "final.pt")
     straight = load_checkpoint(killed_run / "straight" / "final.pt")
     for key in ("updates", "frames"):
         assert resumed["counters"][key] == straight["counters"][key]
-    diff = max(float((resumed["actor"][k] - straight["actor"][k]).abs().max())
+    assert any(not torch.equal(resumed["actor"][k], straight["actor"][k])
                for k in straight["actor"])
-    print(f"\nresumed vs uninterrupted ({N1}+{N2 - N1} vs {N2} updates): max |actor weight "
-          f"difference| {diff:.3g}; episodes {resumed['counters']['episodes']} vs "
-          f"{straight['counters']['episodes']}; aircraft-steps "
-          f"{resumed['counters']['aircraft_steps']} vs {straight['counters']['aircraft_steps']}")
 
 
 # --------------------------------------------------------------------------- damaged files

@@ -17,11 +17,11 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from marl_atc import checkpoint as ckpt
 from marl_atc.baselines.checkpoint import REQUIRED_KEYS, load_actor, load_checkpoint
 from marl_atc.models import ModelConfig
 from marl_atc.rl import keys as K
 from marl_atc.sim import ObsSpec
-from marl_atc.training import checkpoint as ckpt
 from marl_atc.training import losses, save_checkpoint, train
 from marl_atc.training.builders import (
     ADVANTAGE_KEY,
@@ -99,7 +99,7 @@ def test_training_on_the_collector_buffer_equals_training_on_copies(tmp_path, al
     """The loop trains on the collector's own buffer (``reuse_batch``), adding keys to it and
     rescaling its rewards: the same weights as on a copy of every batch, also when episodes
     end inside a batch (step_limit 10)."""
-    from marl_atc.training import builders, loop
+    from marl_atc.training import builders
 
     weights = []
     real = builders.build_collector
@@ -107,7 +107,7 @@ def test_training_on_the_collector_buffer_equals_training_on_copies(tmp_path, al
         cfg = tiny_config(tmp_path / str(reuse), algorithm=algorithm, max_updates=3,
                           anchor_kl_coef=0.1, reward_scale=0.1)
         cfg.sim.traffic.step_limit = 10
-        with mock.patch.object(loop, "build_collector", functools.partial(
+        with mock.patch.object(builders, "build_collector", functools.partial(
                 lambda c, e, p, reuse_batch=False, forced=False: real(c, e, p, forced),
                 forced=reuse)):
             train(cfg)
@@ -138,7 +138,7 @@ def test_init_from_warm_starts_networks_not_counters(tmp_path):
     """``training.init_from``: a new run starts from another run's actor and critic (an exported
     checkpoint works too), with fresh counters; a mismatched model or a missing file is an
     error naming the problem."""
-    from marl_atc.training.checkpoint import export_policy
+    from marl_atc.checkpoint import export_policy
 
     train(tiny_config(tmp_path / "a", max_updates=1))
     src = export_policy(tmp_path / "a" / "final.pt", tmp_path / "a.pt")
@@ -460,8 +460,8 @@ def test_export_policy_is_small_and_evaluates(tmp_path):
     import torch
 
     from marl_atc.baselines.checkpoint import load_actor
+    from marl_atc.checkpoint import export_policy, save_checkpoint
     from marl_atc.models import make_actor_net
-    from marl_atc.training.checkpoint import export_policy, save_checkpoint
 
     net = make_actor_net(9, layer="gcn")
     opt = torch.optim.Adam(net.parameters())

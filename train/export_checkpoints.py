@@ -6,16 +6,15 @@
 Each copy is named ``<layer>_seed<seed>.pt`` (``<layer>-<variant>_seed<seed>.pt`` for a variant
 other than "paper") from its stored config (``--variant`` relabels it first), holds the
 actor, critic, config and counters (no optimiser/RNG state: it evaluates but cannot resume),
-and is written atomically (``marl_atc.training.checkpoint.export_policy``).
+and is written atomically (``marl_atc.checkpoint.export_policy``).
 """
 
 import argparse
 import sys
 from pathlib import Path
 
-from marl_atc.baselines.checkpoint import load_checkpoint
 from marl_atc.baselines.registry import variant_suffix
-from marl_atc.training.checkpoint import export_policy
+from marl_atc.checkpoint import export_policy, load_checkpoint
 
 
 def main() -> None:

@@ -1,25 +1,9 @@
-"""Reading checkpoints: validated load, the actor network, and its observation settings.
+"""The policy layer's view of a checkpoint: the actor network and its observation settings.
 
-The policy layer reads checkpoints (evaluation, ``make_policy``, analysis scripts); the training
-layer writes them (``marl_atc.training.checkpoint``: atomic save, export, resume) and imports
-its reader from here, so no policy code depends on training code.
-
-A checkpoint is a ``torch.save``-d dict (format version 1)::
-
-    {
-      "format_version": 1,
-      "actor":     GraphNet state_dict (the logits network, not the TorchRL wrapper),
-      "critic":    GraphNet state_dict,
-      "optimizer": torch.optim state_dict,
-      "rng":       {"torch": ByteTensor, ...},
-      "config":    the fully resolved training config as a plain dict
-                   (``obs``, ``model``, ``sim``, ``training``, ``density`` ...),
-      "counters":  {"episodes", "frames", "updates", "wall_time_s"},
-      "actor_spec": {"obs_dim", "n_actions"},
-    }
-
-Only plain containers, numbers, strings and tensors are stored, so ``torch.load`` runs with
-``weights_only=True``: a checkpoint cannot execute code when it is opened.
+The format itself - what a checkpoint holds, its validated reader ``load_checkpoint`` and its
+writers - is :mod:`marl_atc.checkpoint`, which imports neither the policy nor the training
+layer; evaluation, ``make_policy`` and analysis scripts read the actor through
+:func:`load_actor` here, without any training code.
 
 Observation settings: checkpoints written since :class:`~marl_atc.sim.obs_spec.ObsSpec` exists
 store them as ``config["obs"]``; older ones (every checkpoint committed under ``results/`` before
@@ -36,61 +20,15 @@ from typing import Any
 
 import torch
 
+from marl_atc.checkpoint import FORMAT_VERSION, REQUIRED_KEYS, load_checkpoint
 from marl_atc.sim.config import AirspaceConfig
 from marl_atc.sim.obs_spec import ObsSpec
 
 __all__ = ["FORMAT_VERSION", "REQUIRED_KEYS", "load_actor", "load_checkpoint",
            "obs_spec_from_config"]
 
-FORMAT_VERSION = 1
-REQUIRED_KEYS = ("format_version", "actor", "critic", "optimizer", "rng", "config", "counters")
 #: The observation settings' keys inside ``config["sim"]`` in checkpoints older than ObsSpec.
 _LEGACY_SIM_KEYS = ("n_intruders", "intruder_features", "cpa_lookahead_s")
-
-
-def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu"
-                    ) -> dict[str, Any]:
-    """Load and validate a checkpoint (``marl_atc.training.checkpoint.save_checkpoint``).
-
-    Raises:
-        FileNotFoundError: ``path`` does not exist.
-        ValueError: the file is truncated/corrupt, not a marl_atc checkpoint, or of an unknown
-            format version; the message names the path.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    try:
-        state = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as err:  # torch raises many types for a damaged zip/pickle
-        raise ValueError(f"{path} is not a marl_atc checkpoint or is corrupt/truncated "
-                         f"({_load_error_detail(err)})") from err
-    if not isinstance(state, dict) or "format_version" not in state:
-        raise ValueError(f"{path} is not a marl_atc checkpoint (no format_version entry)")
-    if state["format_version"] != FORMAT_VERSION:
-        raise ValueError(f"{path} has checkpoint format_version {state['format_version']!r}; "
-                         f"this code reads version {FORMAT_VERSION}")
-    missing = [k for k in REQUIRED_KEYS if k not in state]
-    if missing:
-        raise ValueError(f"{path} is not a complete marl_atc checkpoint (missing {missing})")
-    return state
-
-
-def _load_error_detail(err: BaseException) -> str:
-    """One line saying why ``torch.load`` failed.  Torch's own messages run to several lines
-    and, for unreadable pickle data, advise ``weights_only=False``, which is no cure for a
-    damaged file (and would let a file execute code)."""
-    if isinstance(err, EOFError):
-        return "EOFError: the file ends early (empty or truncated)"
-    lines = [s.strip() for s in str(err).splitlines() if s.strip()]
-    for k, line in enumerate(lines):
-        if "WeightsUnpickler error:" in line:
-            rest = line.split("WeightsUnpickler error:", 1)[1].strip()
-            if not rest and k + 1 < len(lines):
-                rest = lines[k + 1]
-            return f"{type(err).__name__}: unreadable pickle data: {rest}"[:300]
-    first = lines[0].split(". ")[0] if lines else ""
-    return f"{type(err).__name__}: {first}"[:300]
 
 
 def obs_spec_from_config(config: Mapping[str, Any]) -> ObsSpec:

@@ -24,6 +24,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
 from marl_atc.sim import N_ACTIONS, BatchedAirspace, ObsSpec, SimConfig
+from marl_atc.sim import snapshot as sim_snapshot
 from marl_atc.sim.traffic import traffic_mode
 
 from .keys import CRASH_EVENTS_KEY, GROUP, N_AIRCRAFT_KEY
@@ -117,6 +118,22 @@ class AirspaceGraphEnv(EnvBase):
         if len(seeds) != self.n_airspaces:
             raise ValueError(f"need {self.n_airspaces} seeds, got {len(seeds)}")
         self.sim.seed(seeds=seeds)
+
+    # ------------------------------------------------------------------ resume
+    def snapshot(self) -> dict:
+        """This env's state mid-episode as plain data (numpy arrays, no tensors): the simulator
+        (:func:`marl_atc.sim.snapshot.snapshot`) and the episode end flags.  With
+        :meth:`restore`, an env of the same config continues exactly from here."""
+        return {"sim": sim_snapshot.snapshot(self.sim),
+                "episode_terminated": self._ep_terminated.copy(),
+                "episode_truncated": self._ep_truncated.copy()}
+
+    def restore(self, snap: dict) -> None:
+        """Continue from :meth:`snapshot` ``snap`` (taken from an env of the same config and
+        ``B``); the next step is the one that followed the snapshot."""
+        sim_snapshot.restore(self.sim, snap["sim"])
+        self._ep_terminated[:] = snap["episode_terminated"]
+        self._ep_truncated[:] = snap["episode_truncated"]
 
     # ------------------------------------------------------------------ data
     def _state(self, done: dict[str, np.ndarray]) -> TensorDictBase:

@@ -1,4 +1,5 @@
-"""Build the TorchRL pieces of a training job: env, actor, critic, loss, optimiser, collector.
+"""Build the TorchRL pieces of a training job: device, env, actor, critic (fresh or warm-started),
+KL anchor, loss, optimiser, collector.
 
 The networks are the plain ``GraphNet`` modules of :mod:`marl_atc.models`; this module wraps them
 as TensorDict modules on the keys of :mod:`marl_atc.rl.keys`:
@@ -11,6 +12,7 @@ as TensorDict modules on the keys of :mod:`marl_atc.rl.keys`:
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import torch
@@ -18,8 +20,10 @@ from tensordict.nn import InteractionType, TensorDictModule
 from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator
 from torchrl.objectives import A2CLoss, ClipPPOLoss, LossModule, ValueEstimators
 
+from marl_atc.checkpoint import load_checkpoint
 from marl_atc.models import GraphNet, ModelConfig, build_net
 from marl_atc.rl import keys as K
+from marl_atc.sim import N_ACTIONS
 from marl_atc.sim.config import AirspaceConfig
 from marl_atc.training.config import TrainConfig, TrainingConfig
 
@@ -36,6 +40,10 @@ __all__ = [
     "build_loss",
     "build_modules",
     "build_optimizer",
+    "frozen_copy",
+    "obs_and_action_dims",
+    "resolve_device",
+    "warm_start",
 ]
 
 GROUP = K.GROUP
@@ -56,6 +64,17 @@ class Modules:
     critic_net: GraphNet
     policy: ProbabilisticActor
     critic: TensorDictModule
+
+
+def resolve_device(name: str) -> torch.device:
+    """``"auto"``: CUDA if available else CPU; ``"cuda[:N]"`` must be available."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(name)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError(f"device={name!r} requested but CUDA is not available "
+                           "(use device=cpu or device=auto)")
+    return dev
 
 
 def build_env(cfg: TrainConfig, seed: int):
@@ -96,6 +115,52 @@ def build_modules(model: ModelConfig, obs_dim: int, n_actions: int,
     critic_net = build_net(obs_dim, 1, model, airspace).to(device)
     critic = ValueOperator(critic_net, in_keys=NET_IN_KEYS, out_keys=[VALUE_KEY])
     return Modules(actor_net, critic_net, wrap_policy(actor_net), critic)
+
+
+def obs_and_action_dims(env) -> tuple[int, int]:
+    """``(obs_dim, n_actions)`` of a graph env's specs (the networks' input and output widths)."""
+    obs_dim = int(env.observation_spec[K.OBS_KEY].shape[-1])
+    spec = env.full_action_spec[K.ACTION_KEY]
+    n = getattr(spec, "n", None) or getattr(getattr(spec, "space", None), "n", None)
+    return obs_dim, int(n or N_ACTIONS)
+
+
+def warm_start(modules, path: str, device: torch.device) -> None:
+    """Load the actor and critic of checkpoint ``path`` into ``modules`` (optimiser untouched).
+
+    Evaluation-only exports (``export_policy``) carry both networks, so committed checkpoints
+    warm-start too.  Observation widening is allowed: when this run observes more features than
+    the source (``obs.n_intruders`` raised; the own features stay a prefix of the observation),
+    the source's input weights fill the first columns and the new columns start at zero, so the
+    warm-started network computes exactly the source's function until it learns to use them.
+
+    Raises:
+        FileNotFoundError / ValueError: missing or corrupt checkpoint, or weights that do not fit
+            this run's model (e.g. another layer type); the message names it.
+    """
+    state = load_checkpoint(path, map_location=device)
+    for name, net in (("actor", modules.actor_net), ("critic", modules.critic_net)):
+        src = dict(state[name])
+        own = net.state_dict()
+        first = next(iter(own))          # the input layer's weight, [hidden, obs_dim]
+        if first in src and src[first].ndim == 2 and own[first].ndim == 2:
+            w_src, w_own = src[first], own[first]
+            if w_src.shape[0] == w_own.shape[0] and w_src.shape[1] < w_own.shape[1]:
+                widened = torch.zeros_like(w_own)
+                widened[:, :w_src.shape[1]] = w_src
+                src[first] = widened
+        try:
+            net.load_state_dict(src)
+        except RuntimeError as err:
+            raise ValueError(f"training.init_from={path}: its {name} does not fit this run's "
+                             f"model/observation settings: {err}") from err
+
+
+def frozen_copy(net: torch.nn.Module) -> torch.nn.Module:
+    """A frozen copy of ``net`` (the anchor of ``training.anchor_kl_coef``)."""
+    anchor = copy.deepcopy(net).eval()
+    anchor.requires_grad_(False)
+    return anchor
 
 
 def build_loss(training: TrainingConfig, modules: Modules) -> LossModule:

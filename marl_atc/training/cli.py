@@ -31,13 +31,13 @@ from marl_atc.training.config import TrainConfig, train_config_from_dict, train_
 
 __all__ = ["StartCheck", "check_fresh_start", "check_or_exit"]
 
-LAST = "last.pt"   # the resume checkpoint of a run directory (marl_atc.training.loop.LAST)
+LAST = "last.pt"   # the resume checkpoint of a run directory (marl_atc.training.trainer.LAST)
 _HYDRA_FILES = {"config.yaml", "hydra.yaml", "overrides.yaml"}
 
 
 def check_fresh_start(cfg: TrainConfig) -> None:
     """Raise ``FileExistsError`` when ``cfg.run_dir`` holds ``last.pt`` and ``resume`` is off
-    (the same check, and message, as the training loop's)."""
+    (the same check, and message, as the trainer's)."""
     last = Path(cfg.run_dir) / LAST
     if last.exists() and not cfg.resume:
         raise FileExistsError(f"{last} exists: pass resume=true to continue that run, or choose "

@@ -22,7 +22,7 @@ Procedure (Ross et al., 2011, DAgger), over ``rounds`` rounds:
 The critic is not trained here; ``training.critic_warmup_updates`` lets the RL phase fit it
 before the actor moves.  Randomness: executed-action noise draws from
 ``SeedSequence([seed, IMITATION_STREAM])``; minibatch order and weights come from the run's
-forked torch generator (``loop.train``).
+own torch stream (:mod:`marl_atc.training.rng`).
 """
 
 from __future__ import annotations

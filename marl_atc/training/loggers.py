@@ -93,6 +93,18 @@ class EpisodeTracker:
             "episode_length_steps": s["steps"],
         }
 
+    def state_dict(self) -> dict[str, Any]:
+        """The episodes in progress (per-airspace sums ``[B]``) and those finished but not yet
+        popped, as plain data: a resumed run's tracker continues them."""
+        return {"running": {k: v.clone() for k, v in self.running.items()},
+                "finished": [dict(e) for e in self.finished]}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`state_dict` ``state`` (of a tracker of the same ``n_envs``)."""
+        for k, v in state["running"].items():
+            self.running[k].copy_(v)
+        self.finished = [dict(e) for e in state["finished"]]
+
     def pop_means(self) -> dict[str, float]:
         """Mean of every statistic over the episodes finished since the last call ({} if none)."""
         if not self.finished:

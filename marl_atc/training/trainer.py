@@ -1,0 +1,423 @@
+"""The :class:`Trainer`: one training run as an object that owns its parts and its state.
+
+``Trainer.from_config(cfg).fit()`` (or :func:`train`) runs a whole job: the phases of
+:mod:`marl_atc.training.phases` (imitation, critic warm-up, A2C/PPO updates, with the periodic
+safety evaluation), each update collecting a ``[B, T]`` batch, running GAE and one A2C (or PPO)
+update, logging and checkpointing.
+
+Run directory layout (``cfg.run_dir``)::
+
+    last.pt            every ``checkpoint_every`` updates (atomic), the resume point
+    final.pt           when the budget is reached
+    <exp_name>/scalars/<metric>.csv   TorchRL CSVLogger output, one "update,value" row per update
+
+Budget: ``training.episodes`` finished airspace episodes (root ``done``; paper: 5000), or
+``training.max_updates`` updates / ``training.max_wall_time_s`` seconds if set and reached first.
+Progress counts the budget's unit; every checkpoint and the end of the run log a line (Hydra's
+``train.log``).
+
+With ``training.anchor_kl_coef > 0`` a frozen copy of the actor as RL starts is the KL anchor
+(stored in every checkpoint, restored on resume).
+
+Resume equals never stopping: :meth:`Trainer.state_dict` (the checkpoint,
+:mod:`marl_atc.checkpoint`) holds, besides networks, optimiser, counters and the run's torch
+random stream, the phases done, the episode statistics in progress and the state of data
+collection - the simulator mid-episode with its traffic queues and generators, the collector's
+carrier and counters (:mod:`marl_atc.training.collection`).  ``resume=True`` loads
+``<run_dir>/last.pt``, trims CSV rows logged after it and appends; a run stopped after update
+``k`` and resumed then reaches bit-identical networks and optimiser state to one that never
+stopped (wall-time figures apart).  Not so for a checkpoint without that state (written before
+it existed, or by the Ray backend, whose envs live in its workers): the run then continues
+with fresh episodes from an env seeded with ``(seed, updates done)`` - deterministic, but not
+the uninterrupted run.  The config passed on resume is the one used (e.g. a larger budget); the
+networks must match, and a changed simulator or batch layout also starts fresh episodes.
+
+Randomness: the simulator draws from its own ``SeedSequence([seed, ...])`` generators, torch
+from the run's own stream (:class:`~marl_atc.training.rng.TorchStream`, seeded with
+``cfg.seed``), so the caller's torch RNG state is untouched.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import logging
+import math
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from marl_atc.checkpoint import load_checkpoint, save_checkpoint, training_checkpoint
+from marl_atc.rl import keys as K
+from marl_atc.training import builders
+from marl_atc.training.builders import (
+    Modules,
+    build_env,
+    build_loss,
+    build_modules,
+    build_optimizer,
+    frozen_copy,
+    obs_and_action_dims,
+    resolve_device,
+    warm_start,
+)
+from marl_atc.training.collection import collection_state, restore_collection
+from marl_atc.training.config import TrainConfig, config_to_dict
+from marl_atc.training.loggers import EpisodeTracker, log_scalars, make_logger, trim_csv_scalars
+from marl_atc.training.losses import compute_advantage, update
+from marl_atc.training.phases import Phase, periodic_phases_for, phases_for
+from marl_atc.training.rng import TorchStream
+
+__all__ = ["FINAL", "LAST", "Trainer", "train"]
+
+LAST, FINAL = "last.pt", "final.pt"
+log = logging.getLogger(__name__)
+
+#: Stored-config parts that must be unchanged for a resume to continue the stored episodes.
+_COLLECTION_SETUP = (("sim",), ("obs",), ("training", "n_airspaces"), ("training", "max_slots"),
+                     ("training", "steps_per_batch"), ("training", "collector_backend"))
+
+
+def train(cfg: TrainConfig) -> dict[str, Any]:
+    """Run the training job ``cfg`` (:meth:`Trainer.from_config`, then :meth:`Trainer.fit`)."""
+    return Trainer.from_config(cfg).fit()
+
+
+def _fresh_counters() -> dict[str, Any]:
+    return {"episodes": 0, "frames": 0, "aircraft_steps": 0, "updates": 0, "wall_time_s": 0.0}
+
+
+class Trainer:
+    """A training run: env, collector, networks, loss, optimiser, logger, counters and budget.
+
+    Build it with :meth:`from_config` (which also resumes ``<run_dir>/last.pt``); :meth:`fit`
+    runs the remaining phases and writes ``final.pt``; :meth:`state_dict` is the checkpoint
+    and :meth:`load_state_dict` continues from one.
+
+    Args:
+        cfg: the job's config, with a concrete ``device`` (:func:`resolve_device`).
+        modules, loss, optimizer: the networks (:func:`build_modules`), their TorchRL loss and
+            optimiser.
+        env: the batched training env (the ``sync`` collector steps it; the Ray backend closes
+            it and builds its workers' envs with ``env_maker``).
+        env_maker: builds an env like ``env``.
+        rng: the run's torch random stream; ``modules`` were initialised from it.
+        logger: a TorchRL logger or None.
+    """
+
+    def __init__(self, cfg: TrainConfig, modules: Modules, loss, optimizer: torch.optim.Optimizer,
+                 env, env_maker, rng: TorchStream, logger=None) -> None:
+        self.cfg = cfg
+        self.run_dir = Path(cfg.run_dir)
+        self.config_dict = config_to_dict(cfg)
+        self.device = torch.device(cfg.device)
+        self.modules, self.loss, self.optimizer = modules, loss, optimizer
+        self.env, self.env_maker = env, env_maker
+        obs_dim, n_actions = obs_and_action_dims(env)
+        self.actor_spec = {"obs_dim": obs_dim, "n_actions": n_actions}
+        self.rng = rng
+        self.logger = logger
+        self.counters = _fresh_counters()
+        self.phases: list[Phase] = phases_for(cfg)
+        self.periodic = periodic_phases_for(cfg)
+        self.phases_done: list[str] = []
+        self.anchor: torch.nn.Module | None = None      # training.anchor_kl_coef > 0
+        t = cfg.training
+        n_envs = t.n_airspaces * (t.num_collectors if t.collector_backend == "ray" else 1)
+        self.tracker = EpisodeTracker(n_envs, cfg.sim.reward.crash_penalty)
+        self.episode_means: dict[str, float] = {}
+        self.metrics: dict[str, float] = {}
+        self.notes: list[str] = []                        # phase summaries for the last line
+        self.collector = None
+        self._batches = None
+        self._bar = None
+        self._tic = 0.0
+        self._pending_collection: dict[str, Any] | None = None
+        self._pending_rng: dict[str, Any] | None = None
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_config(cls, cfg: TrainConfig) -> Trainer:
+        """Build the run of ``cfg``: validate, resolve the device, create the run directory,
+        build env, networks (initialised or warm-started, ``training.init_from``), loss,
+        optimiser and logger; with ``resume=True`` continue from ``<run_dir>/last.pt``.
+
+        Raises:
+            ValueError: an invalid config.
+            FileExistsError: ``last.pt`` exists and ``resume`` is off.
+        """
+        cfg.validate()
+        torch.set_num_threads(cfg.num_threads)
+        # Env, collector and checkpoint config all see the concrete device ("auto" resolved).
+        cfg = dataclasses.replace(cfg, device=str(resolve_device(cfg.device)))
+        run_dir = Path(cfg.run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        state = _resume_point(cfg)
+        updates = state["counters"]["updates"] if state else 0
+        # Fresh episodes are seeded by the updates done (a checkpoint without collection state).
+        env_seed = int(np.random.SeedSequence([cfg.seed, updates]).generate_state(1)[0])
+        env_maker = functools.partial(build_env, cfg, env_seed)
+        rng = TorchStream(cfg.seed)
+        with rng.active():
+            env = env_maker()
+            obs_dim, n_actions = obs_and_action_dims(env)
+            modules = build_modules(cfg.model, obs_dim, n_actions, cfg.device, cfg.sim.airspace)
+            loss = build_loss(cfg.training, modules)
+            optimizer = build_optimizer(cfg.training, modules)
+        trainer = cls(cfg, modules, loss, optimizer, env, env_maker, rng)
+        if state is not None:
+            trainer.load_state_dict(state)
+        elif cfg.training.init_from:
+            warm_start(modules, cfg.training.init_from, trainer.device)
+        if cfg.logger.backend == "csv":
+            # Rows logged after the checkpoint resumed from (all rows of a run killed before
+            # its first checkpoint, which this fresh start replaces).
+            trim_csv_scalars(run_dir, cfg.logger.exp_name,
+                             trainer.counters["updates"] if state else -(2**62))
+        trainer.logger = make_logger(cfg.logger, run_dir, trainer.config_dict)
+        return trainer
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        """The checkpoint of the run as it stands (:func:`marl_atc.checkpoint.training_checkpoint`):
+        everything :meth:`load_state_dict` needs to continue exactly from here."""
+        collection = self._pending_collection
+        if self.collector is not None:
+            collection = collection_state(self.collector, self.env)
+        resume: dict[str, Any] = {"phases_done": list(self.phases_done),
+                                  "tracker": self.tracker.state_dict(),
+                                  "episode_means": dict(self.episode_means)}
+        if collection is not None:
+            resume["collection"] = collection
+        return training_checkpoint(
+            actor=self.modules.actor_net.state_dict(),
+            critic=self.modules.critic_net.state_dict(),
+            optimizer=self.optimizer.state_dict(), rng=self.rng.state(),
+            config=self.config_dict, counters=self.counters, actor_spec=self.actor_spec,
+            anchor=None if self.anchor is None else self.anchor.state_dict(), resume=resume)
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue from checkpoint ``state`` (:meth:`state_dict`, or a checkpoint written
+        before the resume state existed: networks, optimiser, counters and RNG only).  Call
+        before :meth:`fit`; the data collection state is applied when collection starts."""
+        self.modules.actor_net.load_state_dict(state["actor"])
+        self.modules.critic_net.load_state_dict(state["critic"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.counters = dict(state["counters"])
+        self.rng.set_state(state["rng"])
+        if self.cfg.training.anchor_kl_coef > 0 and "anchor" in state:
+            self.anchor = frozen_copy(self.modules.actor_net)
+            self.anchor.load_state_dict(state["anchor"])
+        resume = state.get("resume")
+        if resume is None:
+            # Written before the resume state: every such checkpoint follows the imitation.
+            self.phases_done = [p.name for p in self.phases if p.name == "imitation"]
+            return
+        self.phases_done = list(resume["phases_done"])
+        self.tracker.load_state_dict(resume["tracker"])
+        self.episode_means = dict(resume["episode_means"])
+        collection = resume.get("collection")
+        if collection is not None and not self._same_collection_setup(state["config"]):
+            warnings.warn("the simulator or batch settings differ from the checkpoint's: the "
+                          "resumed run starts fresh episodes", stacklevel=2)
+            collection = None
+        self._pending_collection = collection
+        # Building the collector samples actions from the torch stream (TorchRL probes the
+        # policy), as the stopped run did before its checkpoint: the stream is set back after.
+        self._pending_rng = state["rng"] if collection is not None else None
+
+    def _same_collection_setup(self, stored: dict[str, Any]) -> bool:
+        def part(config, path):
+            for key in path:
+                config = config.get(key) if isinstance(config, dict) else None
+            return config
+
+        return all(part(stored, p) == part(self.config_dict, p) for p in _COLLECTION_SETUP)
+
+    def save(self, name: str) -> Path:
+        """Write :meth:`state_dict` to ``<run_dir>/<name>`` atomically."""
+        return save_checkpoint(self.run_dir / name, self.state_dict())
+
+    # ------------------------------------------------------------------ running
+    def fit(self) -> dict[str, Any]:
+        """Run the phases not done yet, write ``last.pt`` and ``final.pt``, return a summary.
+
+        Summary keys: ``run_dir``, ``final_checkpoint``, ``counters`` and ``last_metrics`` (the
+        last update's logged scalars).
+        """
+        with self.rng.active():
+            try:
+                for phase in self.phases:
+                    if phase.name in self.phases_done:
+                        continue
+                    if not phase.run(self):
+                        break
+                    self.phases_done.append(phase.name)
+                    if phase.checkpoint_after:
+                        self.save(LAST)      # a resumed run continues after this phase
+                self.save(LAST)
+                final = self.save(FINAL)
+            finally:
+                self._stop_collection()
+        c = self.counters
+        notes = "".join(f"{n}; " for n in self.notes)
+        log.info("finished: %s%d RL updates, %d episodes, %d aircraft-steps in %.0f s; %s; final "
+                 "checkpoint %s; logs %s", notes, c["updates"], c["episodes"], c["aircraft_steps"],
+                 c["wall_time_s"], _summary(self.metrics), final,
+                 self.run_dir / self.cfg.logger.exp_name)
+        return {"run_dir": str(self.run_dir), "final_checkpoint": str(final), "counters": c,
+                "last_metrics": self.metrics}
+
+    def budget_reached(self) -> bool:
+        """Whether the run's budget (episodes, updates or wall time) is spent."""
+        t, c = self.cfg.training, self.counters
+        return (c["episodes"] >= t.episodes
+                or (t.max_updates is not None and c["updates"] >= t.max_updates)
+                or (t.max_wall_time_s is not None and c["wall_time_s"] >= t.max_wall_time_s))
+
+    def ensure_anchor(self) -> None:
+        """Freeze the KL anchor (``training.anchor_kl_coef > 0``) as the actor RL starts from,
+        unless a checkpoint gave it."""
+        if self.cfg.training.anchor_kl_coef > 0 and self.anchor is None:
+            self.anchor = frozen_copy(self.modules.actor_net)
+
+    def pause(self, seconds: float) -> None:
+        """Count ``seconds`` of work between updates (an evaluation) in the run's wall time,
+        but not in the next update's throughput."""
+        self.counters["wall_time_s"] += seconds
+        self._tic += seconds
+
+    def update(self, actor_lr: float) -> dict[str, float]:
+        """Collect one batch and make one update with the actor's learning rate ``actor_lr``;
+        log it, run the periodic phases due, checkpoint when due; return its scalars."""
+        self._start_collection()
+        t, c = self.cfg.training, self.counters
+        batch = next(self._batches)
+        if batch.ndim > 2:  # Ray's sync collector may stack workers: [k, B, T]
+            batch = batch.flatten(0, -2)
+        batch = batch.to(self.device)
+        n_eps = self.tracker.update(batch)
+        airspace_steps = batch.numel()
+        aircraft_steps = int(batch.get(K.MASK_KEY).sum())
+        if t.reward_scale != 1.0:
+            key = ("next", *K.REWARD_KEY)
+            batch.set(key, batch.get(key) * t.reward_scale)
+        compute_advantage(self.loss, batch, t, self.anchor)
+        for group in self.optimizer.param_groups:
+            if group.get("name") == "actor":
+                group["lr"] = actor_lr
+        stats = update(self.loss, self.optimizer, self.modules, batch, t)
+        self.collector.update_policy_weights_()
+
+        toc = time.perf_counter()
+        elapsed, self._tic = toc - self._tic, toc
+        c["updates"] += 1
+        c["episodes"] += n_eps
+        c["frames"] += airspace_steps
+        c["aircraft_steps"] += aircraft_steps
+        c["wall_time_s"] += elapsed
+        # Last finished episodes' means stay logged until newer episodes finish.
+        self.episode_means = self.tracker.pop_means() or self.episode_means
+        metrics = {**stats, **self.episode_means,
+                   "episodes": c["episodes"],
+                   "aircraft_steps_per_s": aircraft_steps / elapsed,
+                   "airspace_steps_per_s": airspace_steps / elapsed,
+                   "mean_aircraft_present": aircraft_steps / airspace_steps}
+        for phase in self.periodic:
+            if phase.due(c["updates"]):
+                metrics.update(phase.run(self))
+        self.metrics = metrics
+        log_scalars(self.logger, metrics, c["updates"])
+        self._show_progress()
+        if c["updates"] % self.cfg.checkpoint_every == 0:
+            self.save(LAST)
+            log.info("update %d: %d episodes, %d aircraft-steps, %.0f s; %s", c["updates"],
+                     c["episodes"], c["aircraft_steps"], c["wall_time_s"], _summary(metrics))
+        return metrics
+
+    # ------------------------------------------------------------------ collection
+    def _start_collection(self) -> None:
+        """Build the collector (and progress bar) on the first update; continue the stored
+        collection state of a resumed run."""
+        if self.collector is not None:
+            return
+        from tqdm.auto import tqdm
+
+        if self.cfg.training.collector_backend == "sync":
+            # Each batch is consumed within its update: the collector need not copy it.
+            self.collector = builders.build_collector(self.cfg, lambda: self.env,
+                                                      self.modules.policy, reuse_batch=True)
+        else:
+            self.env.close()
+            self.collector = builders.build_collector(self.cfg, self.env_maker,
+                                                      self.modules.policy)
+        if self._pending_collection is not None:
+            restore_collection(self.collector, self.env, self._pending_collection)
+            self.rng.set_state(self._pending_rng)
+            self._pending_collection = self._pending_rng = None
+        self._batches = iter(self.collector)
+        unit, total = _progress_unit(self.cfg.training)
+        # Non-interactive output (a log file, a cluster job): a line every 30 s, not a flood.
+        interactive = sys.stderr.isatty()
+        self._bar = tqdm(total=total, initial=min(_progress(unit, self.counters), total),
+                         unit=unit, disable=not self.cfg.logger.progress_bar,
+                         dynamic_ncols=interactive, mininterval=0.5 if interactive else 30.0,
+                         desc="training")
+        self._bar.refresh()
+        self._tic = time.perf_counter()
+
+    def _show_progress(self) -> None:
+        unit, total = _progress_unit(self.cfg.training)
+        self._bar.update(min(_progress(unit, self.counters), total) - self._bar.n)
+        means = self.episode_means
+        self._bar.set_postfix(ret=f"{means.get('episode_return_per_aircraft', 0.0):.2f}",
+                              crashes=f"{means.get('crashed_aircraft_per_episode', 0.0):.1f}",
+                              refresh=False)
+
+    def _stop_collection(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+        if self.collector is not None:
+            self.collector.shutdown()
+        else:
+            self.env.close()
+
+
+def _resume_point(cfg: TrainConfig) -> dict[str, Any] | None:
+    """The checkpoint a run of ``cfg`` continues from (None: a fresh start)."""
+    last = Path(cfg.run_dir) / LAST
+    if last.exists():
+        if not cfg.resume:
+            raise FileExistsError(f"{last} exists: pass resume=true to continue that run, or "
+                                  "choose another run_dir")
+        return load_checkpoint(last, map_location=cfg.device)
+    if cfg.resume:
+        warnings.warn(f"resume=true but {last} does not exist: starting a new run", stacklevel=3)
+    return None
+
+
+def _progress_unit(t) -> tuple[str, int]:
+    """The unit of the budget that ends the run first (updates or seconds when capped, else
+    episodes), and its total, so the bar counts toward the real end."""
+    if t.max_updates is not None:
+        return "update", t.max_updates
+    if t.max_wall_time_s is not None:
+        return "s", int(math.ceil(t.max_wall_time_s))
+    return "ep", t.episodes
+
+
+def _progress(unit: str, counters: dict[str, Any]) -> int:
+    key = {"update": "updates", "s": "wall_time_s", "ep": "episodes"}[unit]
+    return int(counters[key])
+
+
+def _summary(metrics: dict[str, float]) -> str:
+    keys = ("episode_return_per_aircraft", "crashed_aircraft_per_episode",
+            "safety/los_per_hour", "safety/conflicts_solved_pct", "safety/correct_exit_pct",
+            "aircraft_steps_per_s")
+    return ", ".join(f"{k} {metrics[k]:.4g}" for k in keys if k in metrics) or "no episode yet"
