@@ -252,6 +252,22 @@ def test_resumed_run_equals_the_uninterrupted_run(tmp_path, algorithm):
     assert scalar_rows(tmp_path / "straight") == scalar_rows(tmp_path / "stopped")
 
 
+def test_trainer_state_dict_round_trips_through_a_checkpoint(tmp_path):
+    """``Trainer.from_config`` / ``fit`` / ``state_dict``: a trainer that loads a checkpoint
+    (read back with ``weights_only=True``) reports that same state, the mid-episode collection
+    state included, before it collects anything."""
+    from marl_atc.training import Trainer
+
+    first = Trainer.from_config(tiny_config(tmp_path / "a", N1))
+    state = load_checkpoint(first.fit()["final_checkpoint"])
+    assert {"collection", "phases_done", "tracker"} <= set(state["resume"])
+    second = Trainer.from_config(tiny_config(tmp_path / "b", N1))
+    second.load_state_dict(state)
+    again = second.state_dict()
+    for key in ("actor", "critic", "optimizer", "rng", "counters", "resume"):
+        same_tree(state[key], again[key], key)
+
+
 @pytest.mark.slow
 def test_checkpoint_without_resume_state_resumes_with_fresh_episodes(killed_run):
     """A checkpoint written before the resume state existed (simulated by dropping it) still

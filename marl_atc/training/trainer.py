@@ -80,7 +80,7 @@ log = logging.getLogger(__name__)
 
 #: Stored-config parts that must be unchanged for a resume to continue the stored episodes.
 _COLLECTION_SETUP = (("sim",), ("obs",), ("training", "n_airspaces"), ("training", "max_slots"),
-                     ("training", "steps_per_batch"), ("training", "collector_backend"))
+                     ("training", "collector_backend"))
 
 
 def train(cfg: TrainConfig) -> dict[str, Any]:
