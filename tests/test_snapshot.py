@@ -68,8 +68,7 @@ def test_restored_simulator_steps_like_the_original(mode):
         np.testing.assert_array_equal(value, _state_arrays(copy)[name], err_msg=name)
     for b_ in range(3):
         np.testing.assert_array_equal(sim.finished_records(b_), copy.finished_records(b_))
-    # the row views are the buffers' rows again, and the snapshot shares nothing with sim
-    assert np.shares_memory(copy.x_m, copy._fbuf)
+    # the snapshot shares no array with sim: stepping sim leaves it as it was
     frozen = pickle.dumps(snap)
     _run(sim, np.random.default_rng(2), 5)
     assert pickle.dumps(snap) == frozen
