@@ -245,7 +245,8 @@ class Trainer:
 
     # ------------------------------------------------------------------ running
     def fit(self) -> dict[str, Any]:
-        """Run the phases not done yet, write ``last.pt`` and ``final.pt``, return a summary.
+        """Run the phases not done yet, write ``last.pt`` and ``final.pt``, return a summary
+        (once per trainer: the collector is shut down at the end).
 
         Summary keys: ``run_dir``, ``final_checkpoint``, ``counters`` and ``last_metrics`` (the
         last update's logged scalars).
