@@ -28,6 +28,7 @@ import torch
 
 from marl_atc.atomic_io import atomic_write_text
 from marl_atc.baselines import make_policy
+from marl_atc.evaluation.imitation_gap import Agreement, agreement_counts
 from marl_atc.models import ModelConfig, build_net
 from marl_atc.rl import AirspaceGraphEnv
 from marl_atc.sim import ObsSpec, SimConfig
@@ -68,18 +69,12 @@ def _agreement(net, d):
         logits = net(d["observation"], d["mask"], d["adj_all"], d["adj_c1"], d["adj_c2"])
         logits = logits.masked_fill(~d["action_mask"], torch.finfo(logits.dtype).min)
     pred, label = logits.argmax(-1), d[LABEL_KEY[1]]
-    w = d[WEIGHT_KEY[1]]
-    resolve = w & (label != d[NOMINAL_KEY[1]])
-    conflict = resolve & (d[EXPERT_FLAGS_KEY[1]][..., 0] > 0)
-    hold = resolve & ~conflict
-    same = pred == label
-
-    def share(mask):
-        return float((same & mask).sum()) / max(1, int(mask.sum()))
-
-    return {"all": share(w), "resolution": share(resolve), "hold": share(hold),
-            "conflict": share(conflict), "resolution_share": float(resolve.sum()) / int(w.sum()),
-            "hold_share": float(hold.sum()) / max(1, int(resolve.sum()))}
+    counts = agreement_counts(pred == label, d[WEIGHT_KEY[1]], label, d[NOMINAL_KEY[1]],
+                              d[EXPERT_FLAGS_KEY[1]][..., 0] > 0)
+    a = Agreement.from_counts(counts)
+    return {"all": a.all_steps, "resolution": a.resolution_steps, "hold": a.hold_steps,
+            "conflict": a.conflict_steps, "resolution_share": a.resolution_share,
+            "hold_share": a.hold_share}
 
 
 def main() -> None:

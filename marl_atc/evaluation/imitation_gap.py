@@ -34,7 +34,7 @@ from .metrics import avg_delay_s, conflicts_solved_pct, correct_exit_pct, crashe
 from .protocol import day_config, fly
 from .report import median_iqr
 
-__all__ = ["GAP_METRICS", "Agreement", "agreement", "outcome_rows"]
+__all__ = ["GAP_METRICS", "Agreement", "agreement", "agreement_counts", "outcome_rows"]
 
 #: The figures compared, (column, function of a RunRecord).
 GAP_METRICS = (("solved_pct", conflicts_solved_pct), ("los_per_h", los_per_hour),
@@ -79,6 +79,33 @@ class Agreement:
     def as_dict(self) -> dict[str, float]:
         return dict(self.__dict__)
 
+    @classmethod
+    def from_counts(cls, counts: np.ndarray) -> Agreement:
+        """The shares of :func:`agreement_counts`' eight counts (0 where a split is empty)."""
+        def share(num, den):
+            return float(num) / max(1, int(den))
+
+        return cls(aircraft_steps=int(counts[0]), resolution_share=share(counts[2], counts[0]),
+                   all_steps=share(counts[1], counts[0]),
+                   resolution_steps=share(counts[3], counts[2]),
+                   hold_steps=share(counts[5], counts[4]),
+                   conflict_steps=share(counts[7], counts[6]),
+                   hold_share=share(counts[4], counts[2]))
+
+
+def agreement_counts(same, live, label, nominal, in_conflict) -> np.ndarray:
+    """The eight counts of the agreement split, int64 ``[8]``: all steps, agreed; resolution
+    steps (the teacher's action is not nominal's), agreed; holds (resolutions without a current
+    conflict), agreed; conflict resolutions, agreed.  Boolean masks (``same``: the student took
+    the teacher's action; ``live``: the steps that count) and action arrays of one shape,
+    NumPy or torch alike; :meth:`Agreement.from_counts` turns them into shares."""
+    resolve = live & (label != nominal)
+    conflict = resolve & in_conflict
+    hold = resolve & ~in_conflict
+    same = same & live
+    return np.array([int(m.sum()) for m in (live, same, resolve, same & resolve, hold,
+                                             same & hold, conflict, same & conflict)], np.int64)
+
 
 def agreement(teacher, student, density: float = 1.0, hours: float = 1.0,
               n_airspaces: int = 4, seed: int = 123) -> Agreement:
@@ -95,28 +122,12 @@ def agreement(teacher, student, density: float = 1.0, hours: float = 1.0,
     sim.reset(seeds=seeds)
     teacher.reset(sim, seeds)
     student.reset(sim, seeds)
-    # all, agree, resolve, agree_resolve, hold, agree_hold, conflict, agree_conflict
     counts = np.zeros(8, np.int64)
     with torch.no_grad():
         while not sim.done.all():
             label = teacher.act(sim)
             pred = student.act(sim)
-            live = sim.present & sim.controllable
-            same = (pred == label) & live
-            resolve = live & (label != sim_nominal_actions(sim))
-            conflict = resolve & teacher.last_in_conflict
-            hold = resolve & ~teacher.last_in_conflict
-            for k, m in enumerate((live, same, resolve, same & resolve, hold, same & hold,
-                                   conflict, same & conflict)):
-                counts[k] += int(np.count_nonzero(m))
+            counts += agreement_counts(pred == label, sim.present & sim.controllable, label,
+                                       sim_nominal_actions(sim), teacher.last_in_conflict)
             sim.step(label)
-
-    def share(num, den):
-        return float(num) / max(1, int(den))
-
-    return Agreement(aircraft_steps=int(counts[0]), resolution_share=share(counts[2], counts[0]),
-                     all_steps=share(counts[1], counts[0]),
-                     resolution_steps=share(counts[3], counts[2]),
-                     hold_steps=share(counts[5], counts[4]),
-                     conflict_steps=share(counts[7], counts[6]),
-                     hold_share=share(counts[4], counts[2]))
+    return Agreement.from_counts(counts)
