@@ -68,14 +68,15 @@ def _loop_holds(sim, radius_m, half_height_m, lookahead_s, rule):
 @pytest.mark.parametrize("rule", ["horizontal", "goal"])
 def test_hold_rules_match_a_plain_loop(rule):
     sim = _poisson_sim()
-    r, h = 1.5 * 1.05 * 10_000.0, 1.5 * 1.05 * 600.0
-    if rule == "goal":
-        fast = goal_hold(sim, r, h, 300.0)
-    else:
-        fast = geometric_hold(sim, r, 300.0)
-    slow = _loop_holds(sim, r, h, 300.0, rule)
+    scale = 1.5 * 1.05
+    air = sim.config.airspace
+    rule_fn = goal_hold if rule == "goal" else geometric_hold
+    fast = rule_fn(sim, scale, 300.0)
+    slow = _loop_holds(sim, scale * air.c2_radius_m, scale * air.c2_half_height_m, 300.0, rule)
     np.testing.assert_array_equal(fast, slow)
     assert slow.any() and not slow.all()
+    with pytest.raises(ValueError, match="hold radius"):
+        rule_fn(sim, 4.0, 300.0)
 
 
 @pytest.mark.parametrize("name", ["mvp_hold", "mvp_goalhold"])

@@ -234,6 +234,54 @@ def test_summary_and_previous_action_match_loop_reference():
     with pytest.raises(ValueError, match="obs.summary"):
         ObsSpec(summary="yes")
 
+def reference_exit_time(x, y, speed, heading_deg, radius, lookahead_s):
+    """Time to leave the circle flying straight on, the slow way: bisection on the distance from
+    the centre (inside at t = 0; the circle is convex, so it is crossed once), / lookahead and
+    clipped to [0, 1]."""
+    h = math.radians(heading_deg)
+    vx, vy = speed * math.sin(h), speed * math.cos(h)
+
+    def outside(t):
+        return math.hypot(x + vx * t, y + vy * t) >= radius
+
+    if not outside(lookahead_s):
+        return 1.0
+    lo, hi = 0.0, lookahead_s
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if outside(mid) else (mid, hi)
+    return hi / lookahead_s
+
+
+def test_exit_times_match_loop_reference():
+    sim = busy_sim(steps=150)
+    spec = ObsSpec(n_intruders=1, intruder_features="cpa", summary=True, exit_time=True,
+                   cpa_lookahead_s=900.0)
+    obs = spec.compute(sim)
+    assert obs.shape[-1] == spec.dim == 9 + 10 + 3 + 2 == len(spec.feature_names)
+    assert spec.feature_names[-2:] == ("t_exit", "t_exit_goal")
+    low, high = spec.bounds(sim.config.airspace)
+    assert ((obs[sim.present] >= low) & (obs[sim.present] <= high)).all()
+    # the columns before them are the observation without the flag
+    np.testing.assert_array_equal(obs[..., :-2],
+                                  ObsSpec(1, "cpa", 900.0, summary=True).compute(sim))
+    radius = sim.config.airspace.radius_m
+    near = 0
+    for b, i in zip(*np.nonzero(sim.present), strict=True):
+        ref = [reference_exit_time(sim.x_m[b, i], sim.y_m[b, i], sim.speed_mps[b, i],
+                                   sim.heading_deg[b, i], radius, 900.0),
+               reference_exit_time(sim.x_m[b, i], sim.y_m[b, i], sim.desired_speed_mps[b, i],
+                                   sim.desired_heading_deg[b, i], radius, 900.0)]
+        np.testing.assert_allclose(obs[b, i, -2:], ref, atol=1e-5)
+        near += ref[0] < 1.0
+    assert near > 3          # the reference is exercised below the clip, not only at 1
+    assert not obs[~sim.present].any()
+    assert "exit_time" not in ObsSpec(2, "cpa").to_dict()
+    assert ObsSpec.from_dict(spec.to_dict()) == spec
+    with pytest.raises(ValueError, match="obs.exit_time"):
+        ObsSpec(exit_time=1)
+
+
 class StateOnly:
     """The state attributes of a simulator, without its methods (``present_cpa``)."""
 

@@ -17,8 +17,9 @@ same BlueSky-style detection), and replaces the memory by a rule on what a polic
              separation.
 
 The CPA is the observation's own (``marl_atc.sim.observation.cpa_blocks``: horizontal CPA
-clipped to ``[0, lookahead]``), so the rule is a function of the ``cpa`` intruder features
-(``t_cpa > 0`` and ``miss_h``) of the intruders a policy sees.  Ignoring the vertical
+clipped to ``[0, lookahead]``), and both rules read the own summaries of the observation
+(``obs.summary``: ``converging_miss_h``, ``home_closeness``), so the rule is a function of what
+a policy observes.  Ignoring the vertical
 separation is the point: MVP mostly resolves by climbing or descending, and a hold that ends
 once the pair is vertically clear sends the aircraft straight back to its desired altitude and
 into the conflict again (a screen of that variant solved 69 % of conflicts against 88 % here).
@@ -37,7 +38,7 @@ import dataclasses
 import numpy as np
 
 from marl_atc.sim.core import BatchedAirspace
-from marl_atc.sim.observation import cpa_blocks, goal_cpa_blocks
+from marl_atc.sim.observation import CPA_MISS_CLIP, summary_features
 
 from .mvp import MVPConfig, MVPPolicy, PairGeometry
 
@@ -52,26 +53,36 @@ HOLD_RULES = ("horizontal", "goal")
 DEFAULT_HOLD_FACTOR = 1.5
 
 
-def geometric_hold(sim: BatchedAirspace, hold_radius_m: float, lookahead_s: float
-                   ) -> np.ndarray:
+def _summary(sim: BatchedAirspace, lookahead_s: float) -> np.ndarray:
+    return summary_features(sim, sim.config.airspace, lookahead_s)
+
+
+def _check_scale(scale: float) -> None:
+    # the summaries are clipped at CPA_MISS_CLIP C2 sizes (a lone aircraft reads exactly that),
+    # so a rule with a radius at or beyond the clip could not tell "alone" from "close"
+    if not 0.0 < scale < CPA_MISS_CLIP:
+        raise ValueError(f"the hold radius must lie in (0, {CPA_MISS_CLIP:g}) C2 sizes "
+                         f"(hold_factor x margin), got {scale!r}")
+
+
+def geometric_hold(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndarray:
     """``[B, M]`` bool: present aircraft with a present, converging intruder (horizontal CPA
-    time within ``(0, lookahead_s]``) whose horizontal miss there is below ``hold_radius_m``."""
-    t_cpa, miss_h, _, _ = cpa_blocks(sim, sim.config.airspace, lookahead_s)
-    pair = sim.present[:, :, None] & sim.present[:, None, :]
-    close = pair & (t_cpa > 0.0) & (miss_h < hold_radius_m)
-    return close.any(axis=2)
+    time within ``(0, lookahead_s]``) whose horizontal miss there is below ``scale`` C2 radii.
+
+    Read off the own summary ``converging_miss_h`` (``observation.summary_features``), so the
+    rule is literally a function of what a policy with ``obs.summary`` observes."""
+    _check_scale(scale)
+    return sim.present & (_summary(sim, lookahead_s)[..., 1] < scale)
 
 
-def goal_hold(sim: BatchedAirspace, hold_radius_m: float, hold_half_height_m: float,
-              lookahead_s: float) -> np.ndarray:
+def goal_hold(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndarray:
     """``[B, M]`` bool: present aircraft for which returning to the goal now (the closest
-    approach of ``observation.goal_cpa_blocks``) brings a present intruder within
-    ``hold_radius_m`` horizontally and ``hold_half_height_m`` vertically."""
-    miss_h, miss_z = goal_cpa_blocks(sim, sim.config.airspace, lookahead_s)
-    pair = sim.present[:, :, None] & sim.present[:, None, :]
-    np.einsum("bii->bi", pair)[...] = False
-    close = pair & (miss_h < hold_radius_m) & (np.abs(miss_z) < hold_half_height_m)
-    return close.any(axis=2)
+    approach of ``observation.goal_cpa_blocks``) brings a present intruder within ``scale``
+    C2 radii horizontally and ``scale`` C2 half-heights vertically.
+
+    Read off the own summary ``home_closeness`` (``observation.summary_features``)."""
+    _check_scale(scale)
+    return sim.present & (_summary(sim, lookahead_s)[..., 0] < scale)
 
 
 class MVPHoldPolicy(MVPPolicy):
@@ -94,6 +105,7 @@ class MVPHoldPolicy(MVPPolicy):
         if rule not in HOLD_RULES:
             raise ValueError(f"hold rule must be one of {HOLD_RULES}, got {rule!r}")
         self.hold_factor = float(hold_factor)
+        _check_scale(self.hold_factor * self.config.margin)
         self.rule = rule
         base = "mvp_hold" if rule == "horizontal" else "mvp_goalhold"
         self.name = base if self.hold_factor == DEFAULT_HOLD_FACTOR \
@@ -101,11 +113,6 @@ class MVPHoldPolicy(MVPPolicy):
 
     def _holding(self, sim: BatchedAirspace, geo: PairGeometry, in_conflict: np.ndarray
                  ) -> np.ndarray:
-        air = sim.config.airspace
         scale = self.hold_factor * self.config.margin
-        if self.rule == "goal":
-            hold = goal_hold(sim, scale * air.c2_radius_m, scale * air.c2_half_height_m,
-                             self.config.lookahead_s)
-        else:
-            hold = geometric_hold(sim, scale * air.c2_radius_m, self.config.lookahead_s)
-        return hold & ~in_conflict
+        rule = goal_hold if self.rule == "goal" else geometric_hold
+        return rule(sim, scale, self.config.lookahead_s) & ~in_conflict

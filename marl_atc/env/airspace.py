@@ -108,7 +108,11 @@ Per aircraft, from :mod:`marl_atc.sim.observation` (float32), as the ``obs`` arg
   smallest goal-CPA closeness, the smallest horizontal miss of a converging intruder, and the
   predicted-intrusion count / 4;
 * with ``obs.prev_action=True``, 7 more at the end: the one-hot of the action the aircraft flew
-  at the previous step (all 0 for a newcomer) - memory for a feed-forward policy.
+  at the previous step (all 0 for a newcomer) - memory for a feed-forward policy;
+* with ``obs.exit_time=True``, 2 more at the end: the time until the aircraft crosses the
+  sector's circle flying straight on with its current heading and speed, and with its desired
+  ones, each over ``obs.cpa_lookahead_s`` and clipped to [0, 1] - how long it has to be back at
+  its desired state before it exits.
 
 The observation returned together with ``terminated=True`` is the aircraft's final own state
 (outside the circle after an exit) with an all-zero intruder block; its value is 0, so learners
@@ -242,6 +246,7 @@ generator.  ``options`` is accepted and ignored.
   names.  Other configurations are unchanged.
 * v0, observation options ``cpa_goal_body``, ``summary`` and ``prev_action`` (opt-in; the
   default observation is unchanged).
+* v0, observation option ``exit_time`` (opt-in; the default observation is unchanged).
 * v0, fixed-agent view (``fixed_agents=True``, ``n_slots``; "Fixed-agent view" above): an
   opt-in face with constant slot agents for fixed-agent libraries; the dynamic-agent env, its
   defaults and trajectories are unchanged, so the id stays v0.

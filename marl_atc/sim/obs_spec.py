@@ -57,6 +57,8 @@ class ObsSpec:
         summary: append 3 own summaries over all intruders (the smallest goal-CPA closeness,
             the smallest converging horizontal miss, the predicted-intrusion count).
         prev_action: append the one-hot of the action flown at the previous step (memory).
+        exit_time: append the 2 times to the sector's boundary flying straight on with the
+            current and with the desired velocity (/ ``cpa_lookahead_s``, clipped to [0, 1]).
 
     Frozen and hashable: equal specs compute equal observations, so a spec is the key under
     which several policies share one computation.  Invalid values raise ``ValueError`` naming
@@ -68,9 +70,10 @@ class ObsSpec:
     cpa_lookahead_s: float = CPA_LOOKAHEAD_S
     summary: bool = False
     prev_action: bool = False
+    exit_time: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("summary", "prev_action"):
+        for name in _OPT_IN:
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"obs.{name} must be true or false, got "
                                  f"{getattr(self, name)!r}")
@@ -96,8 +99,12 @@ class ObsSpec:
     @property
     def dim(self) -> int:
         """Length of one aircraft's observation vector: ``9 + F·K`` (+ 3 summaries, + 7 for
-        the previous action)."""
-        return obs_dim(self.n_intruders, self.intruder_features, self.summary, self.prev_action)
+        the previous action, + 2 exit times)."""
+        return obs_dim(self.n_intruders, self.intruder_features, *self._flags)
+
+    @property
+    def _flags(self) -> tuple[bool, bool, bool]:
+        return self.summary, self.prev_action, self.exit_time
 
     @property
     def feature_names(self) -> tuple[str, ...]:
@@ -106,13 +113,13 @@ class ObsSpec:
         per = intruder_feature_names(self.intruder_features)
         return OWN_FEATURES + tuple(f"intruder{k}_{name}" for k in range(self.n_intruders)
                                     for name in per) \
-            + extra_feature_names(self.summary, self.prev_action)
+            + extra_feature_names(*self._flags)
 
     def bounds(self, airspace: AirspaceConfig) -> tuple[np.ndarray, np.ndarray]:
         """``(low, high)`` float32 ``[dim]`` bounds every observation lies in, for the geometry
         of ``airspace`` (:func:`marl_atc.sim.observation.observation_bounds`)."""
         return observation_bounds(airspace, self.n_intruders, self.intruder_features,
-                                  self.summary, self.prev_action)
+                                  *self._flags)
 
     # ------------------------------------------------------------------ values
     def compute(self, sim, departed: np.ndarray | None = None) -> np.ndarray:
@@ -122,12 +129,12 @@ class ObsSpec:
         ``departed`` (``[B, M]`` bool, optional): just-departed aircraft observed in their
         final state too (:func:`~marl_atc.sim.observation.observations`)."""
         return observations(sim, sim.config.airspace, self.n_intruders, self.intruder_features,
-                            self.cpa_lookahead_s, departed, self.summary, self.prev_action)
+                            self.cpa_lookahead_s, departed, *self._flags)
 
     # ------------------------------------------------------------------ plain data
     def to_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (what a checkpoint stores as ``config["obs"]``).  The
-        opt-in flags (``summary``, ``prev_action``) appear only when set, so a spec without
+        opt-in flags (``summary``, ``prev_action``, ``exit_time``) appear only when set, so a spec without
         them writes the same dict as before they existed."""
         return {f.name: getattr(self, f.name) for f in fields(self)
                 if f.name not in _OPT_IN or getattr(self, f.name)}
@@ -161,4 +168,4 @@ class ObsSpec:
 
 
 _FIELD_NAMES = tuple(f.name for f in fields(ObsSpec))
-_OPT_IN = ("summary", "prev_action")
+_OPT_IN = ("summary", "prev_action", "exit_time")

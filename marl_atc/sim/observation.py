@@ -34,9 +34,15 @@ miss / R_C2 of a converging intruder (CPA time > 0), and the number of predicted
 memoryless MVP's hold rules read (``baselines/mvp_hold.py``), so a student can see its
 teacher's decision variables even when the intruder behind them is not among its K.
 
-Previous action (``ObsSpec.prev_action``, 7, last): one-hot of the action the aircraft flew at
-the previous decision step (``BatchedAirspace.last_action``; all 0 for a newcomer), the
-simplest memory a feed-forward policy can have.
+Previous action (``ObsSpec.prev_action``, 7, after the summaries): one-hot of the action the
+aircraft flew at the previous decision step (``BatchedAirspace.last_action``; all 0 for a
+newcomer), the simplest memory a feed-forward policy can have.
+
+Exit times (``ObsSpec.exit_time``, ``EXIT_FEATURES``, 2, last): the time until the aircraft
+crosses the sector's circle flying straight on, with its current heading and speed, and with its
+desired heading and speed, each / ``lookahead_s`` and clipped to [0, 1].  An exit counts as
+correct only at the desired state, and a policy that must infer the boundary's distance from
+x, y and heading cannot tell a resolution it still has time to undo from one it will exit in.
 
 Bounds (:func:`observation_bounds`, the faces' ``observation_space`` / ``observation_spec``):
 every feature is bounded by the geometry, for any valid ``AirspaceConfig``; R = radius, v_max =
@@ -80,6 +86,7 @@ GOAL_CPA_FEATURES = ("goal_miss_h", "goal_miss_z")
 BODY_FEATURES = ("along", "cross", "dv_along", "dv_cross", "miss_along", "miss_cross")
 SUMMARY_FEATURES = ("home_closeness", "converging_miss_h", "n_predicted")
 PREV_ACTION_FEATURES = tuple(f"prev_action_{a}" for a in range(7))
+EXIT_FEATURES = ("t_exit", "t_exit_goal")
 
 
 def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
@@ -91,16 +98,19 @@ def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
     return INTRUDER_FEATURES + extra[kind]
 
 
-def extra_feature_names(summary: bool = False, prev_action: bool = False) -> tuple[str, ...]:
-    """Names of the columns after the intruders: the own summaries, then the previous action."""
-    return (SUMMARY_FEATURES if summary else ()) + (PREV_ACTION_FEATURES if prev_action else ())
+def extra_feature_names(summary: bool = False, prev_action: bool = False,
+                        exit_time: bool = False) -> tuple[str, ...]:
+    """Names of the columns after the intruders: the own summaries, the previous action, then
+    the exit times (each only when set)."""
+    return ((SUMMARY_FEATURES if summary else ()) + (PREV_ACTION_FEATURES if prev_action else ())
+            + (EXIT_FEATURES if exit_time else ()))
 
 
 def obs_dim(n_intruders: int, kind: str = "basic", summary: bool = False,
-            prev_action: bool = False) -> int:
+            prev_action: bool = False, exit_time: bool = False) -> int:
     """Length of one aircraft's observation vector for K = ``n_intruders``."""
     return (len(OWN_FEATURES) + len(intruder_feature_names(kind)) * n_intruders
-            + len(extra_feature_names(summary, prev_action)))
+            + len(extra_feature_names(summary, prev_action, exit_time)))
 
 
 #: Clip bound of the CPA miss features (``miss_h``, ``miss_z`` and the ``goal_`` ones), in C2
@@ -133,13 +143,13 @@ def intruder_feature_bounds(air: AirspaceConfig, kind: str = "basic"
 
 
 def observation_bounds(air: AirspaceConfig, n_intruders: int, kind: str = "basic",
-                       summary: bool = False, prev_action: bool = False
-                       ) -> tuple[np.ndarray, np.ndarray]:
+                       summary: bool = False, prev_action: bool = False,
+                       exit_time: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(low, high)`` float32 ``[obs_dim(...)]`` bounds that every observation of
     :func:`observations` lies in (see the module docstring)."""
     own_lo, own_hi = own_feature_bounds(air)
     in_lo, in_hi = intruder_feature_bounds(air, kind)
-    extra = extra_feature_names(summary, prev_action)
+    extra = extra_feature_names(summary, prev_action, exit_time)
     hi_extra = {"home_closeness": CPA_MISS_CLIP, "converging_miss_h": CPA_MISS_CLIP}
     ex_hi = np.array([hi_extra.get(n, 1.0) for n in extra], np.float32)
     return (np.concatenate([own_lo, np.tile(in_lo, n_intruders), np.zeros_like(ex_hi)]),
@@ -228,6 +238,27 @@ def prev_action_features(sim) -> np.ndarray:
     """``[B, M, 7]`` one-hot of ``sim.last_action`` (zeros in empty slots)."""
     out = np.zeros(sim.present.shape + (len(PREV_ACTION_FEATURES),))
     np.put_along_axis(out, sim.last_action[..., None], 1.0, axis=-1)
+    return np.where(sim.present[..., None], out, 0.0)
+
+
+def exit_time_features(sim, air: AirspaceConfig, lookahead_s: float = CPA_LOOKAHEAD_S
+                       ) -> np.ndarray:
+    """``[B, M, 2]`` time to the sector's circle along the current and the desired velocity,
+    / ``lookahead_s`` and clipped to [0, 1] (module docstring; zeros in empty slots).
+
+    The later root of |p + v·t| = R: the circle is convex, so an aircraft inside it crosses
+    it exactly once for t > 0."""
+    out = np.zeros(sim.present.shape + (len(EXIT_FEATURES),))
+    r2 = air.radius_m ** 2 - sim.x_m ** 2 - sim.y_m ** 2
+    for col, (speed, heading) in enumerate(((sim.speed_mps, sim.heading_deg),
+                                            (sim.desired_speed_mps, sim.desired_heading_deg))):
+        vx, vy = horizontal_velocity(speed, heading)
+        pv, v2 = sim.x_m * vx + sim.y_m * vy, vx * vx + vy * vy
+        # max(r2, 0): an aircraft on the circle (r2 ≈ −0 by rounding) is leaving now
+        root = np.sqrt(pv * pv + v2 * np.maximum(r2, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(v2 > 0.0, (root - pv) / v2, np.inf)
+        out[..., col] = np.clip(t / lookahead_s, 0.0, 1.0)
     return np.where(sim.present[..., None], out, 0.0)
 
 
@@ -408,18 +439,19 @@ def dense_intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic
 
 def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
                  lookahead_s: float = CPA_LOOKAHEAD_S, departed: np.ndarray | None = None,
-                 summary: bool = False, prev_action: bool = False) -> np.ndarray:
-    """``[B, M, obs_dim(k, kind, summary, prev_action)]`` float32 observations of every slot
-    (zeros in empty slots).
+                 summary: bool = False, prev_action: bool = False, exit_time: bool = False
+                 ) -> np.ndarray:
+    """``[B, M, obs_dim(k, kind, summary, prev_action, exit_time)]`` float32 observations of
+    every slot (zeros in empty slots).
 
     ``departed`` (optional ``[B, M]`` bool): slots whose aircraft just left (the PettingZoo
     face's final observations), observed too: their own features from their final state, no
-    intruders, summaries or previous action, and they are nobody's intruder (they are no
+    intruders, summaries, previous action or exit times, and they are nobody's intruder (they are no
     longer in the airspace)."""
     b, m = sim.present.shape
     # Written into the float32 result directly (the same rounding as a float64 concatenation
     # cast afterwards, without two [B, M, F] float64 copies of mostly empty slots).
-    obs = np.zeros((b, m, obs_dim(k, kind, summary, prev_action)), np.float32)
+    obs = np.zeros((b, m, obs_dim(k, kind, summary, prev_action, exit_time)), np.float32)
     n_own = len(OWN_FEATURES)
     obs[..., :n_own] = own_features(sim, air, None if departed is None
                                     else sim.present | departed)
@@ -430,5 +462,8 @@ def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
         obs[..., end:end + len(SUMMARY_FEATURES)] = summary_features(sim, air, lookahead_s)
         end += len(SUMMARY_FEATURES)
     if prev_action:
-        obs[..., end:] = prev_action_features(sim)
+        obs[..., end:end + len(PREV_ACTION_FEATURES)] = prev_action_features(sim)
+        end += len(PREV_ACTION_FEATURES)
+    if exit_time:
+        obs[..., end:] = exit_time_features(sim, air, lookahead_s)
     return obs
