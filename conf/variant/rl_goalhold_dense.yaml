@@ -10,6 +10,9 @@ defaults:
 variant: rl_goalhold_dense
 training:
   init_from: results/learned-control/checkpoints/gat-distil_goalhold_dense6_seed${seed}.pt
+  # 100 updates = 6.7 M aircraft-steps (the seed-0 screen): fewer than round 5's 170, because the
+  # student starts within about 3 points of its teacher
+  max_updates: 100
 sim:
   reward:
     maneuver_penalty: -2.0
