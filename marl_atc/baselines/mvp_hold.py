@@ -53,8 +53,9 @@ HOLD_RULES = ("horizontal", "goal")
 DEFAULT_HOLD_FACTOR = 1.5
 
 
-def _summary(sim: BatchedAirspace, lookahead_s: float) -> np.ndarray:
-    return summary_features(sim, sim.config.airspace, lookahead_s)
+def _summary(sim: BatchedAirspace, lookahead_s: float, name: str) -> np.ndarray:
+    # the one column a rule reads: the other summaries' CPA blocks are not computed
+    return summary_features(sim, sim.config.airspace, lookahead_s, (name,))[..., 0]
 
 
 def _check_scale(scale: float) -> None:
@@ -72,7 +73,7 @@ def geometric_hold(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np
     Read off the own summary ``converging_miss_h`` (``observation.summary_features``), so the
     rule is literally a function of what a policy with ``obs.summary`` observes."""
     _check_scale(scale)
-    return sim.present & (_summary(sim, lookahead_s)[..., 1] < scale)
+    return sim.present & (_summary(sim, lookahead_s, "converging_miss_h") < scale)
 
 
 def goal_hold(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndarray:
@@ -82,7 +83,7 @@ def goal_hold(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndar
 
     Read off the own summary ``home_closeness`` (``observation.summary_features``)."""
     _check_scale(scale)
-    return sim.present & (_summary(sim, lookahead_s)[..., 0] < scale)
+    return sim.present & (_summary(sim, lookahead_s, "home_closeness") < scale)
 
 
 class MVPHoldPolicy(MVPPolicy):

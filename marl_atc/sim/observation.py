@@ -298,31 +298,44 @@ class PresentView:
         return dense_hdist(self.x_m, self.y_m, self.present)
 
 
-def dense_summary_features(sim, air: AirspaceConfig, blocks: PairBlocks) -> np.ndarray:
+def dense_summary_features(sim, air: AirspaceConfig, blocks: PairBlocks,
+                           names: tuple[str, ...] = SUMMARY_FEATURES) -> np.ndarray:
     """:func:`summary_features` on every slot pair ``[B, M, M]`` of ``sim`` (``sim`` may be a
-    :class:`PresentView`)."""
+    :class:`PresentView`), the columns ``names`` only (a subset of ``SUMMARY_FEATURES``, in any
+    order): each reads only the CPA blocks it needs (``blocks`` computes them on first use)."""
     c = CPA_MISS_CLIP
-    t_cpa, miss_h, _, pred = blocks.cpa
-    g_h, g_z = blocks.goal
     other = sim.present[:, :, None] & sim.present[:, None, :]
     np.einsum("bii->bi", other)[...] = False
-    home = np.maximum(g_h / air.c2_radius_m, np.abs(g_z) / air.c2_half_height_m)
-    home = np.where(other, home, c).min(axis=-1, initial=c)
-    conv = np.where(other & (t_cpa > 0.0), miss_h / air.c2_radius_m, c).min(axis=-1, initial=c)
-    n_pred = np.count_nonzero(other & pred, axis=-1) / 4.0
-    out = np.stack([np.clip(home, 0.0, c), np.clip(conv, 0.0, c), np.minimum(n_pred, 1.0)],
-                   axis=-1)
+
+    def home():
+        g_h, g_z = blocks.goal
+        close = np.maximum(g_h / air.c2_radius_m, np.abs(g_z) / air.c2_half_height_m)
+        return np.clip(np.where(other, close, c).min(axis=-1, initial=c), 0.0, c)
+
+    def converging():
+        t_cpa, miss_h, _, _ = blocks.cpa
+        conv = np.where(other & (t_cpa > 0.0), miss_h / air.c2_radius_m, c)
+        return np.clip(conv.min(axis=-1, initial=c), 0.0, c)
+
+    def n_predicted():
+        return np.minimum(np.count_nonzero(other & blocks.cpa[3], axis=-1) / 4.0, 1.0)
+
+    column = {"home_closeness": home, "converging_miss_h": converging,
+              "n_predicted": n_predicted}
+    out = np.stack([column[n]() for n in names], axis=-1)
     return np.where(sim.present[..., None], out, 0.0)
 
 
-def summary_features(sim, air: AirspaceConfig, lookahead_s: float = CPA_LOOKAHEAD_S) -> np.ndarray:
-    """``[B, M, 3]`` own summaries over all present intruders (module docstring; zeros in
-    empty slots), computed on the present aircraft only (as :func:`intruder_features`)."""
-    out = np.zeros(sim.present.shape + (len(SUMMARY_FEATURES),))
+def summary_features(sim, air: AirspaceConfig, lookahead_s: float = CPA_LOOKAHEAD_S,
+                     names: tuple[str, ...] = SUMMARY_FEATURES) -> np.ndarray:
+    """``[B, M, len(names)]`` own summaries over all present intruders (module docstring; zeros
+    in empty slots; default all 3), computed on the present aircraft only (as
+    :func:`intruder_features`)."""
+    out = np.zeros(sim.present.shape + (len(names),))
     for group in present_groups(sim.present):
         view = PresentView(sim, group)
         group.scatter_into(out, dense_summary_features(view, air,
-                                                       PairBlocks(view, air, lookahead_s)))
+                                                       PairBlocks(view, air, lookahead_s), names))
     return out
 
 
