@@ -25,7 +25,7 @@ defaults:
 #   device, num_threads, progress, plots
 #   plot_hour        traffic picture of hour [plot_hour, plot_hour + 1) of the first seed (clamped to the day)
 #   mvp.*            the MVP resolver (and the hybrid's filter): lookahead_s, margin, headon_miss_m,
-#                    mode (both | horizontal | vertical), tie_break
+#                    mode (both | horizontal | vertical), tie_break, inside_only (mvp_inside)
 
 # Nothing is written outside out_dir: no Hydra output folder, log to stdout only.
 hydra:

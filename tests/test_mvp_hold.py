@@ -11,7 +11,7 @@ from test_baselines import CROSSING, HEAD_ON, OBLIQUE, fly_until_done, scenario
 
 from marl_atc.baselines import MVPHoldPolicy, MVPPolicy, NoopPolicy, make_policy
 from marl_atc.baselines.mvp import MVPConfig, detect_conflicts, mvp_velocity_change
-from marl_atc.baselines.mvp_hold import geometric_hold, goal_hold
+from marl_atc.baselines.mvp_hold import geometric_hold, goal_hold, goal_hold_in_sector
 from marl_atc.sim import BatchedAirspace, SimConfig
 from marl_atc.sim.core import OUTCOME_EXIT
 
@@ -46,7 +46,7 @@ def _loop_holds(sim, radius_m, half_height_m, lookahead_s, rule):
                 if j == i or not sim.present[b, j]:
                     continue
                 hi, hj = math.radians(sim.heading_deg[b, i]), math.radians(sim.heading_deg[b, j])
-                if rule == "goal":
+                if rule != "horizontal":
                     hi = math.radians(sim.desired_heading_deg[b, i])
                     si = sim.desired_speed_mps[b, i]
                 else:
@@ -56,30 +56,43 @@ def _loop_holds(sim, radius_m, half_height_m, lookahead_s, rule):
                 dvx = sj * math.sin(hj) - si * math.sin(hi)
                 dvy = sj * math.cos(hj) - si * math.cos(hi)
                 t, miss = _loop_cpa(dx, dy, dvx, dvy, lookahead_s)
-                if rule == "goal":
+                if rule != "horizontal":
                     z_j = sim.z_m[b, j] + sim.vz_mps[b, j] * t
                     hit = miss < radius_m and abs(z_j - sim.desired_alt_m[b, i]) < half_height_m
+                    if rule == "goal_exit":
+                        # the own aircraft, flying its goal, is still inside the sector at the CPA
+                        x_t = sim.x_m[b, i] + si * math.sin(hi) * t
+                        y_t = sim.y_m[b, i] + si * math.cos(hi) * t
+                        hit &= math.hypot(x_t, y_t) < sim.config.airspace.radius_m
                 else:
                     hit = t > 0.0 and miss < radius_m
                 out[b, i] |= hit
     return out
 
 
-@pytest.mark.parametrize("rule", ["horizontal", "goal"])
+@pytest.mark.parametrize("rule", ["horizontal", "goal", "goal_exit"])
 def test_hold_rules_match_a_plain_loop(rule):
     sim = _poisson_sim()
     scale = 1.5 * 1.05
     air = sim.config.airspace
-    rule_fn = goal_hold if rule == "goal" else geometric_hold
-    fast = rule_fn(sim, scale, 300.0)
-    slow = _loop_holds(sim, scale * air.c2_radius_m, scale * air.c2_half_height_m, 300.0, rule)
+    rule_fn = {"horizontal": geometric_hold, "goal": goal_hold,
+               "goal_exit": goal_hold_in_sector}[rule]
+    # a long lookahead, so that some goal CPAs fall beyond the own exit
+    lookahead_s = 900.0 if rule == "goal_exit" else 300.0
+    fast = rule_fn(sim, scale, lookahead_s)
+    slow = _loop_holds(sim, scale * air.c2_radius_m, scale * air.c2_half_height_m, lookahead_s,
+                       rule)
     np.testing.assert_array_equal(fast, slow)
     assert slow.any() and not slow.all()
+    if rule == "goal_exit":
+        # the exit condition removes holds, and only removes them
+        everywhere = goal_hold(sim, scale, lookahead_s)
+        assert (slow <= everywhere).all() and (everywhere & ~slow).any()
     with pytest.raises(ValueError, match="hold radius"):
         rule_fn(sim, 4.0, 300.0)
 
 
-@pytest.mark.parametrize("name", ["mvp_hold", "mvp_goalhold"])
+@pytest.mark.parametrize("name", ["mvp_hold", "mvp_goalhold", "mvp_goalhold_exit"])
 def test_memoryless_mvp_is_a_function_of_the_present_state(name):
     """The same state gives the same actions to a fresh policy and one with a history; MVP
     itself does not (its in-resolution memory)."""
@@ -104,7 +117,7 @@ def test_memoryless_mvp_takes_mvp_actions_in_conflict():
     assert (a_hold[hold.last_holding & ~conflict & sim.controllable] == 0).all()
 
 
-@pytest.mark.parametrize("name", ["mvp_hold", "mvp_goalhold"])
+@pytest.mark.parametrize("name", ["mvp_hold", "mvp_goalhold", "mvp_goalhold_exit"])
 @pytest.mark.parametrize("items", [HEAD_ON, CROSSING, OBLIQUE],
                          ids=["head_on", "crossing", "oblique"])
 def test_memoryless_mvp_resolves_canonical_encounters(name, items):
@@ -145,3 +158,53 @@ def test_level_pair_tie_break(tie_break):
         assert dvz[0][0] < 0 < dvz[0][1]
     assert MVPHoldPolicy(cfg).config.tie_break == "position"
     assert cfg.tie_break == tie_break                   # the caller's config is not changed
+
+
+def _loop_exit_time(x, y, vx, vy, radius):
+    """Time to leave the circle moving straight on, the slow way: bisection (inside at t = 0,
+    the circle is convex)."""
+    if vx == 0.0 and vy == 0.0:
+        return math.inf
+    hi = 1.0
+    while math.hypot(x + vx * hi, y + vy * hi) < radius:
+        hi *= 2.0
+    lo = 0.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if math.hypot(x + vx * mid, y + vy * mid) >= radius else (mid, hi)
+    return hi
+
+
+def test_inside_only_detection_matches_a_plain_loop():
+    """MVPConfig.inside_only drops exactly the conflicts whose loss of separation would begin
+    after one of the pair, flying straight on, has left the circle."""
+    sim = _poisson_sim(steps=400, density=2.0)
+    radius = sim.config.airspace.radius_m
+    # a long lookahead, so that some predicted conflicts begin beyond an exit
+    plain = detect_conflicts(sim, 3000.0)
+    inside = detect_conflicts(sim, 3000.0, inside_only=True)
+    np.testing.assert_array_equal(inside.tlos, plain.tlos)
+    expected = plain.conflict.copy()
+    for k in np.flatnonzero(plain.conflict):
+        exits = []
+        for m in (plain.i[k], plain.j[k]):
+            b = plain.b[k]
+            h = math.radians(sim.heading_deg[b, m])
+            s_h = math.sqrt(sim.speed_mps[b, m] ** 2 - sim.vz_mps[b, m] ** 2)
+            exits.append(_loop_exit_time(sim.x_m[b, m], sim.y_m[b, m], s_h * math.sin(h),
+                                         s_h * math.cos(h), radius))
+        expected[k] = plain.tlos[k] < min(exits)
+    np.testing.assert_array_equal(inside.conflict, expected)
+    assert expected.any() and (plain.conflict & ~expected).any()
+
+
+def test_inside_only_policies_resolve_and_are_named():
+    for name in ("mvp_inside", "mvp_goalhold_inside"):
+        policy = make_policy(name)
+        assert policy.name == name and policy.config.inside_only
+        sim = fly_until_done(scenario(HEAD_ON), policy)
+        assert sim.crash_events[0] == 0 and sim.los_events[0] == 0
+    # the evaluation's shared MVP settings are copied, not changed
+    shared = MVPConfig()
+    make_policy("mvp_inside", mvp=shared)
+    assert not shared.inside_only and make_policy("mvp", mvp=shared).name == "mvp"

@@ -54,6 +54,7 @@ from marl_atc.sim.config import CPA_LOOKAHEAD_S
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.dynamics import N_ACTIONS
 from marl_atc.sim.kinematics import (
+    circle_exit_time_s,
     extrapolate,
     horizontal_speed,
     horizontal_tcpa,
@@ -91,6 +92,11 @@ class MVPConfig:
     headon_miss_m: float = 10.0
     # Who climbs in a level pair (TIE_BREAKS).
     tie_break: str = "slot"
+    # Resolve only conflicts that begin while both aircraft are still inside the sector (each
+    # flying straight on); off in the MVP of the paper's comparison.  A loss of separation
+    # counts only between aircraft in the airspace, so resolving a conflict predicted to start
+    # after one of the pair has left avoids nothing and makes it leave off its desired state.
+    inside_only: bool = False
 
     def validate(self) -> None:
         if self.mode not in MVP_MODES:
@@ -150,8 +156,12 @@ def present_pairs(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndar
     return np.nonzero(sim.present[:, :, None] & sim.present[:, None, :] & upper)
 
 
-def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S) -> PairGeometry:
+def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S,
+                     inside_only: bool = False) -> PairGeometry:
     """BlueSky-style state-based conflict detection over all present pairs (module docstring).
+
+    ``inside_only``: a conflict also needs its predicted loss of separation to begin before
+    either aircraft, flying straight on, crosses the sector's circle (``MVPConfig.inside_only``).
 
     Vectorised over the K present pairs (not the M² slot pairs)."""
     air = sim.config.airspace
@@ -182,6 +192,9 @@ def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S)
     tin = np.maximum(tin_h, tin_v)
     tout = np.minimum(tout_h, tout_v)
     conflict = hor & ver & (tin <= tout) & (tout > 0.0) & (tin < lookahead_s)
+    if inside_only:
+        t_exit = circle_exit_time_s(sim.x_m, sim.y_m, vx, vy, air.radius_m)
+        conflict &= tin < np.minimum(t_exit[own], t_exit[other])
     return PairGeometry(b=b, i=i, j=j, dx=dx, dy=dy, dz=dz, dvx=dvx, dvy=dvy, dvz=dvz,
                         tcpa=tcpa, tlos=tin, conflict=conflict)
 
@@ -295,6 +308,8 @@ class MVPPolicy:
     def __init__(self, config: MVPConfig | None = None) -> None:
         self.config = config if config is not None else MVPConfig()
         self.config.validate()
+        if self.config.inside_only:
+            self.name = "mvp_inside"
         self._reso: np.ndarray | None = None
         self._ids: np.ndarray | None = None
         #: After :meth:`act`: ``[B, M]`` aircraft with a current conflict (MVP action) and
@@ -338,7 +353,7 @@ class MVPPolicy:
         return reso.any(axis=2) & ~in_conflict
 
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
-        geo = detect_conflicts(sim, self.config.lookahead_s)
+        geo = detect_conflicts(sim, self.config.lookahead_s, self.config.inside_only)
         c = geo.conflict
         in_conflict = np.zeros((sim.n_airspaces, sim.n_slots), bool)
         in_conflict[geo.b[c], geo.i[c]] = True

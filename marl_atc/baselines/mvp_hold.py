@@ -42,12 +42,17 @@ from marl_atc.sim.observation import CPA_MISS_CLIP, summary_features
 
 from .mvp import MVPConfig, MVPPolicy, PairGeometry
 
-__all__ = ["DEFAULT_HOLD_FACTOR", "HOLD_RULES", "MVPHoldPolicy", "geometric_hold", "goal_hold"]
+__all__ = ["DEFAULT_HOLD_FACTOR", "HOLD_RULES", "MVPHoldPolicy", "geometric_hold", "goal_hold",
+           "goal_hold_in_sector"]
 
 #: ``"horizontal"``: the rule of the module docstring; ``"goal"``: hold only while flying the
 #: goal (desired heading, speed and altitude) from now on would bring some intruder within
-#: ``hold_factor`` times R' horizontally *and* H' vertically (``cpa_goal`` features).
-HOLD_RULES = ("horizontal", "goal")
+#: ``hold_factor`` times R' horizontally *and* H' vertically (``cpa_goal`` features);
+#: ``"goal_exit"``: ``"goal"`` over the intruders whose goal CPA lies before the own exit along
+#: the goal (a hold for an encounter the aircraft would leave the sector before costs an exit
+#: at the wrong state and avoids nothing).
+HOLD_RULES = ("horizontal", "goal", "goal_exit")
+_BASE_NAMES = {"horizontal": "mvp_hold", "goal": "mvp_goalhold", "goal_exit": "mvp_goalhold_exit"}
 
 #: f in the hold rule (module docstring): 1.5 × R' ≈ 15.75 km for the default C2 and margin.
 DEFAULT_HOLD_FACTOR = 1.5
@@ -86,6 +91,17 @@ def goal_hold(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndar
     return sim.present & (_summary(sim, lookahead_s, "home_closeness") < scale)
 
 
+def goal_hold_in_sector(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndarray:
+    """:func:`goal_hold` over the intruders whose goal CPA comes before the aircraft, flying its
+    goal, would leave the sector (the rule column ``home_closeness_in_sector`` of
+    ``observation.summary_features``)."""
+    _check_scale(scale)
+    return sim.present & (_summary(sim, lookahead_s, "home_closeness_in_sector") < scale)
+
+
+_RULES = {"horizontal": geometric_hold, "goal": goal_hold, "goal_exit": goal_hold_in_sector}
+
+
 class MVPHoldPolicy(MVPPolicy):
     """MVP with the memoryless hold rule of the module docstring.
 
@@ -108,12 +124,12 @@ class MVPHoldPolicy(MVPPolicy):
         self.hold_factor = float(hold_factor)
         _check_scale(self.hold_factor * self.config.margin)
         self.rule = rule
-        base = "mvp_hold" if rule == "horizontal" else "mvp_goalhold"
-        self.name = base if self.hold_factor == DEFAULT_HOLD_FACTOR \
-            else f"{base}_f{self.hold_factor:g}"
+        base = _BASE_NAMES[rule]
+        self.name = (base if self.hold_factor == DEFAULT_HOLD_FACTOR
+                     else f"{base}_f{self.hold_factor:g}") \
+            + ("_inside" if self.config.inside_only else "")
 
     def _holding(self, sim: BatchedAirspace, geo: PairGeometry, in_conflict: np.ndarray
                  ) -> np.ndarray:
         scale = self.hold_factor * self.config.margin
-        rule = goal_hold if self.rule == "goal" else geometric_hold
-        return rule(sim, scale, self.config.lookahead_s) & ~in_conflict
+        return _RULES[self.rule](sim, scale, self.config.lookahead_s) & ~in_conflict

@@ -3,6 +3,7 @@ the MVP safety filter (``"hybrid:<name or path>"``, :mod:`.hybrid`)."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,11 @@ def learned_method_name(config: dict[str, Any]) -> str:
     return layer + variant_suffix(config)
 
 
+def _inside(mvp: MVPConfig | None) -> MVPConfig:
+    # a copy: the caller's settings (e.g. the evaluation's mvp block) stay as they are
+    return dataclasses.replace(mvp if mvp is not None else MVPConfig(), inside_only=True)
+
+
 #: Baseline name → factory(**options).
 BASELINES = {
     "noop": lambda **kw: NoopPolicy(),
@@ -50,6 +56,11 @@ BASELINES = {
     "mvp_goalhold": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 1.5, "goal"),
     "mvp_goalhold_f1": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 1.0, "goal"),
     "mvp_goalhold_f2": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 2.0, "goal"),
+    "mvp_goalhold_exit": lambda mvp=None, **kw: MVPHoldPolicy(mvp, 1.5, "goal_exit"),
+    # ...and MVP / the memoryless MVP resolving only conflicts that begin inside the sector
+    # (MVPConfig.inside_only)
+    "mvp_inside": lambda mvp=None, **kw: MVPPolicy(_inside(mvp)),
+    "mvp_goalhold_inside": lambda mvp=None, **kw: MVPHoldPolicy(_inside(mvp), 1.5, "goal"),
 }
 
 

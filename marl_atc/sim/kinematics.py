@@ -54,6 +54,21 @@ def horizontal_speed(speed_mps: np.ndarray, vz_mps: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(speed_mps ** 2 - vz_mps ** 2, 0.0))
 
 
+def circle_exit_time_s(x_m: np.ndarray, y_m: np.ndarray, vx_mps: np.ndarray,
+                       vy_mps: np.ndarray, radius_m: float) -> np.ndarray:
+    """Seconds until a point at ``(x_m, y_m)`` inside the circle of ``radius_m`` about the
+    origin, moving at the horizontal velocity ``(vx_mps, vy_mps)``, crosses it (+inf at rest);
+    any shape.
+
+    The later root of |p + v·t| = R: the circle is convex, so a point inside it crosses it
+    exactly once for t > 0."""
+    pv, v2 = x_m * vx_mps + y_m * vy_mps, vx_mps * vx_mps + vy_mps * vy_mps
+    # max(r2, 0): a point on the circle (r2 ≈ −0 by rounding) is leaving now
+    root = np.sqrt(pv * pv + v2 * np.maximum(radius_m ** 2 - x_m ** 2 - y_m ** 2, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(v2 > 0.0, (root - pv) / v2, np.inf)
+
+
 def velocity_3d(speed_mps: np.ndarray, heading_deg: np.ndarray, vz_mps: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """East, north, up velocity (m/s) of a 3-D speed ``speed_mps``: horizontal part

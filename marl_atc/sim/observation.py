@@ -33,6 +33,10 @@ miss / R_C2 of a converging intruder (CPA time > 0), and the number of predicted
 / 4; each clipped to [0, 4] (the count to [0, 1]), 4 / 0 when alone.  They are what the
 memoryless MVP's hold rules read (``baselines/mvp_hold.py``), so a student can see its
 teacher's decision variables even when the intruder behind them is not among its K.
+``RULE_SUMMARY_FEATURES`` are further summaries that only a hold rule reads (not in any
+observation): ``home_closeness_in_sector`` is ``home_closeness`` over the intruders whose goal
+CPA comes before the aircraft, flying its goal, would leave the sector (an encounter predicted
+beyond the own exit cannot happen inside the airspace).
 
 Previous action (``ObsSpec.prev_action``, 7, after the summaries): one-hot of the action the
 aircraft flew at the previous decision step (``BatchedAirspace.last_action``; all 0 for a
@@ -72,6 +76,7 @@ import numpy as np
 from .compact import PresentSlots, present_groups
 from .config import CPA_LOOKAHEAD_S, INTRUDER_KINDS, AirspaceConfig
 from .kinematics import (
+    circle_exit_time_s,
     dense_hdist,
     extrapolate,
     horizontal_cpa,
@@ -85,6 +90,7 @@ CPA_FEATURES = ("t_cpa", "miss_h", "miss_z")
 GOAL_CPA_FEATURES = ("goal_miss_h", "goal_miss_z")
 BODY_FEATURES = ("along", "cross", "dv_along", "dv_cross", "miss_along", "miss_cross")
 SUMMARY_FEATURES = ("home_closeness", "converging_miss_h", "n_predicted")
+RULE_SUMMARY_FEATURES = ("home_closeness_in_sector",)
 PREV_ACTION_FEATURES = tuple(f"prev_action_{a}" for a in range(7))
 EXIT_FEATURES = ("t_exit", "t_exit_goal")
 
@@ -198,8 +204,9 @@ def cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
 
 def goal_cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     """Like :func:`cpa_blocks`, but the own aircraft (row) flies its *desired* heading and
-    speed at its desired altitude: ``(miss_h_m, miss_z_m)`` ``[B, M, M]``, the closest approach
-    it would have if it returned to its goal now (the intruder keeps its current velocity)."""
+    speed at its desired altitude: ``(t_cpa_s, miss_h_m, miss_z_m)`` ``[B, M, M]``, the closest
+    approach it would have if it returned to its goal now (the intruder keeps its current
+    velocity)."""
     own_vx, own_vy = horizontal_velocity(sim.desired_speed_mps, sim.desired_heading_deg)
     vx, vy = horizontal_velocity(sim.speed_mps, sim.heading_deg)
     t, miss_h = horizontal_cpa(pairwise_delta(sim.x_m), pairwise_delta(sim.y_m),
@@ -208,7 +215,7 @@ def goal_cpa_blocks(sim, air: AirspaceConfig, lookahead_s: float):
     # the intruder's altitude at the CPA time (column) against the own desired one (row)
     miss_z = (extrapolate(sim.z_m[:, None, :], sim.vz_mps[:, None, :], t)
               - sim.desired_alt_m[:, :, None])
-    return miss_h, miss_z
+    return t, miss_h, miss_z
 
 
 class PairBlocks:
@@ -243,23 +250,23 @@ def prev_action_features(sim) -> np.ndarray:
 
 def exit_time_features(sim, air: AirspaceConfig, lookahead_s: float = CPA_LOOKAHEAD_S
                        ) -> np.ndarray:
-    """``[B, M, 2]`` time to the sector's circle along the current and the desired velocity,
-    / ``lookahead_s`` and clipped to [0, 1] (module docstring; zeros in empty slots).
-
-    The later root of |p + v·t| = R: the circle is convex, so an aircraft inside it crosses
-    it exactly once for t > 0."""
+    """``[B, M, 2]`` time to the sector's circle along the current and the desired velocity
+    (:func:`exit_time_s`), / ``lookahead_s`` and clipped to [0, 1] (module docstring; zeros in
+    empty slots)."""
     out = np.zeros(sim.present.shape + (len(EXIT_FEATURES),))
-    r2 = air.radius_m ** 2 - sim.x_m ** 2 - sim.y_m ** 2
     for col, (speed, heading) in enumerate(((sim.speed_mps, sim.heading_deg),
                                             (sim.desired_speed_mps, sim.desired_heading_deg))):
-        vx, vy = horizontal_velocity(speed, heading)
-        pv, v2 = sim.x_m * vx + sim.y_m * vy, vx * vx + vy * vy
-        # max(r2, 0): an aircraft on the circle (r2 ≈ −0 by rounding) is leaving now
-        root = np.sqrt(pv * pv + v2 * np.maximum(r2, 0.0))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(v2 > 0.0, (root - pv) / v2, np.inf)
+        t = exit_time_s(sim.x_m, sim.y_m, speed, heading, air.radius_m)
         out[..., col] = np.clip(t / lookahead_s, 0.0, 1.0)
     return np.where(sim.present[..., None], out, 0.0)
+
+
+def exit_time_s(x_m, y_m, speed_mps, heading_deg, radius_m: float) -> np.ndarray:
+    """Seconds until a point at ``(x_m, y_m)`` flying straight at ``speed_mps`` on
+    ``heading_deg`` crosses the circle of ``radius_m`` (+inf at zero speed; the observation's
+    velocity convention, :func:`kinematics.horizontal_velocity`); any shape."""
+    vx, vy = horizontal_velocity(speed_mps, heading_deg)
+    return circle_exit_time_s(x_m, y_m, vx, vy, radius_m)
 
 
 class PresentView:
@@ -301,16 +308,22 @@ class PresentView:
 def dense_summary_features(sim, air: AirspaceConfig, blocks: PairBlocks,
                            names: tuple[str, ...] = SUMMARY_FEATURES) -> np.ndarray:
     """:func:`summary_features` on every slot pair ``[B, M, M]`` of ``sim`` (``sim`` may be a
-    :class:`PresentView`), the columns ``names`` only (a subset of ``SUMMARY_FEATURES``, in any
-    order): each reads only the CPA blocks it needs (``blocks`` computes them on first use)."""
+    :class:`PresentView`), the columns ``names`` only (a subset of ``SUMMARY_FEATURES +
+    RULE_SUMMARY_FEATURES``, in any order): each reads only the CPA blocks it needs (``blocks``
+    computes them on first use)."""
     c = CPA_MISS_CLIP
     other = sim.present[:, :, None] & sim.present[:, None, :]
     np.einsum("bii->bi", other)[...] = False
 
-    def home():
-        g_h, g_z = blocks.goal
+    def home(in_sector=False):
+        t_g, g_h, g_z = blocks.goal
         close = np.maximum(g_h / air.c2_radius_m, np.abs(g_z) / air.c2_half_height_m)
-        return np.clip(np.where(other, close, c).min(axis=-1, initial=c), 0.0, c)
+        pairs = other
+        if in_sector:
+            own_exit_s = exit_time_s(sim.x_m, sim.y_m, sim.desired_speed_mps,
+                                     sim.desired_heading_deg, air.radius_m)
+            pairs = other & (t_g < own_exit_s[..., None])
+        return np.clip(np.where(pairs, close, c).min(axis=-1, initial=c), 0.0, c)
 
     def converging():
         t_cpa, miss_h, _, _ = blocks.cpa
@@ -321,7 +334,11 @@ def dense_summary_features(sim, air: AirspaceConfig, blocks: PairBlocks,
         return np.minimum(np.count_nonzero(other & blocks.cpa[3], axis=-1) / 4.0, 1.0)
 
     column = {"home_closeness": home, "converging_miss_h": converging,
-              "n_predicted": n_predicted}
+              "n_predicted": n_predicted,
+              "home_closeness_in_sector": lambda: home(in_sector=True)}
+    unknown = set(names) - column.keys()
+    if unknown:
+        raise ValueError(f"unknown summary feature(s) {sorted(unknown)}; known: {list(column)}")
     out = np.stack([column[n]() for n in names], axis=-1)
     return np.where(sim.present[..., None], out, 0.0)
 
@@ -426,7 +443,7 @@ def dense_intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic
                      np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
                      np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
         if kind in ("cpa_goal", "cpa_goal_body"):
-            g_h, g_z = blocks.goal
+            _, g_h, g_z = blocks.goal
             cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, c),
                      np.clip(pick(g_z) / air.c2_half_height_m, -c, c)]
         if kind == "cpa_goal_body":
