@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from test_baselines import CROSSING, HEAD_ON, OBLIQUE, fly_until_done, scenario
+from test_observation import reference_exit_time
 
 from marl_atc.baselines import MVPHoldPolicy, MVPPolicy, NoopPolicy, make_policy
 from marl_atc.baselines.mvp import MVPConfig, detect_conflicts, mvp_velocity_change
@@ -160,26 +161,11 @@ def test_level_pair_tie_break(tie_break):
     assert cfg.tie_break == tie_break                   # the caller's config is not changed
 
 
-def _loop_exit_time(x, y, vx, vy, radius):
-    """Time to leave the circle moving straight on, the slow way: bisection (inside at t = 0,
-    the circle is convex)."""
-    if vx == 0.0 and vy == 0.0:
-        return math.inf
-    hi = 1.0
-    while math.hypot(x + vx * hi, y + vy * hi) < radius:
-        hi *= 2.0
-    lo = 0.0
-    for _ in range(80):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if math.hypot(x + vx * mid, y + vy * mid) >= radius else (mid, hi)
-    return hi
-
-
 def test_inside_only_detection_matches_a_plain_loop():
     """MVPConfig.inside_only drops exactly the conflicts whose loss of separation would begin
     after one of the pair, flying straight on, has left the circle."""
     sim = _poisson_sim(steps=400, density=2.0)
-    radius = sim.config.airspace.radius_m
+    radius, horizon_s = sim.config.airspace.radius_m, 1e5
     # a long lookahead, so that some predicted conflicts begin beyond an exit
     plain = detect_conflicts(sim, 3000.0)
     inside = detect_conflicts(sim, 3000.0, inside_only=True)
@@ -189,10 +175,10 @@ def test_inside_only_detection_matches_a_plain_loop():
         exits = []
         for m in (plain.i[k], plain.j[k]):
             b = plain.b[k]
-            h = math.radians(sim.heading_deg[b, m])
             s_h = math.sqrt(sim.speed_mps[b, m] ** 2 - sim.vz_mps[b, m] ** 2)
-            exits.append(_loop_exit_time(sim.x_m[b, m], sim.y_m[b, m], s_h * math.sin(h),
-                                         s_h * math.cos(h), radius))
+            # the observation test's bisection reference, with a horizon no flight reaches
+            exits.append(horizon_s * reference_exit_time(
+                sim.x_m[b, m], sim.y_m[b, m], s_h, sim.heading_deg[b, m], radius, horizon_s))
         expected[k] = plain.tlos[k] < min(exits)
     np.testing.assert_array_equal(inside.conflict, expected)
     assert expected.any() and (plain.conflict & ~expected).any()

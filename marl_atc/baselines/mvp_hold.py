@@ -45,15 +45,6 @@ from .mvp import MVPConfig, MVPPolicy, PairGeometry
 __all__ = ["DEFAULT_HOLD_FACTOR", "HOLD_RULES", "MVPHoldPolicy", "geometric_hold", "goal_hold",
            "goal_hold_in_sector"]
 
-#: ``"horizontal"``: the rule of the module docstring; ``"goal"``: hold only while flying the
-#: goal (desired heading, speed and altitude) from now on would bring some intruder within
-#: ``hold_factor`` times R' horizontally *and* H' vertically (``cpa_goal`` features);
-#: ``"goal_exit"``: ``"goal"`` over the intruders whose goal CPA lies before the own exit along
-#: the goal (a hold for an encounter the aircraft would leave the sector before costs an exit
-#: at the wrong state and avoids nothing).
-HOLD_RULES = ("horizontal", "goal", "goal_exit")
-_BASE_NAMES = {"horizontal": "mvp_hold", "goal": "mvp_goalhold", "goal_exit": "mvp_goalhold_exit"}
-
 #: f in the hold rule (module docstring): 1.5 × R' ≈ 15.75 km for the default C2 and margin.
 DEFAULT_HOLD_FACTOR = 1.5
 
@@ -99,7 +90,16 @@ def goal_hold_in_sector(sim: BatchedAirspace, scale: float, lookahead_s: float) 
     return sim.present & (_summary(sim, lookahead_s, "home_closeness_in_sector") < scale)
 
 
-_RULES = {"horizontal": geometric_hold, "goal": goal_hold, "goal_exit": goal_hold_in_sector}
+#: Hold rule → (its function, the policy's base name); one table, so a rule cannot lack either.
+_RULES = {"horizontal": (geometric_hold, "mvp_hold"), "goal": (goal_hold, "mvp_goalhold"),
+          "goal_exit": (goal_hold_in_sector, "mvp_goalhold_exit")}
+#: ``"horizontal"``: the rule of the module docstring; ``"goal"``: hold only while flying the
+#: goal (desired heading, speed and altitude) from now on would bring some intruder within
+#: ``hold_factor`` times R' horizontally *and* H' vertically (``cpa_goal`` features);
+#: ``"goal_exit"``: ``"goal"`` over the intruders whose goal CPA lies before the own exit along
+#: the goal (a hold for an encounter the aircraft would leave the sector before costs an exit
+#: at the wrong state and avoids nothing).
+HOLD_RULES = tuple(_RULES)
 
 
 class MVPHoldPolicy(MVPPolicy):
@@ -124,7 +124,7 @@ class MVPHoldPolicy(MVPPolicy):
         self.hold_factor = float(hold_factor)
         _check_scale(self.hold_factor * self.config.margin)
         self.rule = rule
-        base = _BASE_NAMES[rule]
+        base = _RULES[rule][1]
         self.name = (base if self.hold_factor == DEFAULT_HOLD_FACTOR
                      else f"{base}_f{self.hold_factor:g}") \
             + ("_inside" if self.config.inside_only else "")
@@ -132,4 +132,4 @@ class MVPHoldPolicy(MVPPolicy):
     def _holding(self, sim: BatchedAirspace, geo: PairGeometry, in_conflict: np.ndarray
                  ) -> np.ndarray:
         scale = self.hold_factor * self.config.margin
-        return _RULES[self.rule](sim, scale, self.config.lookahead_s) & ~in_conflict
+        return _RULES[self.rule][0](sim, scale, self.config.lookahead_s) & ~in_conflict
