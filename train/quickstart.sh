@@ -8,12 +8,14 @@
 #   GAT-dagger_k0      trained here: DAgger imitation of the MVP resolver, the paper's observation
 #                      (~2 min). Expect MVP-like navigation (few extra maneuvers, ~95 % correct
 #                      exits) but nominal-like safety: imitation alone does not learn avoidance.
-#   GAT-rl_goalhold_dense10m shipped (results/learned-control/, 5 training seeds there; seed 0
-#                      here): distilled from the memoryless MVP (mvp_goalhold), then PPO under the
-#                      safety reward with a cost per maneuver and per wrong exit. The full 24-hour,
-#                      25-run figures are in README "Results".
-#   noop, nominal, mvp, mvp_goalhold  the rule-based baselines (no action / greedy to the goal /
-#                      MVP resolver / the memoryless MVP the shipped policy was distilled from).
+#   GAT-rl_goalhold_inside16m shipped (results/learned-control/, 5 training seeds there; seed 0
+#                      here): distilled from the memoryless MVP that resolves only conflicts inside
+#                      the sector (mvp_goalhold_inside), then PPO under the safety reward with a
+#                      cost per maneuver and per wrong exit. The full 24-hour, 25-run figures are
+#                      in README "Results".
+#   noop, nominal, mvp, mvp_goalhold_inside  the rule-based baselines (no action / greedy to the
+#                      goal / MVP resolver / the memoryless MVP the shipped policy was distilled
+#                      from).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ]; then
@@ -23,11 +25,11 @@ if [ ! -x .venv/bin/python ]; then
   .venv/bin/pip install -q -e '.[test]'
 fi
 run_dir=runs/quickstart
-shipped=results/learned-control/checkpoints/gat-rl_goalhold_dense10m_seed0.pt
+shipped=results/learned-control/checkpoints/gat-rl_goalhold_inside16m_seed0.pt
 rm -rf "$run_dir"
 .venv/bin/python train/train.py variant=dagger_k0 training=grid hydra.run.dir="$run_dir"
 .venv/bin/python eval/evaluate.py checkpoints="[$run_dir/final.pt,$shipped]" learned_density=all \
-    baselines="[noop,nominal,mvp,mvp_goalhold]" densities="[1.0]" seeds="[0,1]" duration_s=7200 \
+    baselines="[noop,nominal,mvp,mvp_goalhold_inside]" densities="[1.0]" seeds="[0,1]" duration_s=7200 \
     out_dir=results/quickstart overwrite=true
 cat >> results/quickstart/summary.md <<'EOF'
 
@@ -37,19 +39,22 @@ cat >> results/quickstart/summary.md <<'EOF'
   resolver with the paper's observation. It learns MVP's navigation (few extra maneuvers, high
   correct-exit rate) but not its avoidance: about the nominal controller's share of conflicts
   solved. That is the known limit of imitation with this observation (docs/variants.md).
-- **GAT-rl_goalhold_dense10m** is the shipped learned policy (training seed 0 of 5; recipe
-  `variant=distil_goalhold_dense6 training=grid`, then `variant=rl_goalhold_dense10m
-  training=avoid_fast`: DAgger from the memoryless MVP on 2x traffic with own summaries and
-  heading-frame intruder features, then 10.9 M aircraft-steps of PPO under the safety reward
-  with a cost per maneuver and per wrong exit): the best pure learned row of
-  `results/learned-control/` (90.0 % of potential conflicts solved, 1.8 losses of separation per
-  hour, 9.5 s delay and 3.5 extra maneuvers at 1x on 24-hour days, 25 runs; MVP 83.8 %, 3.0,
-  8.5 s and 2.7; README "Results").
-- **noop / nominal / mvp / mvp_goalhold** are the rule-based baselines (`mvp_goalhold`: MVP
-  whose hold is decided from the present geometry, the teacher the shipped policy was distilled from). Two 2-hour days are a demonstration,
+- **GAT-rl_goalhold_inside16m** is the shipped learned policy (training seed 0 of 5; recipe
+  `variant=distil_goalhold_inside8 training=grid`, then `variant=rl_goalhold_inside16m
+  training=avoid_fast`: DAgger from the memoryless MVP that resolves only the conflicts inside
+  the sector, on 2x traffic, with own summaries, exit times and heading-frame intruder
+  features, then 15.9 M aircraft-steps of PPO under the safety reward with a cost per maneuver
+  and per wrong exit): the best pure learned row of `results/learned-control/` (91.5 % of
+  potential conflicts solved, 1.5 losses of separation per hour, 95.3 % correct exits, 9.8 s
+  delay and 3.2 extra maneuvers at 1x on 24-hour days, 25 runs; MVP 83.8 %, 3.0, 95.6 %, 8.5 s
+  and 2.7; README "Results").
+- **noop / nominal / mvp / mvp_goalhold_inside** are the rule-based baselines
+  (`mvp_goalhold_inside`: MVP whose hold is decided from the present geometry and that leaves
+  alone the conflicts beyond the sector's edge, the teacher the shipped policy was distilled
+  from). Two 2-hour days are a demonstration,
   not the protocol: the first hour starts from an empty sky and each day holds only a few
   dozen potential conflicts, so a row here can differ from its 24-hour figure by several
-  points either way (on these days the shipped policy solves fewer than MVP; on the
-  protocol's 25 runs it solves more).
+  points either way (on these days the shipped policy and MVP solve about as many, 89.0 and
+  88.4 %; on the protocol's 25 runs the shipped policy solves 7.7 points more).
 EOF
 echo "results: results/quickstart/summary.csv, summary.md, plots/"
