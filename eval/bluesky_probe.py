@@ -62,7 +62,8 @@ def main() -> None:
     h0 = float(tr.hdg[0])
     for _ in range(20):
         bs.sim.step()
-    print(f"climb rate: {max(climb):.2f} m/s; turn rate: {(float(tr.hdg[0]) - h0) / (20 * DT_S):.2f} deg/s")
+    turn_dps = (float(tr.hdg[0]) - h0) / (20 * DT_S)
+    print(f"climb rate: {max(climb):.2f} m/s; turn rate: {turn_dps:.2f} deg/s")
 
 
 if __name__ == "__main__":

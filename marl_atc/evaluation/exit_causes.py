@@ -34,7 +34,9 @@ class ExitCauses:
     @property
     def correct_pct(self) -> float:
         """% of the exits that were correct (the metric's value over exits only)."""
-        return 100.0 * (self.n_exits - self.n_wrong) / self.n_exits if self.n_exits else float("nan")
+        if not self.n_exits:
+            return float("nan")
+        return 100.0 * (self.n_exits - self.n_wrong) / self.n_exits
 
 
 def exit_causes(records: np.ndarray, air: AirspaceConfig, short_s: float = 600.0) -> ExitCauses:

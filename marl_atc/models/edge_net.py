@@ -128,7 +128,8 @@ def edge_features(own: Tensor, airspace: AirspaceConfig | None = None, *,
 
     dx_m, dy_m, dz_m = rel(x_m), rel(y_m), rel(z_m)
     dvx_mps, dvy_mps = rel(vx_mps), rel(vy_mps)
-    # Horizontal CPA of the straight-line extrapolation (the torch twin of sim.kinematics.horizontal_cpa).
+    # Horizontal CPA of the straight-line extrapolation (the torch twin of
+    # sim.kinematics.horizontal_cpa).
     # The double where keeps value and gradient finite for pairs with equal velocities.
     vv = dvx_mps.square() + dvy_mps.square()
     moving = vv > 0

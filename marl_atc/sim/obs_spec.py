@@ -134,8 +134,8 @@ class ObsSpec:
     # ------------------------------------------------------------------ plain data
     def to_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (what a checkpoint stores as ``config["obs"]``).  The
-        opt-in flags (``summary``, ``prev_action``, ``exit_time``) appear only when set, so a spec without
-        them writes the same dict as before they existed."""
+        opt-in flags (``summary``, ``prev_action``, ``exit_time``) appear only when set, so a spec
+        without them writes the same dict as before they existed."""
         return {f.name: getattr(self, f.name) for f in fields(self)
                 if f.name not in _OPT_IN or getattr(self, f.name)}
 

@@ -32,7 +32,8 @@ class RewardConstants:
         self.c1_zero = rew.c1_potential == "zero"
         # the predicted-separation term of Φ is on
         self.separation = rew.predicted_conflict_potential > 0
-        # cost terms of R (safety_cost): any on; the LoS count / the CPA / each efficiency term needed
+        # cost terms of R (safety_cost): any on; the LoS count / the CPA / each efficiency term
+        # needed
         self.costs = rew.costs
         self.los_cost = rew.los_penalty != 0
         self.predicted_cost = rew.predicted_penalty != 0
