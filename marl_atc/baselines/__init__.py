@@ -8,12 +8,13 @@ from .hybrid import HybridPolicy, hybrid_method_name
 from .learned import GroupedPolicy, LearnedPolicy, policy_inputs
 from .mvp import MVPConfig, MVPPolicy
 from .mvp_hold import MVPHoldPolicy
-from .registry import BASELINES, load_learned_policy, make_policy
+from .planner import PlannerConfig, PlannerPolicy
+from .registry import BASELINES, load_learned_policy, make_planner, make_policy
 from .simple import NOMINAL_ORDER, NominalPolicy, NoopPolicy, RandomPolicy, nominal_actions
 
 __all__ = ["BASELINES", "NOMINAL_ORDER", "GroupedPolicy", "HybridPolicy", "LearnedPolicy",
            "MVPConfig", "MVPHoldPolicy",
-           "MVPPolicy", "NominalPolicy", "NoopPolicy", "Policy", "RandomPolicy",
+           "MVPPolicy", "PlannerConfig", "PlannerPolicy", "make_planner", "NominalPolicy", "NoopPolicy", "Policy", "RandomPolicy",
            "hybrid_method_name", "load_learned_policy", "make_policy", "nominal_actions",
            "per_airspace_rngs",
            "policy_inputs"]

@@ -13,10 +13,11 @@ from .hybrid import HybridPolicy
 from .learned import LearnedPolicy
 from .mvp import MVPConfig, MVPPolicy
 from .mvp_hold import MVPHoldPolicy
+from .planner import PlannerConfig, PlannerPolicy
 from .simple import NominalPolicy, NoopPolicy, RandomPolicy
 
 __all__ = ["BASELINES", "HYBRID_PREFIX", "PAPER_VARIANT", "learned_method_name",
-           "load_learned_policy", "make_policy", "variant_suffix"]
+           "load_learned_policy", "make_planner", "make_policy", "variant_suffix"]
 
 #: ``make_policy("hybrid:<name or checkpoint>")``: that policy behind the MVP safety filter.
 HYBRID_PREFIX = "hybrid:"
@@ -61,7 +62,22 @@ BASELINES = {
     # (MVPConfig.inside_only)
     "mvp_inside": lambda mvp=None, **kw: MVPPolicy(_inside(mvp)),
     "mvp_goalhold_inside": lambda mvp=None, **kw: MVPHoldPolicy(_inside(mvp), 1.5, "goal"),
+    # The look-ahead planner over a base rule (baselines/planner.py): a search teacher, far
+    # costlier than a policy, reported in rows of its own.
+    "planner": lambda mvp=None, planner=None, **kw: make_planner(planner, mvp),
 }
+
+
+def make_planner(config: PlannerConfig | None = None, mvp: MVPConfig | None = None,
+                 base=None) -> PlannerPolicy:
+    """The planner of ``config`` over its ``base`` (a policy object, else ``config.base``: a
+    baseline name, or a checkpoint path for a learned base, flown greedily)."""
+    config = config if config is not None else PlannerConfig()
+    if base is None:
+        if config.base == "planner" or str(config.base).startswith(HYBRID_PREFIX):
+            raise ValueError(f"planner.base must be a rule or a checkpoint, got {config.base!r}")
+        base = make_policy(config.base, mvp=mvp)
+    return PlannerPolicy(config, base)
 
 
 def load_learned_policy(path: str | os.PathLike, sample: bool = False, device: str = "cpu",
@@ -80,13 +96,15 @@ def load_learned_policy(path: str | os.PathLike, sample: bool = False, device: s
 
 
 def make_policy(name_or_checkpoint: str | os.PathLike, *, sample: bool = False,
-                device: str = "cpu", mvp: MVPConfig | None = None, tag: int = 0):
+                device: str = "cpu", mvp: MVPConfig | None = None, tag: int = 0,
+                planner: PlannerConfig | None = None):
     """A policy by baseline name (``BASELINES``) or from a checkpoint file.
 
     Anything that is not a baseline name is treated as a checkpoint path when it ends in
     ``.pt`` or names an existing file; otherwise ``ValueError`` lists the valid names.
     ``"hybrid:<name or checkpoint>"`` wraps that policy in the MVP safety filter
-    (:class:`~.hybrid.HybridPolicy`, named ``"<name>+MVP filter (hybrid)"``).
+    (:class:`~.hybrid.HybridPolicy`, named ``"<name>+MVP filter (hybrid)"``).  ``planner``:
+    the settings of the ``"planner"`` baseline (:mod:`.planner`).
     """
     key = str(name_or_checkpoint)
     if key.startswith(HYBRID_PREFIX):
@@ -94,7 +112,7 @@ def make_policy(name_or_checkpoint: str | os.PathLike, *, sample: bool = False,
                             tag=tag)
         return HybridPolicy(inner, mvp)
     if key in BASELINES:
-        return BASELINES[key](mvp=mvp)
+        return BASELINES[key](mvp=mvp, planner=planner)
     if key.endswith(".pt") or Path(key).is_file():
         return load_learned_policy(key, sample=sample, device=device, tag=tag)[0]
     raise ValueError(f"unknown policy {key!r}: valid baselines are {sorted(BASELINES)}, or give "

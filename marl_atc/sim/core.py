@@ -286,6 +286,55 @@ class BatchedAirspace:
         self.phi[:] = self._potential()
         return spawned if spawned is not None else np.zeros(self.present.shape, bool)
 
+    # ------------------------------------------------------------------ fork
+    def fork(self, index: np.ndarray, seed: int = 0, config: SimConfig | None = None,
+             out: BatchedAirspace | None = None) -> BatchedAirspace:
+        """The airspaces ``index`` ``[K]`` (repeats allowed) as a new simulator of K airspaces,
+        for looking ahead: the same aircraft in the same slots and state (commands, locks,
+        conflict flags, step count), and *no traffic still to come* — a controller knows the
+        aircraft present now, not the ones that will enter.
+
+        Counters (``los_events``, ``crash_events``, ``n_exited`` ...) and the finished records
+        start from zero, so after stepping the fork they count what happened in it.  Airspace k
+        gets the generator ``SeedSequence([seed, k])`` (the uncontrollable rule's draws), never
+        the source's.  ``config``: the fork's config (default: this one; its airspace must be
+        this one's, e.g. a copy with ``track_predicted_conflicts`` off).  ``out``: a fork of K
+        airspaces made earlier, reused (its arrays are overwritten) to save the allocation.
+        This simulator is not changed.
+        """
+        index = np.asarray(index, np.int64).reshape(-1)
+        k, m = index.size, self.n_slots
+        cfg = config if config is not None else self.config
+        if cfg.airspace != self.config.airspace:
+            raise ValueError("a fork must fly the same airspace as its source")
+        if out is None or out.n_airspaces != k or out.config is not cfg:
+            out = BatchedAirspace(cfg, k)
+        if out.n_slots != m:
+            out._allocate(m)
+            out.n_slots = m
+        for dst, src in zip((out._fbuf, out._ibuf, out._bbuf, out._pbuf),
+                            (self._fbuf, self._ibuf, self._bbuf, self._pbuf), strict=True):
+            np.take(src, index, axis=1, out=dst)
+        out.in_c1, out.in_c2 = self.in_c1[index], self.in_c2[index]
+        out.any_c1, out.controllable = self.any_c1[index], self.controllable[index]
+        out.phi, out.freed = self.phi[index], np.zeros((k, m), bool)
+        out.step_count, out.done = self.step_count[index], self.done[index]
+        out.n_spawned = self.n_spawned[index]
+        zero = np.zeros(k, np.int64)
+        out.n_exited, out.n_crashed, out.crash_events = zero.copy(), zero.copy(), zero.copy()
+        out.los_events, out.los_pairs, out.predicted_pairs = zero.copy(), zero.copy(), zero.copy()
+        out.queue_remaining = zero
+        out.queue_next_time_s = np.full(k, np.inf)
+        out._spawn_step = np.full(k, np.iinfo(np.int64).max)
+        out.queues = [empty_queue()] * k
+        out._log = RecordLog(k)
+        out.seed(seed)
+        out.pair_state = PairState.empty(k, m)
+        out._c = out._consts()
+        # the neighbour list of the copied positions; the copied C2 flags make nothing "new"
+        update_pairs(out, out.pair_state, out._c, None)
+        return out
+
     # ------------------------------------------------------------------ spawning
     def _sync_queue(self, b: int) -> None:
         q = self.queues[b]
