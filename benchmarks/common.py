@@ -35,6 +35,7 @@ TARGETS = {
     "avoidance": (">=", 10_000.0, "aircraft-steps/s"),
     "eval_day_gat": ("<=", 5.0, "s"),
     "eval_cell_25": ("<=", 60.0, "s"),
+    "planner_day": ("<=", 300.0, "s"),
 }
 
 

@@ -6,7 +6,8 @@ Sections (one module each, see their docstrings): ``core`` (simulation core thro
 24-h single airspace), ``scaling`` (step cost against aircraft count), ``pettingzoo``,
 ``torchrl``, ``training`` (GAT/GCN end to end, 5000-episode projection), ``avoidance`` (the
 learned-avoidance training path, committed recipe beside ``training=avoid_fast``) and
-``evaluation`` (24-h GAT day, 25-run cell).  ``--quick`` (about a minute) uses fewer steps and
+``evaluation`` (24-h GAT day, 25-run cell) and ``planner`` (the look-ahead search teacher:
+aircraft-decisions/s, its 24-h 1× day, its cost against its base rule's).  ``--quick`` (about a minute) uses fewer steps and
 flies partial days scaled up (each such figure says so in its note); the full run takes several
 minutes.
 Rates come from CPU time (``time.process_time``), with the wall-time rate beside them; every
@@ -25,10 +26,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import Result, machine  # noqa: E402
 
-SECTIONS = ("core", "scaling", "pettingzoo", "torchrl", "training", "avoidance", "evaluation")
+SECTIONS = ("core", "scaling", "pettingzoo", "torchrl", "training", "avoidance", "evaluation",
+            "planner")
 MODULES = {"core": "bench_core", "scaling": "bench_scaling", "pettingzoo": "bench_pettingzoo",
            "torchrl": "bench_torchrl", "training": "bench_training",
-           "avoidance": "bench_avoidance", "evaluation": "bench_eval"}
+           "avoidance": "bench_avoidance", "evaluation": "bench_eval",
+           "planner": "bench_planner"}
 
 
 def _fmt(v: float | None) -> str:

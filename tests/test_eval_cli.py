@@ -158,6 +158,35 @@ def test_sweep_dir_groups_checkpoints_into_cells(tmp_path):
                                                              ("GCN", "2")]
 
 
+def test_checkpoint_count_is_a_warning_on_the_protocol_day_and_a_note_on_a_shorter_one():
+    """Five checkpoints per cell is the 24-hour protocol's: a demonstration day (the
+    quickstart's two hours) is not the protocol anyway, so there it is a plain note."""
+    from types import SimpleNamespace
+
+    from marl_atc.evaluation.runner import plan_cells
+
+    ck = SimpleNamespace(path=Path("a/final.pt"), method="GAT", density=1.0)
+    for duration_s, prefix in ((86_400.0, "warning: "), (7200.0, "note: ")):
+        lines: list[str] = []
+        plan_cells(EvalConfig(baselines=[], densities=[1.0], duration_s=duration_s), [ck],
+                   warn=lines.append)
+        assert len(lines) == 1 and lines[0].startswith(prefix), lines
+        assert "has 1 checkpoint (" in lines[0]
+
+
+def test_help_lists_only_the_evaluation_keys():
+    """conf/ is shared with training: --help must not offer its groups (model=gcn would then
+    fail), but the evaluation's own keys and defaults."""
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--help"], capture_output=True,
+                          text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for word in ("model:", "variant:", "Configuration groups", "gcn"):
+        assert word not in proc.stdout, word
+    for key in ("sweep_dir", "checkpoints", "learned_density", "out_dir: results/eval"):
+        assert key in proc.stdout, key
+
+
 def test_merge_of_split_jobs_equals_one_job(tmp_path):
     """Cells flown by two jobs and merged summarise like one job flying both (up to the
     10-digit rounding of runs.csv); a duplicated run is refused."""

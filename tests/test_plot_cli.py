@@ -84,3 +84,38 @@ def test_corrupt_runs_csv_is_a_clear_error(tmp_path, plot_module, text, message)
         plot_module.plot_results(tmp_path, tmp_path / "out")
     assert str(tmp_path / "runs.csv") in str(info.value)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("methods", [
+    ["noop", "nominal", "mvp", "mvp_goalhold_inside", "GAT-dagger_k0",
+     "GAT-rl_goalhold_inside16m"],                                  # the quickstart's rows
+    ["GAT-rl_goalhold_inside16m"],                                  # the narrowest figure
+    ["mvp", "averyveryverylongnamewithoutseparators", "anotherlongnamewithoutaseparator"],
+])
+def test_box_plot_labels_never_collide_and_titles_fit(tmp_path, methods):
+    """Method labels are wrapped at ``-``/``_`` into the slot of each box; where a piece is
+    still too long they are rotated onto one line each; a long title is wrapped to the
+    figure's width (it used to run past a narrow figure's edge)."""
+    from unittest import mock
+
+    import matplotlib.pyplot as plt
+
+    from marl_atc.evaluation import report
+
+    assert report._wrap_label("GAT-rl_goalhold_inside16m", 14) == "GAT-rl_\ngoalhold_\ninside16m"
+    rows = [{**{m: 1.0 for m in METRICS}, "method": m, "density": 1.0} for m in methods]
+    with mock.patch("matplotlib.pyplot.close") as close:
+        report.box_plots(rows, tmp_path, metrics=["avg_extra_maneuvers"])
+    fig = close.call_args.args[0]
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    labels = ax.get_xticklabels()
+    if labels[0].get_rotation() == 0:
+        boxes = [t.get_window_extent() for t in labels]
+        assert all(a.x1 < b.x0 for a, b in zip(boxes, boxes[1:], strict=False)), methods
+    else:   # rotated: parallel single lines, which do not cross
+        assert all("\n" not in t.get_text() for t in labels)
+        assert "averyveryverylongnamewithoutseparators" in methods
+    title = ax.title.get_window_extent()
+    assert 0 <= title.x0 and title.x1 <= fig.bbox.width
+    plt.close(fig)

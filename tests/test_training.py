@@ -589,6 +589,30 @@ def test_imitation_phase_then_critic_warmup_then_resume(tmp_path):
         ImitationConfig(rounds=1, expert="oracle").validate()
 
 
+def test_finish_line_says_what_happened(tmp_path, caplog):
+    """The quickstart's shape (DAgger, then one critic-only update, which ends no episode):
+    the last line names the imitation rounds and samples and the update, and no episode count
+    or return; the progress bar shows no return before one has been measured."""
+    import logging
+
+    from tqdm.auto import tqdm
+
+    cfg = tiny_config(tmp_path, max_updates=1, critic_warmup_updates=1)
+    cfg.training.imitation = ImitationConfig(rounds=2, expert="nominal", steps_per_round=10,
+                                             epochs=1)
+    with caplog.at_level(logging.INFO, logger="marl_atc.training.trainer"), \
+            mock.patch.object(tqdm, "set_postfix") as postfix:
+        summary = train(cfg)
+    assert summary["counters"]["episodes"] == 0
+    line = [r.getMessage() for r in caplog.records if r.getMessage().startswith("finished:")]
+    assert len(line) == 1, line
+    assert "imitation: 2 DAgger rounds in" in line[0]
+    assert "expert-labelled samples" in line[0]
+    assert "1 RL update (critic only) in" in line[0]
+    assert "episode" not in line[0]
+    assert not postfix.called
+
+
 def test_imitation_env_poisson_traffic_leaves_training_config_alone():
     from marl_atc.training.imitation import imitation_env
 

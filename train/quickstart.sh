@@ -2,7 +2,8 @@
 # The README's first command, on a fresh machine: set up .venv, train a policy that visibly learns
 # in about two minutes, and evaluate it beside the shipped best learned policy and the rule-based
 # baselines on two hours of 1x traffic.  Writes results/quickstart/{summary.csv,summary.md,
-# metrics.md,plots/}.  About 6 minutes on a 2-core laptop (setup excluded).
+# metrics.md,plots/}.  About 3 minutes on a 2-core laptop, set-up included (~2 of them training,
+# well under 1 evaluating).
 #
 # What the rows are (also appended to summary.md):
 #   GAT-dagger_k0      trained here: DAgger imitation of the MVP resolver, the paper's observation

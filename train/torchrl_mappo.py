@@ -219,8 +219,8 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), args.max_grad_norm)
                 optim.step()
                 optim.zero_grad()
-                for k in LOSS_TERMS:
-                    sums[k] += float(terms[k])
+                for k in LOSS_TERMS:   # detached: float() of a graph tensor warns
+                    sums[k] += float(terms[k].detach())
         collector.update_policy_weights_()
         frames += batch.numel()
         per_step, episode_return = batch_returns(batch)

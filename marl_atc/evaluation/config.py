@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 from marl_atc.baselines.mvp import MVPConfig
+from marl_atc.baselines.planner import PlannerConfig
 from marl_atc.baselines.registry import BASELINES
 
 __all__ = ["LEARNED_DENSITY_MODES", "TRAFFIC_PRESETS", "EvalConfig", "register_configs"]
@@ -58,6 +59,8 @@ class EvalConfig:
     # The traffic picture shows [plot_hour, plot_hour + 1) h of the first seed.
     plot_hour: int = 1
     mvp: MVPConfig = field(default_factory=MVPConfig)
+    # The look-ahead planner baseline (``baselines=[planner]``, marl_atc/baselines/planner.py).
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -97,6 +100,7 @@ class EvalConfig:
         if not self.baselines and not self.checkpoints and not self.sweep_dir:
             raise ValueError("nothing to evaluate: give baselines, checkpoints or sweep_dir")
         self.mvp.validate()
+        self.planner.validate()
 
 
 def register_configs() -> None:

@@ -10,6 +10,8 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
+import textwrap
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -287,6 +289,33 @@ def _savefig(fig, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def _wrap_label(name: str, width: int) -> str:
+    """``name`` broken into lines of at most ``width`` characters after a ``-``, ``_``, ``+``
+    or space where it can be (a longer piece stays whole): method names such as
+    ``GAT-rl_goalhold_inside16m`` have no spaces, so a plain word wrap would not break them."""
+    lines, line = [], ""
+    for piece in re.findall(r"[^-_+ ]*[-_+ ]|[^-_+ ]+$", name):
+        if line and len((line + piece).rstrip()) > width:
+            lines.append(line.rstrip())
+            line = ""
+        line += piece
+    return "\n".join([*lines, line.rstrip()])
+
+
+def _declutter_xticks(fig, ax, names: Sequence[str]) -> None:
+    """Where two neighbouring (wrapped) x tick labels still overlap (a piece longer than the
+    wrap width), show ``names`` unwrapped on one line each, rotated, and make the figure
+    taller by their height, so labels never print over each other."""
+    fig.canvas.draw()
+    boxes = [t.get_window_extent() for t in ax.get_xticklabels() if t.get_text()]
+    if not any(a.x1 + 2 > b.x0 for a, b in zip(boxes, boxes[1:], strict=False)):
+        return
+    ax.set_xticklabels(names, rotation=30, ha="right", rotation_mode="anchor")
+    fig.canvas.draw()
+    tall = max(t.get_window_extent().height for t in ax.get_xticklabels()) / fig.dpi
+    fig.set_figheight(fig.get_figheight() + max(0.0, tall - 0.5))
+
+
 def box_plots(rows: Sequence[dict], out_dir: Path, metrics: Sequence[str] | None = None
               ) -> list[Path]:
     """``plots/box_<metric>.png``: one box per (method, density), grouped by method.
@@ -335,11 +364,15 @@ def box_plots(rows: Sequence[dict], out_dir: Path, metrics: Sequence[str] | None
                 ax.plot([], [], "s", color=face, label=f"{d:g}×")
         title, ylabel = METRIC_LABELS[metric]
         ax.set_xticks(range(len(methods)))
-        ax.set_xticklabels(methods)
+        # Wrapped to the 1.4-inch slot of each method (~14 characters at 10 pt) and the title
+        # to the figure's width: long method names and titles would otherwise collide or be
+        # cut off at the figure's edge.
+        ax.set_xticklabels([_wrap_label(m, 14) for m in methods])
         ax.set_ylabel(ylabel)
-        ax.set_title(title)
+        ax.set_title(textwrap.fill(title, int((fig.get_figwidth() - 1.0) * 72 / 7)))
         ax.legend(title="density", fontsize=8)
         ax.grid(axis="y", alpha=0.3)
+        _declutter_xticks(fig, ax, methods)
         fig.tight_layout()
         path = out_dir / "plots" / f"box_{metric}.png"
         _savefig(fig, path)
@@ -385,7 +418,8 @@ def traffic_plot(panels: Sequence[tuple[str, np.ndarray, np.ndarray]], radius_m:
         if len(crash_xy):
             ax.plot(crash_xy[:, 0] / 1000, crash_xy[:, 1] / 1000, "kx", ms=7, mew=1.5)
         n_ac = int(np.unique(pts[:, 1]).size) if pts.size else 0
-        ax.set_title(f"{label}: {n_ac} aircraft, {n_conf} in C2, "
+        # The method on its own line(s): after a long name the counts ran past the panel.
+        ax.set_title(f"{_wrap_label(label, 48)}\n{n_ac} aircraft, {n_conf} in C2, "
                      f"{len(crash_xy)} aircraft crashed", fontsize=9)
         lim = radius_m / 1000 * 1.05
         ax.set_xlim(-lim, lim)

@@ -34,7 +34,7 @@ from marl_atc.sim.core import OUTCOME_CRASH
 from . import report
 from .config import TRAFFIC_PRESETS, EvalConfig
 from .metrics import RunRecord, all_metrics
-from .protocol import NominalCache, TrackLog, TwinCache, day_config, fly
+from .protocol import DAY_S, NominalCache, TrackLog, TwinCache, day_config, fly
 
 __all__ = ["RESULT_FILES", "Cell", "EvalError", "find_checkpoints", "plan_cells",
            "run_evaluation"]
@@ -119,7 +119,8 @@ def plan_cells(cfg: EvalConfig, loaded: list[Loaded], warn: Callable[[str], None
                ) -> list[Cell]:
     """Cells per density: the listed baselines (the DEP twin's baseline first when listed),
     then the learned methods (sorted by name), each followed by its hybrid with the MVP safety
-    filter when ``cfg.hybrid``."""
+    filter when ``cfg.hybrid``.  A learned cell without 5 checkpoints is passed to ``warn`` as
+    a ``warning:`` on the 24-hour day and as a ``note:`` on a shorter one."""
     densities = [float(d) for d in cfg.densities]
     by_method: dict[str, list[Loaded]] = {}
     for ck in loaded:
@@ -143,10 +144,18 @@ def plan_cells(cfg: EvalConfig, loaded: list[Loaded], warn: Callable[[str], None
                 warn(f"warning: {ck.path} was trained for density {ck.density:g}, which is not "
                      f"in densities={densities}; it is not evaluated "
                      "(learned_density=all evaluates every checkpoint at every density)")
+    # Five training seeds per cell is the 24-hour protocol's: on a shorter day (a demonstration
+    # such as the quickstart, or a screen) the job is not the protocol anyway, and a warning
+    # there would read as a fault, so it is a note.
     for c in cells:
-        if c.checkpoints and len(c.checkpoints) != 5:
-            warn(f"warning: cell ({c.method}, {c.density:g}x) has {len(c.checkpoints)} "
-                 "checkpoints (the protocol expects 5)")
+        n = len(c.checkpoints)
+        if n and n != 5:
+            if cfg.duration_s >= DAY_S:
+                warn(f"warning: cell ({c.method}, {c.density:g}x) has {n} checkpoint"
+                     f"{'s' if n != 1 else ''} (the protocol expects 5)")
+            else:
+                warn(f"note: cell ({c.method}, {c.density:g}x) has {n} checkpoint"
+                     f"{'s' if n != 1 else ''} (the 24-hour protocol uses 5 training seeds)")
     return cells
 
 
@@ -196,7 +205,7 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
         sim_cfg = day_config(cell.density, cfg.duration_s, pairs_per_day_at_1x=pairs_1x)
         n_steps = sim_cfg.step_limit
         if cell.baseline is not None:
-            policy = BASELINES[cell.baseline](mvp=cfg.mvp)
+            policy = BASELINES[cell.baseline](mvp=cfg.mvp, planner=cfg.planner)
             air_seeds, ck_labels = seeds, [""] * len(seeds)
         else:
             c = len(cell.checkpoints)

@@ -87,6 +87,9 @@ class ImitationConfig:
     # Loss weight of samples where the expert's action differs from the nominal controller's
     # (conflict resolution: ~15 % of the samples, the ones that matter for safety).
     avoidance_weight: float = 1.0
+    # Loss weight, on top, of the samples where a planner expert overrode its base rule
+    # (``imitation.OVERRIDE_KEY``: well under 1 % of the samples, the ones that go beyond it).
+    override_weight: float = 1.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -100,6 +103,9 @@ class ImitationConfig:
         _require(math.isfinite(self.avoidance_weight) and self.avoidance_weight > 0,
                  f"training.imitation.avoidance_weight must be positive, got "
                  f"{self.avoidance_weight!r}")
+        _require(math.isfinite(self.override_weight) and self.override_weight > 0,
+                 f"training.imitation.override_weight must be positive, got "
+                 f"{self.override_weight!r}")
         _require(math.isfinite(self.episode_s) and self.episode_s > 0,
                  f"training.imitation.episode_s must be positive, got {self.episode_s!r}")
         _require(self.n_airspaces is None or _positive_int(self.n_airspaces),

@@ -58,6 +58,11 @@ NOMINAL_KEY = (K.GROUP, "nominal_action")
 #: ``last_in_conflict`` / ``last_holding``): what an oracle student may also see
 #: (``eval/oracle_gap.py``), and what splits resolution steps into conflicts and holds.
 EXPERT_FLAGS_KEY = (K.GROUP, "expert_flags")
+#: Where the expert is a planner (``baselines/planner.py``): the aircraft whose label is the
+#: planner's own choice, not its base rule's (``last_overridden``): well under 1 % of the
+#: samples, and the only ones that teach the student anything beyond the rule it already copies
+#: (``override_weight`` up-weights them).
+OVERRIDE_KEY = (K.GROUP, "expert_override")
 
 
 def _expert(name: str):
@@ -162,18 +167,21 @@ def collect_round(env, expert, student, steps: int, explore_eps: float,
         if getattr(expert, "last_holding", None) is not None:
             flags = np.stack([expert.last_in_conflict, expert.last_holding], axis=-1)
             rec.set(EXPERT_FLAGS_KEY[1], torch.from_numpy(flags.astype(np.float32)))
+        if getattr(expert, "last_overridden", None) is not None:
+            rec.set(OVERRIDE_KEY[1], torch.from_numpy(expert.last_overridden & sim.controllable))
         out.append(_compact(rec, sim.present))
         td.set(K.ACTION_KEY, torch.from_numpy(acts.astype(np.int64)))
         _, td = env.step_and_maybe_reset(td)
     return concat_records(out)
 
 
-def imitation_loss(actor_net: torch.nn.Module, g: TensorDict, avoidance_weight: float = 1.0
-                   ) -> tuple[torch.Tensor, float]:
+def imitation_loss(actor_net: torch.nn.Module, g: TensorDict, avoidance_weight: float = 1.0,
+                   override_weight: float = 1.0) -> tuple[torch.Tensor, float]:
     """Masked cross-entropy of ``actor_net``'s logits against the expert labels; returns
     ``(loss, accuracy)`` over weighted entries (``g``: ``[n, M]`` "aircraft"-group records of
     :func:`collect_round`).  Entries whose label differs from the nominal action count
-    ``avoidance_weight`` times in the loss (accuracy stays unweighted)."""
+    ``avoidance_weight`` times in the loss, and a planner's own choices (:data:`OVERRIDE_KEY`)
+    ``override_weight`` times on top (accuracy stays unweighted)."""
     logits = actor_net(*(g.get(k[1]) for k in NET_IN_KEYS))
     logits = logits.masked_fill(~g.get(K.ACTION_MASK_KEY[1]), torch.finfo(logits.dtype).min)
     weight = g.get(WEIGHT_KEY[1])
@@ -184,6 +192,8 @@ def imitation_loss(actor_net: torch.nn.Module, g: TensorDict, avoidance_weight: 
     w = weight.to(ce.dtype)
     if avoidance_weight != 1.0 and NOMINAL_KEY[1] in g.keys():
         w = w * torch.where(label != g.get(NOMINAL_KEY[1]), avoidance_weight, 1.0)
+    if override_weight != 1.0 and OVERRIDE_KEY[1] in g.keys():
+        w = w * torch.where(g.get(OVERRIDE_KEY[1]), override_weight, 1.0)
     loss = (ce * w).sum() / w.sum().clamp_min(1e-12)
     acc = float(((logits.argmax(-1) == label) & weight).sum() / n)
     return loss, acc
@@ -191,7 +201,8 @@ def imitation_loss(actor_net: torch.nn.Module, g: TensorDict, avoidance_weight: 
 
 def fit_actor(actor_net: torch.nn.Module, data: TensorDict, epochs: int, minibatch_steps: int,
               lr: float, max_grad_norm: float, optimizer: torch.optim.Optimizer | None = None,
-              progress: bool = False, avoidance_weight: float = 1.0
+              progress: bool = False, avoidance_weight: float = 1.0,
+              override_weight: float = 1.0
               ) -> tuple[torch.optim.Optimizer, dict[str, float]]:
     """``epochs`` passes of Adam over ``data`` (``[N, M]``); returns the optimiser (reused
     across rounds) and the last epoch's mean loss and accuracy."""
@@ -204,7 +215,7 @@ def fit_actor(actor_net: torch.nn.Module, data: TensorDict, epochs: int, minibat
         tot_loss = tot_acc = 0.0
         chunks = torch.randperm(n).split(minibatch_steps)
         for idx in chunks:
-            loss, acc = imitation_loss(actor_net, data[idx], avoidance_weight)
+            loss, acc = imitation_loss(actor_net, data[idx], avoidance_weight, override_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(actor_net.parameters(), max_grad_norm)
@@ -246,7 +257,8 @@ def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[s
         data = fresh if data is None else concat_records([data, fresh])
         net.train()
         opt, stats = fit_actor(net, data, im.epochs, im.minibatch_steps, im.lr,
-                               cfg.training.max_grad_norm, opt, progress, im.avoidance_weight)
+                               cfg.training.max_grad_norm, opt, progress, im.avoidance_weight,
+                               im.override_weight)
         stats = {**stats, "imitation_samples": float(data.get(WEIGHT_KEY[1]).sum())}
         if logger is not None:
             log_scalars(logger, stats, r + 1 - im.rounds)

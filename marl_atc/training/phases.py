@@ -59,11 +59,14 @@ class ImitationPhase:
         im = cfg.training.imitation
         # Its own env and noise stream, apart from the RL env's traffic.
         im_seed = int(np.random.SeedSequence([cfg.seed, IMITATION_STREAM]).generate_state(1)[0])
+        t0 = time.perf_counter()
         stats = pretrain(cfg, trainer.modules, functools.partial(imitation_env, cfg, im_seed),
                          cfg.seed, trainer.logger)
-        trainer.notes.append(f"imitation {im.rounds} rounds, accuracy "
+        # Its time is its own: the run's wall_time_s (the budget's) counts the RL updates only.
+        trainer.notes.append(f"imitation: {im.rounds} DAgger round{'s' if im.rounds != 1 else ''}"
+                             f" in {time.perf_counter() - t0:.0f} s, accuracy "
                              f"{stats.get('imitation_accuracy', float('nan')):.3f} on "
-                             f"{stats.get('imitation_samples', 0):.0f} samples")
+                             f"{stats.get('imitation_samples', 0):.0f} expert-labelled samples")
         return True
 
 

@@ -265,14 +265,13 @@ class Trainer:
                 final = self.save(FINAL)
             finally:
                 self._stop_collection()
-        c = self.counters
-        notes = "".join(f"{n}; " for n in self.notes)
-        log.info("finished: %s%d RL updates, %d episodes, %d aircraft-steps in %.0f s; %s; final "
-                 "checkpoint %s; logs %s", notes, c["updates"], c["episodes"], c["aircraft_steps"],
-                 c["wall_time_s"], _summary(self.metrics), final,
+        parts = [*self.notes, _rl_note(self.counters, self.cfg.training.critic_warmup_updates)]
+        if self.metrics:
+            parts.append(_summary(self.metrics))
+        log.info("finished: %s; final checkpoint %s; logs %s", "; ".join(parts), final,
                  self.run_dir / self.cfg.logger.exp_name)
-        return {"run_dir": str(self.run_dir), "final_checkpoint": str(final), "counters": c,
-                "last_metrics": self.metrics}
+        return {"run_dir": str(self.run_dir), "final_checkpoint": str(final),
+                "counters": self.counters, "last_metrics": self.metrics}
 
     def budget_reached(self) -> bool:
         """Whether the run's budget (episodes, updates or wall time) is spent."""
@@ -376,9 +375,12 @@ class Trainer:
         unit, total = _progress_unit(self.cfg.training)
         self._bar.update(min(_progress(unit, self.counters), total) - self._bar.n)
         means = self.episode_means
-        self._bar.set_postfix(ret=f"{means.get('episode_return_per_aircraft', 0.0):.2f}",
-                              crashes=f"{means.get('crashed_aircraft_per_episode', 0.0):.1f}",
-                              refresh=False)
+        if "episode_return_per_aircraft" in means:
+            # Only once an episode has ended: before that no return has been measured, and a
+            # default 0.00 would read as a result.
+            self._bar.set_postfix(ret=f"{means['episode_return_per_aircraft']:.2f}",
+                                  crashes=f"{means.get('crashed_aircraft_per_episode', 0.0):.1f}",
+                                  refresh=False)
 
     def _stop_collection(self) -> None:
         if self._bar is not None:
@@ -415,6 +417,29 @@ def _progress_unit(t) -> tuple[str, int]:
 def _progress(unit: str, counters: dict[str, Any]) -> int:
     key = {"update": "updates", "s": "wall_time_s", "ep": "episodes"}[unit]
     return int(counters[key])
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def _rl_note(counters: dict[str, Any], critic_warmup_updates: int) -> str:
+    """What the RL phases did, for the last line: the updates (and how many of them trained
+    the critic only), their wall time, the aircraft-steps, and the episodes only when some
+    ended (a short run, or an imitation run with one critic update, ends none)."""
+    n = counters["updates"]
+    if n == 0:
+        return "no RL update"
+    warm = min(n, critic_warmup_updates)
+    note = _plural(n, "RL update")
+    if warm:
+        note += " (critic only)" if warm == n else f" (the first {warm} critic only)"
+    s = counters["wall_time_s"]
+    note += (f" in {s:.1f} s" if s < 10 else f" in {s:.0f} s")
+    note += f": {counters['aircraft_steps']} aircraft-steps"
+    if counters["episodes"]:
+        note += f", {_plural(counters['episodes'], 'episode')}"
+    return note
 
 
 def _summary(metrics: dict[str, float]) -> str:
