@@ -516,6 +516,12 @@ def test_imitation_loss_matches_manual_cross_entropy():
     loss, acc = imitation_loss(Fixed(), g, avoidance_weight=3.0)
     assert float(loss) == pytest.approx((ce0 + 3.0 * ce1) / 4.0, rel=1e-6)
     assert acc == 0.0
+    # a planner's own choice (slot 0) counts override_weight times on top
+    from marl_atc.training.imitation import OVERRIDE_KEY
+
+    g.set(OVERRIDE_KEY[1], torch.tensor([[True, False]]))
+    loss, _ = imitation_loss(Fixed(), g, avoidance_weight=3.0, override_weight=5.0)
+    assert float(loss) == pytest.approx((5.0 * ce0 + 3.0 * ce1) / 8.0, rel=1e-6)
 
 
 def test_compact_moves_present_aircraft_first_with_their_graph():
