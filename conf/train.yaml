@@ -2,7 +2,7 @@
 #   python train/train.py                                   # GAT, paper settings
 #   python train/train.py model=gcn density=1.5 seed=3
 #   python train/train.py -m model=gat,gcn density=1.0,1.5 seed=0,1,2,3,4 hydra/launcher=parallel
-#   python train/train.py variant=dagger_cpa6 training=grid     # a named "beat it" variant
+#   python train/train.py variant=distil_goalhold_inside8 training=grid   # a named variant
 # Every key is typed by the schema: a misspelt key or a wrong type fails at compose time.
 defaults:
   - train_schema
@@ -28,6 +28,11 @@ sim:
     gamma: ${training.gamma}
 
 hydra:
+  # Variants are looked up in conf/variant/ (the paper's and the best recipe's stages), then in
+  # experiments/variant/ (the research rounds' variants, docs/variants.md): the resolver, an
+  # absolute path, is defined by marl_atc.training.config.register_configs().
+  searchpath:
+    - file://${marl_atc.experiments_dir:}
   # Checks the config (and that run_dir holds no last.pt unless resume=true) before Hydra creates
   # the run directory: a bad start is one `error:` line, exit status 2, and no directory.
   callbacks:

@@ -12,8 +12,10 @@ something else, in which case the value pins the key on purpose:
   ``training.n_airspaces: 16`` undoes ``training=grid``'s 8, say);
 * the other groups write disjoint packages, so only the schema and their parents come first.
 
-Interpolations (``${density}``) are not values and are skipped.  ``conf/hydra/`` configures
-Hydra's own launchers, which have no schema of ours.
+The research rounds' variants (``experiments/variant``, on the search path after ``conf/``) are
+checked the same way, as files of the ``variant`` group.  Interpolations (``${density}``) are not
+values and are skipped.  ``conf/hydra/`` configures Hydra's own launchers, which have no schema of
+ours.
 """
 
 from __future__ import annotations
@@ -28,7 +30,10 @@ from omegaconf import OmegaConf
 from marl_atc.evaluation.config import EvalConfig
 from marl_atc.training.config import TrainConfig
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "conf"
+#: The config tree on the search path after ``conf/`` (``hydra.searchpath`` of train.yaml).
+EXPERIMENTS = ROOT / "experiments"
 #: Groups of ``conf/train.yaml`` merged before a variant (their packages: see ``_package``).
 BEFORE_VARIANT = ("model", "training", "reward", "traffic", "logger")
 GROUPS = (*BEFORE_VARIANT, "variant")
@@ -38,10 +43,18 @@ def _schema(cls: type) -> dict[str, Any]:
     return OmegaConf.to_container(OmegaConf.structured(cls), resolve=False)
 
 
+def _roots(conf: Path) -> tuple[Path, ...]:
+    """The config trees searched for a group's files, in Hydra's order: ``conf`` and, where it
+    exists, the ``experiments`` folder beside it."""
+    experiments = conf.parent / "experiments"
+    return (conf, experiments) if experiments.is_dir() else (conf,)
+
+
 def _package(path: Path, conf: Path) -> tuple[str, ...]:
     """Where a file's keys land in the composed config: its ``# @package`` header, else its
     group (``model/gat.yaml`` -> ``model``); top-level files and ``_global_`` -> ``()``."""
-    rel = path.relative_to(conf)
+    root = next(r for r in _roots(conf) if path.is_relative_to(r))
+    rel = path.relative_to(root)
     for line in path.read_text().splitlines():
         if line.startswith("# @package"):
             name = line.split(maxsplit=2)[2].strip()
@@ -57,13 +70,15 @@ def _body(path: Path) -> dict[str, Any]:
 
 
 def _parents(path: Path, conf: Path) -> list[Path]:
-    """The files of the same group that ``path`` extends (plain names in its defaults list; a
-    top-level file's list names the schema and groups instead)."""
+    """The files of the same group that ``path`` extends (plain names in its defaults list,
+    looked up in ``conf`` first, then in ``experiments``; a top-level file's list names the
+    schema and groups instead)."""
     if path.parent == conf:
         return []
     data = OmegaConf.to_container(OmegaConf.load(path), resolve=False) or {}
-    return [path.parent / f"{entry}.yaml" for entry in data.get("defaults", [])
-            if isinstance(entry, str) and entry != "_self_"]
+    group = path.parent.name
+    return [next(p for r in _roots(conf) if (p := r / group / f"{entry}.yaml").is_file())
+            for entry in data.get("defaults", []) if isinstance(entry, str) and entry != "_self_"]
 
 
 def _place(package: tuple[str, ...], body: dict[str, Any]) -> dict[str, Any]:
@@ -121,9 +136,10 @@ def _same(a: Any, b: Any) -> bool:
 
 
 def config_files(conf: Path = CONF) -> list[Path]:
-    """Every YAML file under ``conf`` that maps onto one of our schemas."""
+    """Every YAML file under ``conf`` (and ``experiments``) that maps onto one of our schemas."""
     files = [conf / "train.yaml", conf / "evaluate.yaml"]
-    return files + sorted(p for g in GROUPS for p in (conf / g).glob("*.yaml"))
+    return files + sorted(p for root in _roots(conf) for g in GROUPS
+                          for p in (root / g).glob("*.yaml"))
 
 
 def restated_defaults(path: Path, conf: Path = CONF) -> list[str]:
@@ -149,10 +165,10 @@ def restated_defaults(path: Path, conf: Path = CONF) -> list[str]:
     return out
 
 
-@pytest.mark.parametrize("path", config_files(), ids=lambda p: str(p.relative_to(CONF)))
+@pytest.mark.parametrize("path", config_files(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_yaml_states_only_what_differs_from_its_schema(path):
     restated = restated_defaults(path)
-    assert not restated, (f"conf/{path.relative_to(CONF)} restates schema defaults (drop them; "
+    assert not restated, (f"{path.relative_to(ROOT)} restates schema defaults (drop them; "
                           f"the schema is their one home): {restated}")
 
 
@@ -168,3 +184,9 @@ def test_a_restated_default_is_caught_and_a_pin_is_not(tmp_path):
     variant = conf / "variant" / "pin.yaml"
     variant.write_text("# @package _global_\ntraining:\n  n_airspaces: 16\n  gamma: 0.99\n")
     assert restated_defaults(variant, conf) == ["training.gamma: 0.99"]
+    # A research variant extends its parent in experiments/: what the parent sets is inherited.
+    shutil.copytree(EXPERIMENTS, tmp_path / "experiments")
+    child = tmp_path / "experiments" / "variant" / "child.yaml"
+    child.write_text("# @package _global_\ndefaults:\n  - dagger_cpa6\nvariant: child\n"
+                     "obs:\n  n_intruders: 6\n  intruder_features: cpa_goal\n")
+    assert restated_defaults(child, conf) == ["obs.n_intruders: 6"]

@@ -16,6 +16,10 @@ from marl_atc.training.config import TrainConfig, register_configs, train_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
+#: conf/variant (the product recipes), then experiments/variant (the research rounds' variants,
+#: on the search path of conf/train.yaml).
+VARIANT_DIRS = (CONF / "variant", ROOT / "experiments" / "variant")
+VARIANTS = sorted(p.stem for d in VARIANT_DIRS for p in d.glob("*.yaml"))
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -119,9 +123,6 @@ def test_joblib_sweep_of_two_tiny_jobs(tmp_path):
         assert state["config"]["model"]["layer"] == layer
         assert state["config"]["run_dir"] == str(sweep / name)
         assert (sweep / name / "train" / "scalars" / "loss_objective.csv").is_file()
-
-
-VARIANTS = sorted(p.stem for p in (CONF / "variant").glob("*.yaml"))
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -233,7 +234,7 @@ def test_cli_refuses_run_dir_with_last_pt_without_touching_it(tmp_path, where):
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["x"]
 
 
-@pytest.mark.parametrize("name", sorted(p.stem for p in (CONF / "variant").glob("*.yaml")))
+@pytest.mark.parametrize("name", VARIANTS)
 def test_each_variant_is_named_after_its_file(name):
     # The name labels the method in every evaluation table; a variant file copied without
     # renaming its ``variant`` key would silently file its results under the parent's name.

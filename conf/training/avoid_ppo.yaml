@@ -1,4 +1,4 @@
-# RL for conflict avoidance (the learned-avoidance variants, conf/variant/avoid_*.yaml): clipped
+# RL for conflict avoidance (variant=rl_goalhold_inside16m, the avoid_*/rl_* experiments): clipped
 # PPO, several epochs per batch, many airspaces of Poisson traffic per batch, fine-tuning a
 # policy imitated from MVP (small actor lr, a critic-only warm-up, a KL anchor to the imitated
 # policy), a wall-time budget, and the periodic safety evaluation that shows whether a run is

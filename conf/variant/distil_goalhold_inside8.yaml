@@ -1,16 +1,21 @@
 # @package _global_
-# distil_goalhold_dense8 from the teacher that resolves only the conflicts that begin inside the
-# sector (mvp_goalhold_inside: MVPConfig.inside_only).  That teacher is mvp_goalhold's equal on
-# safety at 1x and exits correctly 95.7 % of the time against 94.7 %: the holds and resolutions
-# for conflicts predicted after one of the pair has left were the wrong exits a student copied.
-# Whether a conflict begins before the own exit is the new teacher's decision variable, so the
-# student also observes its exit times (obs.exit_time).
-# Round 8 of docs/variants.md.
-defaults:
-  - distil_goalhold_dense8
+# Best recipe, stage 1 (with training=grid): DAgger from mvp_goalhold_inside, imitation only.
 variant: distil_goalhold_inside8
-obs:
-  exit_time: true
 training:
+  max_updates: 1              # one critic-only RL update: the actor is the imitation result
+  critic_warmup_updates: 1
   imitation:
     expert: mvp_goalhold_inside
+    rounds: 8
+    steps_per_round: 720
+    epochs: 6
+    traffic: poisson          # 2x Poisson days of 2 hours, other seeds than any evaluation
+    density: 2.0
+    episode_s: 7200.0
+    n_airspaces: 8
+    avoidance_weight: 3.0     # samples where the teacher's action differs from nominal
+obs:
+  n_intruders: 6
+  intruder_features: cpa_goal_body
+  summary: true
+  exit_time: true

@@ -1,10 +1,21 @@
 # @package _global_
-# rl_goalhold_inside10m run on to 240 PPO updates (about 16 M aircraft-steps per training seed):
-# the round-8 screen of whether more RL lowers the losses of separation further (round 8 of
-# docs/variants.md).  A resumed run equals the uninterrupted one, so the screen resumes the
-# 160-update runs.  A pure learned controller.
+# Best recipe, stage 2 (with training=avoid_fast): PPO from the stage-1 student of the same seed.
 defaults:
-  - rl_goalhold_inside10m
+  - override /training: avoid_ppo
+  - override /reward: safety
+  - override /traffic: poisson_mixed
 variant: rl_goalhold_inside16m
 training:
-  max_updates: 240
+  init_from: results/learned-control/checkpoints/gat-distil_goalhold_inside8_seed${seed}.pt
+  max_updates: 240            # about 16 M aircraft-steps per training seed
+  lr_actor: 1.0e-4
+  anchor_kl_coef: 0.1         # KL anchor to the start policy
+sim:
+  reward:
+    maneuver_penalty: -2.0
+    exit_penalty: -20.0
+obs:
+  n_intruders: 6
+  intruder_features: cpa_goal_body
+  summary: true
+  exit_time: true

@@ -35,6 +35,7 @@ __all__ = [
     "ALGORITHMS",
     "COLLECTOR_BACKENDS",
     "LOGGER_BACKENDS",
+    "EXPERIMENTS_DIR",
     "ImitationConfig",
     "LoggerConfig",
     "SafetyEvalConfig",
@@ -409,6 +410,12 @@ def register_configs() -> None:
     ``obs`` is a frozen dataclass (:class:`ObsSpec`), which OmegaConf turns into a read-only
     node; the schema's copy is made writable so that config files and overrides
     (``obs.n_intruders=2``) can set it, while its keys and types stay checked.
+
+    It also defines the resolver ``${marl_atc.experiments_dir:}`` (:data:`EXPERIMENTS_DIR`, an
+    absolute path), through which ``conf/train.yaml`` puts the research rounds' configs
+    (``experiments/variant/``) on Hydra's search path whatever the working directory.  Hydra
+    hands OmegaConf's resolvers to the jobs of a sweep (joblib, submitit and Ray launchers) with
+    its singletons, so the jobs find them too.
     """
     from hydra.core.config_store import ConfigStore
     from omegaconf import OmegaConf
@@ -416,3 +423,13 @@ def register_configs() -> None:
     schema = OmegaConf.structured(TrainConfig)
     OmegaConf.set_readonly(schema.obs, False)
     ConfigStore.instance().store(name="train_schema", node=schema)
+    OmegaConf.register_new_resolver("marl_atc.experiments_dir", _experiments_dir, replace=True)
+
+
+#: The research rounds' config tree (``experiments/variant/*.yaml``, the log of docs/variants.md),
+#: beside ``conf/`` in the checkout; on the search path of ``conf/train.yaml`` after ``conf/``.
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "experiments"
+
+
+def _experiments_dir() -> str:
+    return str(EXPERIMENTS_DIR)
