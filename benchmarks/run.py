@@ -7,9 +7,9 @@ Sections (one module each, see their docstrings): ``core`` (simulation core thro
 ``torchrl``, ``training`` (GAT/GCN end to end, 5000-episode projection), ``avoidance`` (the
 learned-avoidance training path, committed recipe beside ``training=avoid_fast``) and
 ``evaluation`` (24-h GAT day, 25-run cell) and ``planner`` (the look-ahead search teacher:
-aircraft-decisions/s, its 24-h 1× day, its cost against its base rule's).  ``--quick`` (about a minute) uses fewer steps and
-flies partial days scaled up (each such figure says so in its note); the full run takes several
-minutes.
+aircraft-decisions/s, its 24-h 1× day, its cost against its base rule's).  ``--quick`` (about
+a minute) uses fewer steps and flies partial days scaled up (each such figure says so in its
+note); the full run takes several minutes.
 Rates come from CPU time (``time.process_time``), with the wall-time rate beside them; every
 figure carries the machine's core count, torch threads and the command's settings.
 """

@@ -223,3 +223,11 @@ def test_bad_planner_settings_name_the_field(field, value):
 def test_planner_base_cannot_be_a_planner():
     with pytest.raises(ValueError, match="planner.base"):
         make_planner(PlannerConfig(base="planner"))
+
+
+def test_a_run_plans_the_same_whatever_shares_its_batch():
+    cfg = day_config(2.0, 1800.0)
+    alone = fly(make_planner(), cfg, [1001], compute_nominal=False)[0]
+    batch = fly(make_planner(), cfg, [1000, 1001, 1002], compute_nominal=False)[1]
+    assert alone.los_events == batch.los_events
+    np.testing.assert_array_equal(alone.records, batch.records)

@@ -13,8 +13,7 @@ from .registry import BASELINES, load_learned_policy, make_planner, make_policy
 from .simple import NOMINAL_ORDER, NominalPolicy, NoopPolicy, RandomPolicy, nominal_actions
 
 __all__ = ["BASELINES", "NOMINAL_ORDER", "GroupedPolicy", "HybridPolicy", "LearnedPolicy",
-           "MVPConfig", "MVPHoldPolicy",
-           "MVPPolicy", "PlannerConfig", "PlannerPolicy", "make_planner", "NominalPolicy", "NoopPolicy", "Policy", "RandomPolicy",
-           "hybrid_method_name", "load_learned_policy", "make_policy", "nominal_actions",
-           "per_airspace_rngs",
-           "policy_inputs"]
+           "MVPConfig", "MVPHoldPolicy", "MVPPolicy", "NominalPolicy", "NoopPolicy",
+           "PlannerConfig", "PlannerPolicy", "Policy", "RandomPolicy", "hybrid_method_name",
+           "load_learned_policy", "make_planner", "make_policy", "nominal_actions",
+           "per_airspace_rngs", "policy_inputs"]

@@ -125,16 +125,17 @@ def _rollout_config(config: SimConfig) -> SimConfig:
 
 def rollout(sim: BatchedAirspace, index: np.ndarray, base, n_steps: int, cfg: PlannerConfig,
             override: np.ndarray | None = None, steps: np.ndarray | None = None,
-            config: SimConfig | None = None, out: BatchedAirspace | None = None
-            ) -> tuple[Rollout, BatchedAirspace]:
+            config: SimConfig | None = None, out: BatchedAirspace | None = None,
+            entropy: np.ndarray | None = None) -> tuple[Rollout, BatchedAirspace]:
     """Fly the airspaces ``index`` ``[K]`` of ``sim`` ``n_steps`` ahead on a fork under
     ``base``, and score each future (:class:`PlannerConfig`'s weights).
 
     ``override``: int ``[K, M]``, an action that slot flies instead of the base's for its first
-    ``steps[k, m]`` steps (-1: none).  ``config`` / ``out``: see ``BatchedAirspace.fork``.
+    ``steps[k, m]`` steps (-1: none).  ``config`` / ``out`` / ``entropy``: see
+    ``BatchedAirspace.fork`` (default: ``SeedSequence([cfg.seed, k])``).
     Returns the :class:`Rollout` and the fork (to pass back as ``out``).
     """
-    fork = sim.fork(index, seed=cfg.seed, config=config, out=out)
+    fork = sim.fork(index, seed=cfg.seed, config=config, out=out, entropy=entropy)
     present0 = fork.present.copy()
     conf0 = fork.n_conflicts.copy()
     crash0 = fork.crash_with >= 0
@@ -198,6 +199,7 @@ class PlannerPolicy:
         self.name = f"planner[{getattr(base, 'name', 'base')}]"
         self.stats = PlannerStats()
         self._next_check: np.ndarray | None = None
+        self._run_seeds: np.ndarray | None = None
         self._fork_config: SimConfig | None = None
         self._fork_source: SimConfig | None = None
         #: After :meth:`act`: ``[B, M]`` the aircraft whose action differs from the base's.
@@ -206,7 +208,19 @@ class PlannerPolicy:
     def reset(self, sim: BatchedAirspace, seeds: Sequence[int]) -> None:
         self.stats = PlannerStats()
         self._next_check = np.zeros(sim.n_airspaces, np.int64)
+        self._run_seeds = np.asarray([int(s) for s in seeds], np.int64)
         self.base.reset(sim, seeds)
+
+    def _entropy(self, sim: BatchedAirspace, airspaces: np.ndarray, tags: np.ndarray
+                 ) -> np.ndarray:
+        """``[K, 4]`` fork seeds ``(planner seed, run seed, step, tag)`` of fork airspaces that
+        copy ``airspaces`` ``[K]``: a run's look-ahead draws depend on its own evaluation seed
+        and state only, never on which other runs share the batch (``base.Policy``)."""
+        seeds = self._run_seeds
+        if seeds is None or seeds.shape[0] != sim.n_airspaces:
+            seeds = np.arange(sim.n_airspaces, dtype=np.int64)
+        return np.stack([np.full(airspaces.size, self.config.seed, np.int64), seeds[airspaces],
+                         sim.step_count[airspaces], np.asarray(tags, np.int64)], axis=1)
 
     def _steps(self, sim: BatchedAirspace) -> int:
         dt = sim.config.airspace.decision_dt_s
@@ -232,7 +246,8 @@ class PlannerPolicy:
             return actions
         n_steps = self._steps(sim)
         fork_cfg = self._config(sim)
-        base_future, _ = rollout(sim, check, self.base, n_steps, cfg, config=fork_cfg)
+        base_future, _ = rollout(sim, check, self.base, n_steps, cfg, config=fork_cfg,
+                                 entropy=self._entropy(sim, check, np.zeros(check.size)))
         self.stats.checks += check.size
         threat = base_future.threatened & sim.controllable[check]
         risky = threat.any(axis=1)
@@ -267,7 +282,7 @@ class PlannerPolicy:
         best_score = base_score.copy()
         tried = np.zeros((r, m), bool)
         fork = None
-        for _ in range(cfg.rounds):
+        for round_k in range(cfg.rounds):
             # candidates: (row, slot, action, n) for every untried threatened aircraft
             slot_rank = np.arange(m)[None, :] < n_try[:, None]
             rows_k, rank = np.nonzero(slot_rank)
@@ -292,8 +307,11 @@ class PlannerPolicy:
             steps[k, ss] = nn
             if fork is not None and fork.n_airspaces != rr.size:
                 fork = None
+            # each candidate's tag: its rank among its own airspace's candidates of this round
+            first_of_row = np.searchsorted(rr, rr, side="left")
+            tags = 1 + round_k * N_ACTIONS * len(macro) * m + (k - first_of_row)
             future, fork = rollout(sim, airspaces[rr], self.base, n_steps, cfg, over, steps,
-                                   fork_cfg, fork)
+                                   fork_cfg, fork, self._entropy(sim, airspaces[rr], tags))
             self.stats.candidates += rr.size
             # the best candidate per airspace row (first on ties)
             cand_order = np.lexsort((k, future.score, rr))

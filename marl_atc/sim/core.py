@@ -288,7 +288,8 @@ class BatchedAirspace:
 
     # ------------------------------------------------------------------ fork
     def fork(self, index: np.ndarray, seed: int = 0, config: SimConfig | None = None,
-             out: BatchedAirspace | None = None) -> BatchedAirspace:
+             out: BatchedAirspace | None = None, entropy: np.ndarray | None = None
+             ) -> BatchedAirspace:
         """The airspaces ``index`` ``[K]`` (repeats allowed) as a new simulator of K airspaces,
         for looking ahead: the same aircraft in the same slots and state (commands, locks,
         conflict flags, step count), and *no traffic still to come* — a controller knows the
@@ -297,8 +298,10 @@ class BatchedAirspace:
         Counters (``los_events``, ``crash_events``, ``n_exited`` ...) and the finished records
         start from zero, so after stepping the fork they count what happened in it.  Airspace k
         gets the generator ``SeedSequence([seed, k])`` (the uncontrollable rule's draws), never
-        the source's.  ``config``: the fork's config (default: this one; its airspace must be
-        this one's, e.g. a copy with ``track_predicted_conflicts`` off).  ``out``: a fork of K
+        the source's, or ``SeedSequence(entropy[k])`` when ``entropy`` (int ``[K, E]``) is given
+        (so that a caller can make each fork airspace's draws independent of the batch).
+        ``config``: the fork's config (default: this one; its airspace must be this one's, e.g.
+        a copy with ``track_predicted_conflicts`` off).  ``out``: a fork of K
         airspaces made earlier, reused (its arrays are overwritten) to save the allocation.
         This simulator is not changed.
         """
@@ -328,7 +331,11 @@ class BatchedAirspace:
         out._spawn_step = np.full(k, np.iinfo(np.int64).max)
         out.queues = [empty_queue()] * k
         out._log = RecordLog(k)
-        out.seed(seed)
+        if entropy is None:
+            out.seed(seed)
+        else:
+            out.rngs = [np.random.default_rng(np.random.SeedSequence([int(v) for v in row]))
+                        for row in np.asarray(entropy, np.int64).reshape(k, -1)]
         out.pair_state = PairState.empty(k, m)
         out._c = out._consts()
         # the neighbour list of the copied positions; the copied C2 flags make nothing "new"
