@@ -59,11 +59,12 @@ second the generator ``default_rng`` of the draws.  An encounter never depends o
 others are drawn, in which families, on how many draws were rejected before it, or on any
 global seed.
 
-**Flying.** :func:`fly_encounters` flies a controller on a list of encounters, many at once as
-airspaces of one :class:`~marl_atc.sim.core.BatchedAirspace` (each airspace replays its own
-encounter, seeded with its flight seed), with the loop of
-:func:`marl_atc.evaluation.protocol.fly`; ``batch_size=1`` calls ``fly`` itself, one encounter
-per call (the reference the tests compare the batched path against).  An encounter ends when the
+**Flying.** :func:`fly_encounters` flies a controller on a list of encounters with
+:func:`marl_atc.evaluation.protocol.fly`, many at once as airspaces of one simulator: its
+config holds one scenario per airspace (``TrafficConfig.scenario``, see
+:mod:`marl_atc.sim.traffic.scenario`), so airspace b replays encounter b, seeded with its
+flight seed; ``batch_size=1`` flies each encounter alone in its own single-scenario config
+(the reference the tests compare the batched path against).  An encounter ends when the
 last aircraft has left the sector (> 150 km from its centre) or after ``step_limit`` decision
 steps (default 600 = 3000 s, ample for the longest crossing).  :func:`summarise` pools the
 records per controller × family.  ``eval/encounter_suite.py`` is the command line.
@@ -79,12 +80,11 @@ from typing import Any
 import numpy as np
 
 from marl_atc.sim.config import CPA_LOOKAHEAD_S, AirspaceConfig, SimConfig, TrafficConfig
-from marl_atc.sim.core import OUTCOME_CRASH, OUTCOME_EXIT, OUTCOME_TRUNCATED, BatchedAirspace
-from marl_atc.sim.traffic import ScenarioTraffic, SpawnQueue, load_scenario
+from marl_atc.sim.core import OUTCOME_CRASH, OUTCOME_EXIT, OUTCOME_TRUNCATED
 
 from .metrics import RunRecord, correct_exit_pct, crashes
 from .protocol import fly
-from .solvable import ConflictLog, unavoidable_events
+from .solvable import unavoidable_events
 
 __all__ = ["ALL_FAMILIES", "DEFAULT_STEP_LIMIT", "ENCOUNTER_COLUMNS", "ENTRY_MARGIN_M",
            "ENTRY_SEP_H_M", "ENTRY_SEP_Z_M", "FAMILIES", "MEET_RADIUS_M", "MIN_HEADING_SEP_DEG",
@@ -402,9 +402,19 @@ def encounter_config(aircraft: Sequence[dict[str, float]],
                      step_limit: int = DEFAULT_STEP_LIMIT) -> SimConfig:
     """The ``SimConfig`` that replays ``aircraft`` (scenario traffic, ``step_limit`` decision
     steps, slots growing as needed); validated."""
+    return _scenario_config([dict(a) for a in aircraft], step_limit)
+
+
+def _batch_config(encounters: Sequence[Encounter], step_limit: int) -> SimConfig:
+    """The ``SimConfig`` whose airspace b replays ``encounters[b]`` (one scenario per airspace,
+    :mod:`marl_atc.sim.traffic.scenario`), otherwise :func:`encounter_config`'s."""
+    return _scenario_config([e.items() for e in encounters], step_limit)
+
+
+def _scenario_config(scenario: list, step_limit: int) -> SimConfig:
     cfg = SimConfig()
     cfg.traffic.mode = "scenario"
-    cfg.traffic.scenario = [dict(a) for a in aircraft]
+    cfg.traffic.scenario = scenario
     cfg.traffic.step_limit = int(step_limit)
     cfg.grow_slots = True
     cfg.validate()
@@ -454,81 +464,16 @@ def _record(controller: str, enc: Encounter, run: RunRecord) -> EncounterRecord:
         correct_exit_pct=float(correct_exit_pct(run)), duration_s=float(run.duration_s), run=run)
 
 
-class _PerAirspaceScenario(ScenarioTraffic):
-    """Scenario traffic in which airspace b replays its own spawn table ``tables[b]``.
-
-    The core asks its traffic mode for airspace b's queue with b's generator
-    (``queue(sim.rngs[b], air)``), so the generator object names the airspace; ``rngs`` is the
-    simulator's list itself (its entries are replaced when it is re-seeded).
-    """
-
-    def __init__(self, traffic: TrafficConfig, tables: Sequence[np.ndarray],
-                 rngs: list[np.random.Generator]):
-        super().__init__(traffic)
-        self._tables = [np.asarray(t, float) for t in tables]
-        self._rngs = rngs
-
-    def max_aircraft(self, air: AirspaceConfig) -> int:
-        return max(t.shape[0] for t in self._tables)
-
-    def slot_capacity(self, air: AirspaceConfig) -> int:
-        return max(2, self.max_aircraft(air))
-
-    def queue(self, rng: np.random.Generator, air: AirspaceConfig) -> SpawnQueue:
-        for b, own in enumerate(self._rngs):
-            if own is rng:
-                return SpawnQueue(self._tables[b].copy())
-        raise RuntimeError("queue asked with a generator of no airspace of this batch")
-
-
-def _fly_batch(policy, encounters: Sequence[Encounter], step_limit: int,
-               progress: Callable[[int], object] | None) -> list[RunRecord]:
-    """``protocol.fly``'s loop on one simulator whose airspace b replays ``encounters[b]``,
-    seeded with its flight seed (so each airspace flies as ``fly(policy, its config,
-    [flight_seed])`` would)."""
-    cfg = encounter_config(encounters[0].aircraft, step_limit)
-    b = len(encounters)
-    sim = BatchedAirspace(cfg, b)
-    tables = [load_scenario(list(e.aircraft), cfg.airspace).table for e in encounters]
-    sim.traffic_mode = _PerAirspaceScenario(cfg.traffic, tables, sim.rngs)
-    seeds = [e.flight_seed for e in encounters]
-    sim.reset(seeds=seeds)
-    policy.reset(sim, seeds)
-    conflicts = ConflictLog(sim)
-    conflicts.update(sim)
-    counts = np.zeros((step_limit, b), np.int32)
-    n = 0
-    while not sim.done.all() and n < step_limit:
-        sim.step(policy.act(sim, None))
-        conflicts.update(sim)
-        counts[n] = sim.present.sum(axis=1)
-        n += 1
-        if progress is not None:
-            progress(1)
-    dt = cfg.airspace.decision_dt_s
-    runs = []
-    for k in range(b):
-        steps_k = int(sim.step_count[k])
-        runs.append(RunRecord(records=sim.finished_records(k), duration_s=steps_k * dt,
-                              crash_events=int(sim.crash_events[k]),
-                              los_events=int(sim.los_events[k]), los_pairs=int(sim.los_pairs[k]),
-                              predicted_pairs=int(sim.predicted_pairs[k]),
-                              n_spawned=int(sim.n_spawned[k]),
-                              present_counts=counts[:steps_k, k].copy(), air=cfg.airspace,
-                              los_log=conflicts.events(k)))
-    return runs
-
-
 def fly_encounters(policy, encounters: Sequence[Encounter], controller: str | None = None,
                    step_limit: int = DEFAULT_STEP_LIMIT, batch_size: int = 64,
                    progress: Callable[[int], object] | None = None) -> list[EncounterRecord]:
     """Fly ``policy`` (the :class:`~marl_atc.baselines.base.Policy` protocol) on every
     encounter; one :class:`EncounterRecord` per encounter, in order.
 
-    ``batch_size`` encounters share one simulator (one airspace each); ``batch_size=1`` flies
-    each with :func:`marl_atc.evaluation.protocol.fly`.  Deterministic policies give the same
-    records either way (tested); a policy whose choices depend on the airspace's position in the
-    batch (the planner's forks are seeded by fork index) may differ slightly.
+    ``batch_size`` encounters share one simulator (one airspace each, a per-airspace scenario);
+    ``batch_size=1`` flies each alone (:func:`encounter_config`).  Deterministic policies give
+    the same records either way (tested); a policy whose choices depend on the airspace's
+    position in the batch (the planner's forks are seeded by fork index) may differ slightly.
     ``controller``: the name in the records (default ``policy.name``).  ``progress``: called
     with the number of encounters finished after each batch.
     """
@@ -540,12 +485,9 @@ def fly_encounters(policy, encounters: Sequence[Encounter], controller: str | No
     out: list[EncounterRecord] = []
     for lo in range(0, len(encounters), batch_size):
         chunk = list(encounters[lo:lo + batch_size])
-        if batch_size == 1:
-            e = chunk[0]
-            runs = fly(policy, encounter_config(e.aircraft, step_limit), [e.flight_seed],
-                       compute_nominal=False)
-        else:
-            runs = _fly_batch(policy, chunk, step_limit, None)
+        cfg = (encounter_config(chunk[0].aircraft, step_limit) if batch_size == 1
+               else _batch_config(chunk, step_limit))
+        runs = fly(policy, cfg, [e.flight_seed for e in chunk], compute_nominal=False)
         out.extend(_record(name, e, r) for e, r in zip(chunk, runs, strict=True))
         if progress is not None:
             progress(len(chunk))

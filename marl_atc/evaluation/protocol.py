@@ -6,7 +6,8 @@
 * Identical traffic: airspace b is seeded with its evaluation seed only
   (``reset(seeds=[...])`` → ``SeedSequence([seed, 0])``), so every method flies the same
   aircraft at a given seed, whatever else shares the batch.
-* One batch per cell: :func:`fly` steps B airspaces together under one policy.  A learned
+* One batch per cell: :func:`fly` steps B airspaces together under one policy (on a simulator
+  of its config; :func:`fly_sim` on one the caller built).  A learned
   (method, density) cell puts its C checkpoints × S seeds into one batch of C·S airspaces
   (rows ``c·S … c·S + S − 1`` = checkpoint c, see :class:`~marl_atc.baselines.GroupedPolicy`);
   a baseline cell is one batch of S airspaces.
@@ -36,7 +37,7 @@ from .nominal import nominal_times_for_records
 from .solvable import ConflictLog
 
 __all__ = ["DAY_S", "NominalCache", "TrackLog", "TwinCache", "attach_nominal_times", "day_config",
-           "fly"]
+           "fly", "fly_sim"]
 
 DAY_S = 86_400.0
 
@@ -93,6 +94,25 @@ def fly(policy, config: SimConfig, seeds: Sequence[int], progress=None,
     """Fly ``len(seeds)`` airspaces of ``config`` together under ``policy`` until every one is
     done (step limit or empty); airspace b gets ``seeds[b]``.
 
+    A new :class:`~marl_atc.sim.core.BatchedAirspace` of ``config`` flown by :func:`fly_sim`
+    (which documents the other arguments).  Returns one :class:`RunRecord` per airspace, in
+    ``seeds`` order.
+    """
+    seeds = [int(s) for s in seeds]
+    return fly_sim(policy, BatchedAirspace(config, len(seeds)), seeds, progress=progress,
+                   track=track, compute_nominal=compute_nominal, nominal_cache=nominal_cache,
+                   on_step=on_step, flight=flight)
+
+
+def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
+            track: TrackLog | None = None, compute_nominal: bool = True,
+            nominal_cache: NominalCache | None = None, on_step=None,
+            flight: ExternalFlight | None = None) -> list[RunRecord]:
+    """Fly the simulator ``sim`` (built by the caller, e.g. over a per-airspace scenario)
+    under ``policy`` until every airspace is done (``sim.config.step_limit`` or empty): reset
+    with ``seeds`` (airspace b gets ``seeds[b]``; ``len(seeds) == sim.n_airspaces``), then
+    stepped.  :func:`fly` is this on a fresh simulator of its config.
+
     ``flight``: fly every step in another simulator instead of the core's closed form
     (``BatchedAirspace.step(..., flight=)``, e.g. :class:`~.bluesky_loop.BlueSkyFlight`); the
     records, counters and conflict log are then those of its positions.
@@ -100,12 +120,16 @@ def fly(policy, config: SimConfig, seeds: Sequence[int], progress=None,
     ``progress``: optional callable ``(n_steps)`` called after each step (a tqdm ``update``).
     ``on_step``: optional callable ``(sim, StepResult)`` called after each step (e.g. to sum
     the rewards, :mod:`.reward_ranking`).
-    ``nominal_cache``: reuse nominal crossing times across calls flying the same seeds.
+    ``nominal_cache``: reuse nominal crossing times across calls flying the same seeds (keyed
+    by ``sim.config``'s traffic settings and the seed).
     Returns one :class:`RunRecord` per airspace, in ``seeds`` order.
     """
     seeds = [int(s) for s in seeds]
     b = len(seeds)
-    sim = BatchedAirspace(config, b)
+    if b != sim.n_airspaces:
+        raise ValueError(f"fly_sim needs one seed per airspace: {b} seeds for "
+                         f"{sim.n_airspaces} airspaces")
+    config = sim.config
     sim.reset(seeds=seeds)
     policy.reset(sim, seeds)
     n_max = config.step_limit

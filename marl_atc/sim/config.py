@@ -182,7 +182,8 @@ class TrafficConfig:
     # Choice: reject pair draws whose collision would come sooner than this after entry.
     min_warning_time_s: float = 120.0
     desired_heading_offset_max_deg: float = 30.0
-    # Scenario mode: a YAML/CSV path, or a list of aircraft dicts (see
+    # Scenario mode: a YAML/CSV path, or a list of aircraft dicts; or a list of those, one per
+    # airspace (its length must equal the simulator's number of airspaces; see
     # ``marl_atc.sim.traffic.scenario``).
     scenario: Any = None
 

@@ -279,7 +279,8 @@ class BatchedAirspace:
         air = self.config.airspace
         for b in np.flatnonzero(mask):
             self._log.clear(b)
-            self.queues[b] = self.traffic_mode.queue(self.rngs[b], air)
+            self.queues[b] = self.traffic_mode.airspace_queue(self.rngs[b], air, int(b),
+                                                              self.n_airspaces)
             self._sync_queue(b)
         spawned = self._spawn(mask)
         update_pairs(self, self.pair_state, self._c, spawned)

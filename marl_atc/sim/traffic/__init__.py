@@ -23,7 +23,7 @@ from .poisson import (
     pairs_per_day,
     poisson_queue,
 )
-from .scenario import ScenarioTraffic, load_scenario
+from .scenario import ScenarioTraffic, load_scenario, scenario_sources
 from .training import TrainingTraffic, training_queue
 
 #: ``TrafficConfig.mode`` name → mode class.
@@ -44,4 +44,5 @@ def traffic_mode(traffic: TrafficConfig) -> TrafficMode:
 __all__ = ["ENTRY_TOLERANCE_S", "POISSON_SLOTS_PER_DENSITY", "SPAWN_FIELDS", "TRAFFIC_MODES",
            "PoissonTraffic", "ScenarioTraffic", "SpawnQueue", "TrafficMode", "TrainingTraffic",
            "arrival_draw_size", "arrival_rate_per_s", "draw_pairs", "empty_queue",
-           "load_scenario", "pairs_per_day", "poisson_queue", "traffic_mode", "training_queue"]
+           "load_scenario", "pairs_per_day", "poisson_queue", "scenario_sources", "traffic_mode",
+           "training_queue"]

@@ -52,8 +52,9 @@ class TrafficMode:
     The fields of ``traffic`` are read at every call, not copied, so edits to the config show in
     the next episode (its ``mode`` is not re-read: build a new object for another mode).
     Subclasses set ``name`` and implement :meth:`max_aircraft`, :meth:`slot_capacity` and
-    :meth:`queue`; the entry rule defaults to the scheduled one (aircraft enter at their
-    ``t_s``), the step limit to ``traffic.step_limit``.
+    :meth:`queue` (and :meth:`airspace_queue`, when airspaces differ); the entry rule defaults
+    to the scheduled one (aircraft enter at their ``t_s``), the step limit to
+    ``traffic.step_limit``.
     """
 
     #: The ``TrafficConfig.mode`` value of this mode.
@@ -90,6 +91,16 @@ class TrafficMode:
     def queue(self, rng: np.random.Generator, air: AirspaceConfig) -> SpawnQueue:
         """A new episode's spawn queue for one airspace, drawn from that airspace's ``rng``."""
         raise NotImplementedError
+
+    def airspace_queue(self, rng: np.random.Generator, air: AirspaceConfig, airspace: int,
+                       n_airspaces: int) -> SpawnQueue:
+        """A new episode's spawn queue for airspace ``airspace`` of a simulator of
+        ``n_airspaces``, drawn from that airspace's ``rng``: what the core asks at every reset.
+
+        Default: :meth:`queue` (every airspace draws by the same rule from its own generator);
+        a mode whose airspaces differ (a per-airspace scenario) overrides it.
+        """
+        return self.queue(rng, air)
 
     def step_limit(self, air: AirspaceConfig) -> int:
         """Decision steps after which an episode is truncated."""

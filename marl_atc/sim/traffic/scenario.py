@@ -9,6 +9,14 @@ integer id grouping aircraft for the pair metrics; default: its own index).
 
 Sources: a Python list of such mappings, a YAML file holding that list (or ``{aircraft: [...]}``),
 or a CSV file with those column names.  Entry positions may lie anywhere inside the airspace.
+
+**One scenario per airspace.**  ``TrafficConfig.scenario`` may instead be a list of sources, one
+per airspace (``[source_0, source_1, ...]``, each a path or a list of aircraft mappings): airspace
+b of a simulator then replays ``source_b``, and the list's length must equal the simulator's
+number of airspaces (``ValueError`` at its first reset otherwise).  A list is read as one
+scenario when its items are mappings (aircraft) and as per-airspace scenarios when none is
+(:func:`scenario_sources`).  Every airspace flies its scenario exactly as a one-airspace
+simulator of that scenario alone would.
 """
 
 from __future__ import annotations
@@ -100,9 +108,34 @@ def load_scenario(source: Any, air: AirspaceConfig) -> SpawnQueue:
     return SpawnQueue(table[order])
 
 
+def scenario_sources(source: Any) -> list[Any] | None:
+    """The per-airspace sources of a ``TrafficConfig.scenario`` value (a list of paths or
+    aircraft lists, one per airspace), or None when it is one scenario (a path, or a list of
+    aircraft mappings; an empty list counts as one scenario holding no aircraft).
+
+    Raises ``ValueError`` for a list mixing aircraft mappings with other items.
+    """
+    if isinstance(source, (str, Path)) or not isinstance(source, Sequence) or not source:
+        return None
+    is_aircraft = [isinstance(item, Mapping) for item in source]
+    if all(is_aircraft):
+        return None
+    if any(is_aircraft):
+        k = is_aircraft.index(not is_aircraft[0])
+        raise ValueError("traffic.scenario mixes aircraft mappings with other items (item "
+                         f"{k}: {type(source[k]).__name__}); give one scenario (a list of "
+                         "aircraft mappings) or one scenario per airspace (a list of paths or "
+                         "aircraft lists)")
+    return list(source)
+
+
 class ScenarioTraffic(TrafficMode):
     """``traffic.mode = "scenario"``: every episode replays ``traffic.scenario``
-    (:func:`load_scenario`), each aircraft entering at its ``t_s``; ``step_limit`` truncates."""
+    (:func:`load_scenario`), each aircraft entering at its ``t_s``; ``step_limit`` truncates.
+
+    With one scenario per airspace (:func:`scenario_sources`), airspace b replays the b-th;
+    capacities are the largest scenario's.
+    """
 
     name = "scenario"
     # A fixed list replayed every episode is not a training distribution.
@@ -110,33 +143,68 @@ class ScenarioTraffic(TrafficMode):
 
     def __init__(self, traffic: TrafficConfig):
         super().__init__(traffic)
-        self._table: np.ndarray | None = None
+        self._tables: list[np.ndarray] | None = None
+        self._per_airspace = False
 
     def validate(self) -> None:
-        """Raise ``ValueError`` when ``traffic.scenario`` is not given."""
+        """Raise ``ValueError`` when ``traffic.scenario`` is not given, or is a list mixing
+        aircraft with per-airspace sources."""
         if self.traffic.scenario is None:
             raise ValueError("traffic.mode='scenario' needs traffic.scenario (a path or a list "
-                             "of aircraft)")
+                             "of aircraft, or a list of those, one per airspace)")
+        scenario_sources(self.traffic.scenario)
 
     def prepare(self, air: AirspaceConfig) -> None:
-        """Load and check the scenario (``ValueError`` naming the bad aircraft and field)."""
-        self._aircraft(air)
+        """Load and check the scenario(s) (``ValueError`` naming the bad aircraft and field,
+        and the airspace for per-airspace scenarios)."""
+        self._loaded(air)
 
-    def _aircraft(self, air: AirspaceConfig) -> np.ndarray:
-        """The scenario's spawn table ``[N, len(SPAWN_FIELDS)]``, loaded on first use only: a
-        scenario file is read once per mode object, whatever later edits to it."""
-        if self._table is None:
-            self._table = load_scenario(self.traffic.scenario, air).table
-        return self._table
+    def _loaded(self, air: AirspaceConfig) -> list[np.ndarray]:
+        """The spawn tables ``[N_b, len(SPAWN_FIELDS)]``: one per airspace, or the one of a
+        single scenario; loaded on first use only, so a scenario file is read once per mode
+        object, whatever later edits to it."""
+        if self._tables is None:
+            sources = scenario_sources(self.traffic.scenario)
+            if sources is None:
+                self._tables = [load_scenario(self.traffic.scenario, air).table]
+            else:
+                tables = []
+                for b, src in enumerate(sources):
+                    try:
+                        tables.append(load_scenario(src, air).table)
+                    except ValueError as err:
+                        raise ValueError(f"traffic.scenario[{b}] (airspace {b}): {err}") from None
+                self._tables = tables
+            self._per_airspace = sources is not None
+        return self._tables
 
     def max_aircraft(self, air: AirspaceConfig) -> int:
-        """The number of scenario aircraft."""
-        return self._aircraft(air).shape[0]
+        """The number of scenario aircraft (of the largest per-airspace scenario)."""
+        return max(t.shape[0] for t in self._loaded(air))
 
     def slot_capacity(self, air: AirspaceConfig) -> int:
-        """The number of scenario aircraft (each takes one slot at most once), at least 2."""
-        return max(2, self._aircraft(air).shape[0])
+        """The number of scenario aircraft (each takes one slot at most once; of the largest
+        per-airspace scenario), at least 2."""
+        return max(2, self.max_aircraft(air))
 
     def queue(self, rng: np.random.Generator, air: AirspaceConfig) -> SpawnQueue:
-        """A fresh copy of the scenario's queue (``rng`` is not used)."""
-        return SpawnQueue(self._aircraft(air).copy())
+        """A fresh copy of the scenario's queue (``rng`` is not used).  ``ValueError`` for
+        per-airspace scenarios, whose queue depends on the airspace (:meth:`airspace_queue`)."""
+        tables = self._loaded(air)
+        if self._per_airspace:
+            raise ValueError(f"traffic.scenario holds one scenario per airspace ({len(tables)}): "
+                             "ask airspace_queue(rng, air, airspace, n_airspaces)")
+        return SpawnQueue(tables[0].copy())
+
+    def airspace_queue(self, rng: np.random.Generator, air: AirspaceConfig, airspace: int,
+                       n_airspaces: int) -> SpawnQueue:
+        """A fresh copy of airspace ``airspace``'s scenario queue (``rng`` is not used); for a
+        single scenario, :meth:`queue`.  ``ValueError`` when per-airspace scenarios do not
+        number ``n_airspaces``."""
+        tables = self._loaded(air)
+        if not self._per_airspace:
+            return self.queue(rng, air)
+        if len(tables) != n_airspaces:
+            raise ValueError(f"traffic.scenario holds {len(tables)} scenarios, one per "
+                             f"airspace, but the simulator has {n_airspaces} airspaces")
+        return SpawnQueue(tables[airspace].copy())
