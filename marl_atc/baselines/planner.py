@@ -46,6 +46,7 @@ import numpy as np
 from marl_atc.sim.config import SimConfig
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.dynamics import N_ACTIONS
+from marl_atc.sim.reward import at_goal, goal_distance_steps
 
 from .base import RngLike
 
@@ -72,8 +73,8 @@ class PlannerConfig:
             each aircraft at the horizon, or at its exit.
         w_bad_exit: score per aircraft that left the sector off its goal within the horizon.
         w_maneuver: score per non-"no action" command flown in the horizon.
-        seed: the forks' generators (the uncontrollable rule's draws), ``SeedSequence([seed,
-            k])`` for fork airspace k.
+        seed: mixed into the forks' generators (the uncontrollable rule's draws): a fork
+            airspace draws from ``SeedSequence([seed, run seed, step, candidate rank])``.
     """
 
     horizon_s: float = 120.0
@@ -155,11 +156,9 @@ def rollout(sim: BatchedAirspace, index: np.ndarray, base, n_steps: int, cfg: Pl
     # goal distance in action steps, from the slot's last state (an exited aircraft's buffer
     # keeps its state at exit: nothing spawns into a fork)
     air = fork.config.airspace
-    z_diff, s_diff, h_diff = (np.abs(d) for d in fork.diffs())
-    steps_left = z_diff / air.alt_step_m + s_diff / air.speed_step_mps \
-        + h_diff / air.heading_step_deg
-    tol_ok = (z_diff < air.goal_alt_tol_m) & (s_diff < air.goal_speed_tol_mps) \
-        & (h_diff < air.goal_heading_tol_deg)
+    diffs = fork.diffs()
+    steps_left = goal_distance_steps(*diffs, air)
+    tol_ok = at_goal(*diffs, air)
     left = present0 & ~fork.present & ~crashed
     score = (cfg.w_los * fork.los_events + cfg.w_crash * fork.crash_events
              + cfg.w_goal * np.where(present0 & ~crashed, steps_left, 0.0).sum(axis=1)
