@@ -2,7 +2,8 @@ r"""Fly policies inside the BlueSky simulator (BlueSky in the loop) and write a 
 
     python eval/bluesky_fly.py nominal mvp --seeds 0 1 2 --hours 4 \
         --out-dir results/bluesky-in-the-loop
-    python eval/bluesky_fly.py results/learned-control/checkpoints/gat-rl_goalhold_body_seed0.pt \
+    python eval/bluesky_fly.py \
+        results/learned-control/checkpoints/gat-rl_goalhold_inside16m_seed0.pt \
         --seeds 0 --hours 1 --out-dir /tmp/bs --ours /tmp/ours/runs.csv
 
 Each policy (a baseline name or a checkpoint .pt) flies the evaluation days (Poisson traffic at

@@ -1,7 +1,7 @@
 """Why aircraft exit away from their desired state, per policy, on the same evaluation days.
 
     python eval/exit_causes.py mvp mvp_goalhold \
-        results/learned-control/checkpoints/gat-rl_goalhold_lean_seed0.pt
+        results/learned-control/checkpoints/gat-rl_goalhold_inside16m_seed0.pt
     python eval/exit_causes.py nominal --hours 24 --seeds 0 1 2 3 4 --density 1.5
 
 Prints one line per policy: the exits, the wrong ones (% correct), which dimension missed

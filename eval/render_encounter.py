@@ -1,6 +1,7 @@
 """Fly a two-aircraft encounter (head-on or crossing) with a policy and save radar frames of it.
 
-    python eval/render_encounter.py --policy results/paper-grid/checkpoints/gat_seed0.pt \
+    python eval/render_encounter.py \
+        --policy results/learned-control/checkpoints/gat-rl_goalhold_inside16m_seed0.pt \
         --out docs/encounter.png
     python eval/render_encounter.py --policy mvp --out /tmp/mvp.png
 

@@ -1,7 +1,7 @@
 r"""Write a replay to watch: a policy flying an evaluation window or an encounter, as a GIF.
 
     python eval/replay.py mvp --start-s 3600 --duration-s 600 --out docs/replay_mvp.gif
-    python eval/replay.py results/learned-avoidance/checkpoints/gat-avoid_gat_free_seed0.pt \
+    python eval/replay.py results/learned-control/checkpoints/gat-rl_goalhold_inside16m_seed0.pt \
         --start-s 3600 --duration-s 600 --out docs/replay_learned.gif
     python eval/replay.py nominal --encounter crossing --duration-s 240 --out /tmp/crossing.gif
 

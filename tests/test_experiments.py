@@ -23,6 +23,7 @@ from marl_atc.training.config import (
     EXPERIMENTS_DIR,
     TrainConfig,
     register_configs,
+    train_config_from_dict,
     train_config_from_hydra,
 )
 
@@ -51,6 +52,13 @@ def compose_train(*overrides: str) -> TrainConfig:
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("train", overrides=["run_dir=/tmp/unused", *overrides])
     return train_config_from_hydra(cfg)
+
+
+def compose_unchecked(*overrides: str) -> TrainConfig:
+    """As :func:`compose_train`, without ``validate()`` (a missing warm start passes)."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("train", overrides=["run_dir=/tmp/unused", *overrides])
+    return train_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
 
 
 def _names(folder: Path) -> list[str]:
@@ -142,3 +150,52 @@ def test_sweep_jobs_find_experiment_variants(tmp_path):
     for variant, n_intruders in (("ft_k2_cp10", 2), ("dagger_cpa4_rl", 4)):
         config = load_checkpoint(sweep / f"{subdir}{variant}" / "final.pt")["config"]
         assert (config["variant"], config["obs"]["n_intruders"]) == (variant, n_intruders)
+
+
+def _warm_starts() -> dict[str, str]:
+    """``{research variant: its seed-0 training.init_from}`` for those that warm-start."""
+    found = {name: compose_unchecked(f"variant={name}", "seed=0").training.init_from
+             for name in _names(EXPERIMENTS)}
+    return {name: path for name, path in found.items() if path}
+
+
+def test_research_warm_start_not_in_the_checkout_is_named_and_regenerable(monkeypatch):
+    """Only the checkpoints of the README's headline rows, the tests, the benchmarks and the
+    product recipes are tracked; a research variant's warm start may be missing.  Validation
+    (which train/train.py runs before anything is written) then names the missing file, and
+    the results folder that holds it has the COMMANDS.md that regenerates it."""
+    monkeypatch.chdir(ROOT)          # init_from is relative to the working directory
+    starts = _warm_starts()
+    assert starts
+    for name, path in starts.items():
+        folder = ROOT / Path(path).parent
+        if folder.name == "checkpoints":
+            folder = folder.parent
+        if folder.parent.name == "screens":
+            folder = folder.parent.parent
+        assert (folder / "COMMANDS.md").is_file(), f"{name}: {path}: no COMMANDS.md in {folder}"
+        # A seed that was never trained stands for a checkpoint that is not in the checkout.
+        cfg = compose_unchecked(f"variant={name}", "seed=99")
+        with pytest.raises(ValueError, match="training.init_from: checkpoint not found") as err:
+            cfg.validate()
+        assert cfg.training.init_from in str(err.value) and "seed99" in str(err.value)
+
+
+def test_training_start_with_a_missing_warm_start_fails_with_one_line(tmp_path):
+    """train/train.py of a research variant whose warm-start checkpoint is absent: exit status
+    2, one ``error:`` line naming the file, no traceback, nothing written."""
+    starts = _warm_starts()
+    missing = [(name, path) for name, path in starts.items() if not (ROOT / path).is_file()]
+    name, path = missing[0] if missing else (next(iter(starts)), None)
+    seed = "seed=0" if missing else "seed=99"
+    path = path or compose_unchecked(f"variant={name}", seed).training.init_from
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    env.pop("HYDRA_FULL_ERROR", None)
+    proc = subprocess.run([sys.executable, str(ROOT / "train" / "train.py"), f"variant={name}",
+                           seed, "training=tiny", f"hydra.run.dir={tmp_path / 'run'}"],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    lines = proc.stderr.strip().splitlines()
+    assert lines == [f"error: training.init_from: checkpoint not found: {path!r}"], lines
+    assert "Traceback" not in proc.stdout + proc.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -10,9 +10,15 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
 
 from marl_atc.baselines.checkpoint import load_checkpoint
-from marl_atc.training.config import TrainConfig, register_configs, train_config_from_hydra
+from marl_atc.training.config import (
+    TrainConfig,
+    register_configs,
+    train_config_from_dict,
+    train_config_from_hydra,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
@@ -20,6 +26,7 @@ CONF = ROOT / "conf"
 #: on the search path of conf/train.yaml).
 VARIANT_DIRS = (CONF / "variant", ROOT / "experiments" / "variant")
 VARIANTS = sorted(p.stem for d in VARIANT_DIRS for p in d.glob("*.yaml"))
+PRODUCT_VARIANTS = frozenset(p.stem for p in VARIANT_DIRS[0].glob("*.yaml"))
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -33,6 +40,15 @@ def compose_train(*overrides: str) -> TrainConfig:
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("train", overrides=["run_dir=/tmp/unused", *overrides])
     return train_config_from_hydra(cfg)
+
+
+def compose_unchecked(*overrides: str) -> TrainConfig:
+    """As :func:`compose_train`, without ``validate()``: a research variant's warm-start
+    checkpoint (``training.init_from``) need not be in the checkout (each results folder's
+    COMMANDS.md regenerates it)."""
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("train", overrides=["run_dir=/tmp/unused", *overrides])
+    return train_config_from_dict(OmegaConf.to_container(cfg, resolve=True))
 
 
 def test_defaults_compose_to_paper_settings():
@@ -129,12 +145,16 @@ def test_joblib_sweep_of_two_tiny_jobs(tmp_path):
 def test_every_variant_composes_and_names_itself(variant):
     """Each "beat it" variant is a named config: it composes on the grid's training config, its
     label is its file name, and every value passes validation except the existence of a
-    warm-start checkpoint of a seed that was not trained."""
-    cfg = compose_train("training=grid", f"variant={variant}")
+    warm-start checkpoint.  A product recipe's (conf/variant) seed-0 warm start is in the
+    checkout; a research variant's may not be (tests/test_experiments.py checks the error)."""
+    cfg = compose_unchecked("training=grid", f"variant={variant}")
     assert cfg.variant == variant
     if cfg.training.init_from:
-        assert "seed0" in compose_train("training=grid", f"variant={variant}",
-                                        "seed=0").training.init_from
+        seed0 = compose_unchecked("training=grid", f"variant={variant}",
+                                  "seed=0").training.init_from
+        assert "seed0" in seed0
+        if variant in PRODUCT_VARIANTS:
+            assert (ROOT / seed0).is_file(), f"conf/variant/{variant}.yaml: {seed0} missing"
         cfg.training.init_from = None
     cfg.validate()
 
@@ -154,7 +174,7 @@ def test_reward_group_paper_is_the_default_and_safety_composes():
     cfg = compose_train("reward=safety")
     assert cfg.sim.reward == reward_config("safety", conf_dir=CONF / "reward")
     assert cfg.sim.reward.safety and cfg.sim.reward.los_penalty < 0
-    sep = compose_train("reward=safety", "training=grid", "variant=dagger_cpa6_rl_sep")
+    sep = compose_unchecked("reward=safety", "training=grid", "variant=dagger_cpa6_rl_sep")
     assert sep.sim.reward.predicted_conflict_potential == 2.0
     assert sep.sim.reward.predicted_penalty == cfg.sim.reward.predicted_penalty
 
@@ -238,7 +258,7 @@ def test_cli_refuses_run_dir_with_last_pt_without_touching_it(tmp_path, where):
 def test_each_variant_is_named_after_its_file(name):
     # The name labels the method in every evaluation table; a variant file copied without
     # renaming its ``variant`` key would silently file its results under the parent's name.
-    assert compose_train(f"variant={name}").variant == name
+    assert compose_unchecked(f"variant={name}").variant == name
 
 
 def test_one_discount_factor_sets_the_shaping_gamma():

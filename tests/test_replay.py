@@ -26,8 +26,8 @@ from marl_atc.sim.core import BatchedAirspace
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "eval" / "replay.py"
-CHECKPOINT = ROOT / "results" / "learned-avoidance" / "checkpoints" / \
-    "gat-avoid_gat_free_seed0.pt"
+CHECKPOINT = ROOT / "results" / "learned-control" / "checkpoints" / \
+    "gat-rl_goalhold_inside16m_seed0.pt"
 
 
 def decode(data: bytes) -> list[np.ndarray]:
