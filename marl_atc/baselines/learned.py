@@ -21,6 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from marl_atc.sim.compact import PresentSlots, present_slots
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.obs_spec import ObsSpec
 
@@ -40,17 +41,12 @@ def policy_inputs(sim: BatchedAirspace, obs: ObsSpec, device: str | torch.device
     the batch's largest count ``P``: ``obs [B, P, F]``, ``mask [B, P]``, ``adj_all``,
     ``adj_c1``, ``adj_c2`` ``[B, P, P]``, ``action_mask [B, P, 7]`` and ``slots [B, P]`` (the
     core slot of each entry, for scattering actions back)."""
-    present = sim.present
-    n_keep = max(1, int(present.sum(axis=1).max()))
-    slots = np.argsort(~present, axis=1, kind="stable")[:, :n_keep]          # present first
-    rows = np.arange(sim.n_airspaces)[:, None]
-    features = obs.compute(sim)[rows, slots]
-    pair = (rows[:, :, None], slots[:, :, None], slots[:, None, :])
-    a_all, a_c1, a_c2 = (a[pair] for a in sim.adjacency())
+    layout = present_slots(sim.present)
+    a_all, a_c1, a_c2 = (layout.gather_pairs(a) for a in sim.adjacency())
     as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
-    return {"obs": as_t(features), "mask": as_t(present[rows, slots]), "adj_all": as_t(a_all),
-            "adj_c1": as_t(a_c1), "adj_c2": as_t(a_c2),
-            "action_mask": as_t(sim.action_mask()[rows, slots]), "slots": as_t(slots)}
+    return {"obs": as_t(layout.gather(obs.compute(sim))), "mask": as_t(layout.valid),
+            "adj_all": as_t(a_all), "adj_c1": as_t(a_c1), "adj_c2": as_t(a_c2),
+            "action_mask": as_t(layout.gather(sim.action_mask())), "slots": as_t(layout.slots)}
 
 
 def _generator(seed: int, tag: int) -> torch.Generator:
@@ -114,9 +110,12 @@ class LearnedPolicy:
                 gumbel = -torch.log(-torch.log(noise.clamp_min(1e-300)))
                 logits = logits + gumbel.to(logits.dtype)
             actions = logits.argmax(dim=-1)
-            actions = torch.where(sel["mask"], actions, torch.zeros_like(actions))
         out = np.zeros((len(rows), n_slots), np.int64)
-        np.put_along_axis(out, sel["slots"].cpu().numpy(), actions.cpu().numpy(), axis=1)
+        # ``out``'s rows are the selected airspaces themselves, not their rows in the batch;
+        # padding entries are not written, so absent slots stay 0.
+        layout = PresentSlots(np.arange(len(rows)), sel["slots"].cpu().numpy(),
+                              sel["mask"].cpu().numpy())
+        layout.scatter_into(out, actions.cpu().numpy())
         return out
 
     def inputs(self, sim: BatchedAirspace) -> dict[str, torch.Tensor]:

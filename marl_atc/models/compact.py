@@ -18,11 +18,17 @@ This is exact, not an approximation: the networks here are per sample, permutati
 and ignore absent slots, so dropping absent slots, reordering the present ones and running
 samples in separate groups changes nothing but float rounding.  ``n`` depends on the data, so
 this cannot run under ``torch.vmap``; callers fall back to the padded layout there.
+
+This module is the torch home of the present-first layout (:mod:`marl_atc.sim.compact` is the
+numpy one): :func:`present_first` is the slot order of
+:func:`marl_atc.sim.compact.present_first_slots` computed where the mask lives (a GPU batch
+is not copied to the host for it), and :class:`SlotRows` gathers tensors into that layout.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -30,7 +36,7 @@ from torch import Tensor
 
 from marl_atc.sim.compact import count_groups
 
-__all__ = ["compacted", "present_first", "slot_groups"]
+__all__ = ["SlotRows", "compacted", "present_first", "slot_groups"]
 
 #: Cost model of :func:`slot_groups`, in units of one padded slot's work: a forward on ``S``
 #: samples padded to ``n`` slots costs ``S·n·(1 + n/PAIR_SLOTS) + CALL_SLOTS``.  Measured on the
@@ -43,20 +49,62 @@ PAIR_SLOTS = 128.0
 MAX_CALL_SLOTS = 8192
 
 
-def present_first(mask: Tensor) -> tuple[Tensor, int]:
-    """Slot indices with the present slots first, and the largest present count.
+def present_first(mask: Tensor, n: int | None = None) -> tuple[Tensor, int]:
+    """Slot indices with the present slots first, and the compact slot count.
 
     Args:
         mask: ``[S, M]`` bool presence.
+        n: the compact slot count; default ``max(1, max_s count_s)``.
 
     Returns:
         ``(idx, n)``: ``idx [S, n]`` long, row ``s`` lists ``s``'s present slots in slot order,
-        then absent ones; ``n = max(1, max_s count_s)``.
+        then absent ones: :func:`marl_atc.sim.compact.present_first_slots` of the same mask.
     """
-    n = max(1, int(mask.sum(dim=-1).max())) if mask.numel() else 1
-    # A stable sort on "absent" keeps slot order among the present (and the absent) slots.
+    if n is None:
+        n = max(1, int(mask.sum(dim=-1).max())) if mask.numel() else 1
+    # A stable sort on "absent" keeps slot order among the present (and the absent) slots: the
+    # same order as the numpy home's stable argsort, so both layouts agree entry for entry.
     idx = torch.sort((~mask).to(torch.uint8), dim=-1, stable=True).indices[:, :n]
     return idx, n
+
+
+@dataclass(frozen=True)
+class SlotRows:
+    """Some samples' present-first layout as rows of their flattened ``[S·M, ...]`` slots.
+
+    Every gather is one ``index_select`` of the ``n`` needed slot rows per sample (and of each
+    ``[M, M]`` pair block only those rows' ``n`` columns), so that none of the ``M`` slots'
+    data beyond them is copied (M = 128 on Poisson training traffic).
+
+    Attributes:
+        slots: ``[S_g, n]`` long, the slot of each compact entry (:func:`present_first`).
+        rows: ``[S_g·n]`` long, the flat row ``sample·M + slot`` of each compact entry.
+    """
+
+    slots: Tensor
+    rows: Tensor
+
+    @classmethod
+    def of(cls, slots: Tensor, n_slots: int, samples: Tensor | None = None) -> SlotRows:
+        """The layout of ``slots [S_g, n]`` (long) of the ``samples [S_g]`` (long; default all,
+        ``S_g = S``) of a batch with ``n_slots`` (``M``) slots per sample."""
+        base = torch.arange(slots.shape[0], device=slots.device) if samples is None else samples
+        return cls(slots, (base.unsqueeze(-1) * n_slots + slots).reshape(-1))
+
+    def gather(self, values: Tensor) -> Tensor:
+        """Per-slot ``values [S, M, ...]`` in the compact layout ``[S_g, n, ...]``."""
+        s, m, *rest = values.shape
+        return values.reshape(s * m, *rest).index_select(0, self.rows).view(*self.slots.shape,
+                                                                            *rest)
+
+    def gather_pairs(self, values: Tensor) -> Tensor:
+        """Pair ``values [S, M, M, ...]`` in the compact layout ``[S_g, n, n, ...]``: entry
+        ``[g, i, j]`` is the pair of compact entries ``i`` and ``j``."""
+        s, m, _, *rest = values.shape
+        s_g, n = self.slots.shape
+        by_row = values.reshape(s * m, m, *rest).index_select(0, self.rows).view(s_g, n, m, *rest)
+        cols = self.slots.view(s_g, 1, n, *[1] * len(rest)).expand(s_g, n, n, *rest)
+        return by_row.gather(2, cols)
 
 
 def _call_cost(n_samples: int, n_slots: int) -> float:
@@ -84,22 +132,11 @@ def _run_group(forward, obs: Tensor, mask: Tensor, adjs: tuple[Tensor, ...],
     """``forward`` on the ``samples`` (all when None) of ``obs [S, M, F]`` ..., compacted to
     ``n`` slots; returns the flat row indices ``[S_g·n]`` into ``S·M`` and the outputs
     ``[S_g·n, out]`` for them (0 on padding rows)."""
-    s, m, f = obs.shape
-    sub = mask if samples is None else mask.index_select(0, samples)
-    idx = torch.sort((~sub).to(torch.uint8), dim=-1, stable=True).indices[:, :n]   # [S_g, n]
-    base = torch.arange(s, device=idx.device) if samples is None else samples
-    # Flat rows b·M + slot: every input is read by one index_select of n of the M slot rows
-    # per sample, and of each [M, M] adjacency only those rows' n columns (M = 128 on Poisson
-    # training traffic).
-    rows = (base.unsqueeze(-1) * m + idx).reshape(-1)
-    s_g = idx.shape[0]
-    obs_c = obs.reshape(s * m, f).index_select(0, rows).view(s_g, n, f)
-    mask_c = mask.reshape(-1).index_select(0, rows).view(s_g, n)
-    cols = idx.unsqueeze(1).expand(s_g, n, n)
-    adj_c = tuple(a.reshape(s * m, m).index_select(0, rows).view(s_g, n, m).gather(2, cols)
-                  for a in adjs)                                                # K × [S_g, n, n]
-    out_c = forward(obs_c, mask_c, adj_c)                                       # [S_g, n, out]
-    return rows, out_c.reshape(s_g * n, -1)
+    idx, _ = present_first(mask if samples is None else mask.index_select(0, samples), n)
+    layout = SlotRows.of(idx, obs.shape[1], samples)
+    out_c = forward(layout.gather(obs), layout.gather(mask),
+                    tuple(layout.gather_pairs(a) for a in adjs))                # [S_g, n, out]
+    return layout.rows, out_c.reshape(idx.numel(), -1)
 
 
 def compacted(forward: Callable[[Tensor, Tensor, tuple[Tensor, ...]], Tensor],

@@ -13,8 +13,13 @@ minutes beside a 2× busy hour) are computed in separate groups of similar count
 This is exact, not an approximation, wherever the dense result of an empty slot or an empty pair
 is a constant (0, +inf, "not valid"): every per-pair value is computed with the same element-wise
 operations on the same numbers, airspaces never interact, and the stable order keeps the slot
-order among the present aircraft, so stable sorts and ties come out the same.  The numpy
-counterpart of :mod:`marl_atc.models.compact`, which shares :func:`count_groups`.
+order among the present aircraft, so stable sorts and ties come out the same.
+
+This module is the one home of the present-first layout for numpy arrays: the slot order
+(:func:`present_first_slots`), one airspace group's layout with its gathers and scatter
+(:func:`present_slots`, :class:`PresentSlots`) and the grouping (:func:`count_groups`).
+:mod:`marl_atc.models.compact` is its torch counterpart for tensors that live on a device; it
+shares :func:`count_groups`, and its slot order equals :func:`present_first_slots`'s.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PresentSlots", "count_groups", "present_groups"]
+__all__ = ["PresentSlots", "count_groups", "present_first_slots", "present_groups",
+           "present_slots"]
 
 #: Cost model of :func:`present_groups`, in units of one pair entry's work: a group of ``B_g``
 #: airspaces cut to ``P`` slots costs ``B_g·P² + GROUP_PAIRS`` (the observation's and the
@@ -98,6 +104,13 @@ class PresentSlots:
         entries hold the values of empty slots: callers mask them with :attr:`valid`)."""
         return values[self.airspaces[:, None], self.slots]
 
+    def gather_pairs(self, values: np.ndarray) -> np.ndarray:
+        """Pair ``values [B, M, M, ...]`` in this group's compact layout ``[B_g, P, P, ...]``:
+        entry ``[g, i, j]`` is the pair of compact entries ``i`` and ``j`` (padding rows and
+        columns hold the values of empty slots)."""
+        return values[self.airspaces[:, None, None], self.slots[:, :, None],
+                      self.slots[:, None, :]]
+
     def scatter_into(self, out: np.ndarray, values: np.ndarray) -> None:
         """Write compact ``values [B_g, P, ...]`` into ``out [B, M, ...]``: each present
         aircraft's entry into its slot (other entries of ``out`` are left as they are)."""
@@ -118,14 +131,40 @@ def _group_cost(n_airspaces: int, n: int) -> float:
     return n_airspaces * n * n + GROUP_PAIRS
 
 
+def present_first_slots(present: np.ndarray, n: int | None = None) -> np.ndarray:
+    """Every airspace's slots with its present ones first, cut to ``n`` columns.
+
+    Args:
+        present: ``[B, M]`` bool.
+        n: the compact slot count ``P``; default ``max(1, largest present count)`` (at least
+            one column, so that a batch without aircraft still has a layout).
+
+    Returns:
+        ``[B, P]`` int: row ``b`` lists ``b``'s present slots in slot order, then its empty
+        slots in slot order.
+    """
+    if n is None:
+        n = max(1, int(present.sum(axis=1).max(initial=0)))
+    # A stable sort on "absent" keeps slot order among the present (and absent) slots, so
+    # stable sorts and ties over the compact layout come out as over the slots.
+    return np.argsort(~present, axis=1, kind="stable")[:, :n]
+
+
+def present_slots(present: np.ndarray, airspaces: np.ndarray | None = None,
+                  n: int | None = None) -> PresentSlots:
+    """The present-first layout (:func:`present_first_slots`) of ``airspaces`` (``[B_g]`` int,
+    default all) of ``present [B, M]`` (bool), cut to ``n`` (default ``max(1, their largest
+    present count)``)."""
+    if airspaces is None:
+        airspaces = np.arange(present.shape[0])
+    sub = present[airspaces]
+    slots = present_first_slots(sub, n)
+    return PresentSlots(airspaces, slots, np.take_along_axis(sub, slots, axis=1))
+
+
 def present_groups(present: np.ndarray) -> list[PresentSlots]:
     """The present-first layout of ``present [B, M]`` (bool), in groups of airspaces with
     similar present counts (:func:`count_groups` with the cost model ``GROUP_PAIRS``); airspaces
     without aircraft are in no group."""
-    groups = []
-    for airspaces, n in count_groups(present.sum(axis=1), _group_cost):
-        sub = present[airspaces]
-        # A stable sort on "absent" keeps slot order among the present (and absent) slots.
-        slots = np.argsort(~sub, axis=1, kind="stable")[:, :n]
-        groups.append(PresentSlots(airspaces, slots, np.take_along_axis(sub, slots, axis=1)))
-    return groups
+    return [present_slots(present, airspaces, n)
+            for airspaces, n in count_groups(present.sum(axis=1), _group_cost)]

@@ -35,8 +35,10 @@ import torch
 from tensordict import TensorDict
 
 from marl_atc.baselines.simple import sim_nominal_actions
+from marl_atc.models.compact import SlotRows
 from marl_atc.rl import keys as K
 from marl_atc.sim import N_ACTIONS
+from marl_atc.sim.compact import present_first_slots
 from marl_atc.training.builders import NET_IN_KEYS, Modules
 
 __all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_env", "imitation_loss",
@@ -99,16 +101,12 @@ def _compact(rec: TensorDict, present: np.ndarray) -> TensorDict:
     the slots cut to the largest present count ``P`` (≥ 1): ``[B, P]``.  The nets are
     permutation-equivariant and padding-invariant, and Poisson traffic leaves most of its 64+
     slots empty, so this cuts the fitting cost several-fold."""
-    p = max(1, int(present.sum(axis=1).max()))
-    order = torch.from_numpy(np.argsort(~present, axis=1, kind="stable")[:, :p])
-    rows = torch.arange(present.shape[0])[:, None]
-    out = {}
-    for key, value in rec.items():
-        value = value[rows, order]
-        if key in _ADJ:
-            value = value[rows[:, :, None], torch.arange(p)[None, :, None], order[:, None, :]]
-        out[key] = value
-    return TensorDict(out, batch_size=[present.shape[0], p])
+    # The env's records live on its device (``cfg.device``); the slot order is the core's.
+    slots = torch.from_numpy(present_first_slots(present)).to(rec.device or "cpu")
+    layout = SlotRows.of(slots, present.shape[1])
+    out = {key: layout.gather_pairs(value) if key in _ADJ else layout.gather(value)
+           for key, value in rec.items()}
+    return TensorDict(out, batch_size=list(slots.shape))
 
 
 def _pad_slots(rec: TensorDict, p: int) -> TensorDict:
