@@ -4,10 +4,12 @@
   checks the API invariants and the aircraft counts, and the resident memory is sampled every
   simulated hour (it must stay flat).  The figures are printed (``pytest -s``).
 * Resume: ``marl_atc.training.trainer`` promises that a run stopped after update k and resumed
-  equals the run that never stopped (networks, optimiser, RNG, counters and logged rows, bit for
-  bit: the checkpoint holds the simulator mid-episode and the collector's state), for A2C and
-  PPO, and that two resumes from one checkpoint agree; a checkpoint without that state (written
-  before it existed) still resumes deterministically, with fresh episodes.
+  equals the run that never stopped (the whole final checkpoint, wall time apart, and the logged
+  rows, bit for bit: the checkpoint holds the simulator mid-episode and the collector's state,
+  its trajectory ids included), for A2C and PPO, and that two resumes from one checkpoint
+  agree; a checkpoint without that state (written before it existed) still resumes
+  deterministically, with fresh episodes.  The one private TorchRL attribute this needs is
+  checked to be there.
 * Damaged checkpoints (truncated to half, garbage, empty): a one-line ``ValueError`` naming the
   file from ``load_checkpoint``, ``training.init_from`` and ``resume``; exit status 2, one line,
   nothing written from ``eval/evaluate.py``.
@@ -178,6 +180,26 @@ def without_wall_time(counters: dict) -> dict:
     return {k: v for k, v in counters.items() if k != "wall_time_s"}
 
 
+#: Checkpoint entries that name the run rather than its state: where it runs and whether it was
+#: started with resume=true.
+RUN_NAMING = ("run_dir", "resume")
+
+
+def run_state(ckpt: dict, naming: tuple[str, ...] = RUN_NAMING) -> dict:
+    """The whole checkpoint ``ckpt`` but what differs between equal runs by construction: the
+    measured wall time and the config's ``naming`` keys."""
+    config = {k: v for k, v in ckpt["config"].items() if k not in naming}
+    return {**ckpt, "config": config, "counters": without_wall_time(ckpt["counters"])}
+
+
+def assert_same_run_state(a: dict, b: dict) -> None:
+    """Checkpoints ``a`` and ``b`` agree bit for bit, recursively: networks, optimiser, torch
+    stream, counters, phases, episode statistics and the collection state (simulator, carrier,
+    collector counters and trajectory-id pool)."""
+    assert "traj_pool" in a["resume"]["collection"]["collector"]   # the ids are compared
+    same_tree(run_state(a), run_state(b), "checkpoint")
+
+
 N1, N2 = 2, 4
 
 
@@ -192,8 +214,8 @@ def killed_run(tmp_path_factory):
 @pytest.mark.slow
 def test_two_resumes_from_one_checkpoint_are_bit_identical(killed_run):
     """The documented guarantee: resuming is deterministic.  Two runs resumed from the same
-    last.pt reach bit-identical checkpoints (weights, optimiser state, RNG state, counters
-    apart from wall time), and their counters continue from the checkpoint's."""
+    last.pt reach bit-identical checkpoints (all of them, wall time apart), and their counters
+    continue from the checkpoint's."""
     ckpt = load_checkpoint(killed_run / "killed" / "last.pt")
     assert ckpt["counters"]["updates"] == N1
     finals = []
@@ -208,11 +230,7 @@ def test_two_resumes_from_one_checkpoint_are_bit_identical(killed_run):
         assert c["wall_time_s"] >= ckpt["counters"]["wall_time_s"]
         finals.append(load_checkpoint(killed_run / name / "final.pt"))
     a, b = finals
-    for key in ("actor", "critic", "optimizer", "rng"):
-        same_tree(a[key], b[key], key)
-    same_tree({k: v for k, v in a["config"].items() if k != "run_dir"},
-              {k: v for k, v in b["config"].items() if k != "run_dir"}, "config")
-    assert without_wall_time(a["counters"]) == without_wall_time(b["counters"])
+    assert_same_run_state(a, b)
     # the optimiser really moved on from the checkpoint (Adam's step count)
     steps = [s["step"] for s in a["optimizer"]["state"].values() if "step" in s]
     old = [s["step"] for s in ckpt["optimizer"]["state"].values() if "step" in s]
@@ -229,9 +247,10 @@ def scalar_rows(run_dir: Path) -> dict[str, str]:
 @pytest.mark.parametrize("algorithm", ["a2c", "ppo"])
 def test_resumed_run_equals_the_uninterrupted_run(tmp_path, algorithm):
     """Stopped after N1 updates (budget max_updates=N1), resumed with the budget N2: the final
-    checkpoint equals that of a run of N2 updates that never stopped, bit for bit - actor,
-    critic, optimiser, the torch stream, counters (wall time apart) and the logged rows.
-    Episodes end inside batches (step_limit 10), so the stop falls mid-episode."""
+    checkpoint equals that of a run of N2 updates that never stopped, bit for bit and all of it
+    (:func:`assert_same_run_state`: every tensor and counter, the collector's trajectory ids
+    included; wall time apart), and so do the logged rows.  Episodes end inside batches
+    (step_limit 10), so the stop falls mid-episode."""
     extra = {"algorithm": algorithm, "ppo_epochs": 2, "ppo_minibatches": 2}
 
     def config(name: str, max_updates: int, resume: bool = False) -> TrainConfig:
@@ -245,17 +264,16 @@ def test_resumed_run_equals_the_uninterrupted_run(tmp_path, algorithm):
     train(config("stopped", N2, resume=True))
     straight = load_checkpoint(tmp_path / "straight" / "final.pt")
     resumed = load_checkpoint(tmp_path / "stopped" / "final.pt")
-    for key in ("actor", "critic", "optimizer", "rng"):
-        same_tree(straight[key], resumed[key], key)
-    assert without_wall_time(straight["counters"]) == without_wall_time(resumed["counters"])
+    assert_same_run_state(straight, resumed)
     assert straight["counters"]["episodes"] > 0
     assert scalar_rows(tmp_path / "straight") == scalar_rows(tmp_path / "stopped")
 
 
 def test_trainer_state_dict_round_trips_through_a_checkpoint(tmp_path):
     """``Trainer.from_config`` / ``fit`` / ``state_dict``: a trainer that loads a checkpoint
-    (read back with ``weights_only=True``) reports that same state, the mid-episode collection
-    state included, before it collects anything."""
+    (read back with ``weights_only=True``) reports that same state, all of it, the mid-episode
+    collection state included (its collector is built on it, in ``load_state_dict``), before
+    it collects anything."""
     from marl_atc.training import Trainer
 
     first = Trainer.from_config(tiny_config(tmp_path / "a", N1))
@@ -263,9 +281,45 @@ def test_trainer_state_dict_round_trips_through_a_checkpoint(tmp_path):
     assert {"collection", "phases_done", "tracker"} <= set(state["resume"])
     second = Trainer.from_config(tiny_config(tmp_path / "b", N1))
     second.load_state_dict(state)
-    again = second.state_dict()
-    for key in ("actor", "critic", "optimizer", "rng", "counters", "resume"):
-        same_tree(state[key], again[key], key)
+    try:
+        assert second.collection.collector is not None
+        again = second.state_dict()
+        same_tree(run_state(state, ("run_dir",)), run_state(again, ("run_dir",)), "checkpoint")
+        assert again["counters"] == state["counters"]
+    finally:
+        second.collection.close()
+
+
+def test_torchrl_collector_keeps_its_private_carrier(tmp_path):
+    """``marl_atc.training.collection`` reads TorchRL's private ``Collector._carrier`` (no
+    public accessor in the pinned torchrl, ``collection.TORCHRL_PINNED``) and the
+    ``traj_pool`` entry of its state_dict: this fails, naming them, if an upgrade drops or
+    reshapes either."""
+    import torchrl
+    from tensordict import TensorDictBase
+
+    from marl_atc.rl import keys as K
+    from marl_atc.training.builders import (
+        build_collector,
+        build_env,
+        build_modules,
+        obs_and_action_dims,
+    )
+    from marl_atc.training.collection import TORCHRL_PINNED, carrier
+
+    cfg = tiny_config(tmp_path, N1)
+    env = build_env(cfg, 0)
+    modules = build_modules(cfg.model, *obs_and_action_dims(env), cfg.device, cfg.sim.airspace)
+    collector = build_collector(cfg, lambda: env, modules.policy, reuse_batch=True)
+    where = f"torchrl {torchrl.__version__} (collection.py is pinned to {TORCHRL_PINNED})"
+    try:
+        assert hasattr(collector, "_carrier"), f"{where}: Collector._carrier is gone"
+        held = carrier(collector)
+        assert isinstance(held, TensorDictBase) and held.batch_size == env.batch_size, where
+        assert {K.OBS_KEY, ("collector", "traj_ids")} <= set(held.keys(True, True)), where
+        assert "traj_pool" in collector.state_dict(), f"{where}: no traj_pool in state_dict"
+    finally:
+        collector.shutdown()
 
 
 @pytest.mark.slow

@@ -35,9 +35,20 @@ from marl_atc.training.builders import (
     build_modules,
     wrap_policy,
 )
-from marl_atc.training.config import ImitationConfig, TrainConfig, TrainingConfig
+from marl_atc.training.config import (
+    ImitationConfig,
+    SafetyEvalConfig,
+    TrainConfig,
+    TrainingConfig,
+)
 from marl_atc.training.loggers import read_csv_scalar
 from marl_atc.training.losses import compute_advantage, masked_normalize
+from marl_atc.training.phases import (
+    RunContext,
+    UpdatePhase,
+    periodic_phases_for,
+    phases_for,
+)
 
 OBS_DIM = 9  # any width works for the hand-made batches
 GROUP = K.GROUP
@@ -188,6 +199,83 @@ def test_resume_trims_rows_logged_after_last_checkpoint(tmp_path):
     cfg.resume = True
     train(cfg)
     assert [s for s, _ in csv_rows(tmp_path, "loss_objective")] == [1, 2, 3]
+
+
+# --------------------------------------------------------------------------- phases
+
+def phase_context(budget_updates: int, calls: list, updates: int = 0) -> RunContext:
+    """A :class:`RunContext` after ``updates`` updates whose operations only record their calls
+    in ``calls``: an update counts one, the budget is ``budget_updates`` updates."""
+    counters = {"updates": updates}
+
+    def update(actor_lr: float) -> dict[str, float]:
+        calls.append(("update", actor_lr))
+        counters["updates"] += 1
+        return {}
+
+    return RunContext(cfg=TrainConfig(), modules=None, logger=None, notes=[], counters=counters,
+                      update=update, budget_reached=lambda: counters["updates"] >= budget_updates,
+                      ensure_anchor=lambda: calls.append(("anchor",)),
+                      pause=lambda seconds: calls.append(("pause", seconds)))
+
+
+def test_update_phases_run_on_the_context_until_their_end_or_the_budget():
+    """Phases see the run only through their context: a warm-up phase asks for updates with
+    the actor's learning rate 0 until its end (True: finished), the RL phase until the budget
+    (False: stopped); each freezes the anchor first."""
+    calls: list = []
+    ctx = phase_context(5, calls)
+    assert UpdatePhase("critic_warmup", 0.0, 3).run(ctx) is True
+    assert calls == [("anchor",), *[("update", 0.0)] * 3]
+    calls.clear()
+    assert UpdatePhase("a2c", 3e-4).run(ctx) is False
+    assert calls == [("anchor",), ("update", 3e-4), ("update", 3e-4)]
+    assert ctx.counters["updates"] == 5
+
+
+def test_every_phase_has_both_hooks_of_the_protocol():
+    """One protocol: the scheduled phases have the do-nothing ``after_update``, the safety
+    evaluation the do-nothing ``run`` and an ``after_update`` that acts only when due."""
+    cfg = TrainConfig()
+    cfg.training = TrainingConfig(critic_warmup_updates=2,
+                                  imitation=ImitationConfig(rounds=1, expert="nominal"),
+                                  safety_eval=SafetyEvalConfig(every=2))
+    scheduled, periodic = phases_for(cfg), periodic_phases_for(cfg)
+    assert [p.name for p in scheduled] == ["imitation", "critic_warmup", "a2c"]
+    assert [p.name for p in periodic] == ["safety_eval"]
+    assert [p.checkpoint_after for p in (*scheduled, *periodic)] == [True, False, False, False]
+    calls: list = []
+    ctx = phase_context(0, calls, updates=3)            # the safety evaluation is not due
+    assert all(p.after_update(ctx) == {} for p in (*scheduled, *periodic))
+    assert periodic[0].run(ctx) is True and calls == []
+    assert [periodic[0].due(k) for k in (1, 2, 3, 4)] == [False, True, False, True]
+
+
+def test_training_modules_import_no_circle():
+    """No two modules of ``marl_atc.training`` import each other, directly or round a loop,
+    counting every import (lazy, in functions, and under TYPE_CHECKING)."""
+    import ast
+
+    package = Path(ckpt.__file__).parent / "training"
+    graph: dict[str, set[str]] = {}
+    for path in package.glob("*.py"):
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
+            elif isinstance(node, ast.Import):
+                names |= {a.name for a in node.names}
+        graph[path.stem] = {n.split(".")[2] for n in names
+                            if n.startswith("marl_atc.training.") and n.count(".") == 2}
+    graph = {m: {d for d in deps if d in graph and d != m} for m, deps in graph.items()}
+
+    def reaches(start: str, goal: str, seen: set[str]) -> bool:
+        return any(d == goal or (d not in seen and reaches(d, goal, seen | {d}))
+                   for d in graph[start])
+
+    assert "trainer" not in graph["phases"]
+    circles = sorted(m for m in graph if reaches(m, m, {m}))
+    assert not circles, {m: sorted(graph[m]) for m in circles}
 
 
 # --------------------------------------------------------------------------- checkpoints

@@ -1,77 +1,122 @@
-"""The phases of a training run, which :class:`~marl_atc.training.trainer.Trainer` runs in order.
+"""The phases of a training run: callbacks that :class:`~marl_atc.training.trainer.Trainer` calls.
 
 * :class:`ImitationPhase` - DAgger from a rule-based expert (``training.imitation.rounds > 0``,
   :mod:`marl_atc.training.imitation`); its log rows use steps ≤ 0 and ``last.pt`` is written
   after it, so a resumed run never repeats it;
 * :class:`UpdatePhase` ``critic_warmup`` - the first ``training.critic_warmup_updates`` RL updates,
   in which the actor's learning rate is 0 (a warm-started actor stays put while the critic fits);
-* :class:`UpdatePhase` ``a2c`` / ``ppo`` - RL updates until the budget is spent.
+* :class:`UpdatePhase` ``a2c`` / ``ppo`` - RL updates until the budget is spent;
+* :class:`SafetyEvalPhase` - after every ``training.safety_eval.every``-th update, a short greedy
+  evaluation on held-out seeds (:mod:`marl_atc.training.safety_eval`), logged as ``safety/*``.
 
-Between updates the trainer runs the periodic phases: :class:`SafetyEvalPhase`, a short greedy
-evaluation on held-out seeds every ``training.safety_eval.every`` updates
-(:mod:`marl_atc.training.safety_eval`), logged as ``safety/*``.
-
-A phase's :meth:`run` returns whether it finished (the trainer then records it in the
-checkpoint and skips it on resume); an update phase stopped by the budget has not.
+Every phase is a :class:`Phase`: the trainer calls :meth:`Phase.run` of the phases of the
+schedule (:func:`phases_for`) in turn, and :meth:`Phase.after_update` of every phase, scheduled
+or not (:func:`periodic_phases_for`), after every RL update.  Both receive a
+:class:`RunContext`: what a phase may see of the run and the operations it may ask for, so no
+phase holds the trainer (and this module does not import it).
 """
 
 from __future__ import annotations
 
 import functools
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
 from marl_atc.training.config import SafetyEvalConfig, TrainConfig
+from marl_atc.training.safety_eval import safety_eval
 
 if TYPE_CHECKING:
-    from marl_atc.training.trainer import Trainer
+    from marl_atc.training.builders import Modules
 
-__all__ = ["ImitationPhase", "Phase", "SafetyEvalPhase", "UpdatePhase", "phases_for",
-           "periodic_phases_for"]
+__all__ = ["ImitationPhase", "Phase", "RunContext", "SafetyEvalPhase", "UpdatePhase",
+           "periodic_phases_for", "phases_for"]
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What the trainer hands a phase.
+
+    Attributes:
+        cfg: the job's config.
+        modules: the networks (:class:`~marl_atc.training.builders.Modules`), trained or
+            evaluated in place.
+        logger: the run's TorchRL logger, or None.
+        notes: summaries for the run's last log line; a phase appends its own.
+        counters: the run's counters, read only (``updates``, ``episodes``, ``frames``,
+            ``aircraft_steps``, ``wall_time_s``).
+        update: ``update(actor_lr)`` collects one ``[B, T]`` batch and makes one RL update
+            with the actor's learning rate ``actor_lr``; returns the scalars logged with it.
+        budget_reached: ``budget_reached()``, whether the run's budget is spent.
+        ensure_anchor: ``ensure_anchor()`` freezes the KL anchor (``training.anchor_kl_coef >
+            0``) as the actor is now, unless the run has one.
+        pause: ``pause(seconds)`` counts ``seconds`` of work between updates in the run's wall
+            time, but not in the next update's throughput.
+    """
+
+    cfg: TrainConfig
+    modules: Modules
+    logger: Any
+    notes: list[str]
+    counters: Mapping[str, Any]
+    update: Callable[[float], dict[str, float]]
+    budget_reached: Callable[[], bool]
+    ensure_anchor: Callable[[], None]
+    pause: Callable[[float], None]
 
 
 class Phase(Protocol):
-    """One stage of a run."""
+    """One phase of a run.  Subclass it to inherit the do-nothing hooks."""
 
     name: str
-    #: Write ``last.pt`` when the phase has finished.
-    checkpoint_after: bool
+    #: Write ``last.pt`` when :meth:`run` has finished.
+    checkpoint_after: ClassVar[bool] = False
 
-    def run(self, trainer: Trainer) -> bool:
-        """Run the phase on ``trainer``; True when it finished (not stopped by the budget)."""
+    def run(self, ctx: RunContext) -> bool:
+        """The phase's turn in the schedule.  True when it finished (the trainer records it in
+        the checkpoint and skips it on resume), False when the budget stopped it (the run
+        ends)."""
+        return True
+
+    def after_update(self, ctx: RunContext) -> dict[str, float]:
+        """Called after every RL update, whichever phase made it (``ctx.counters`` counts it
+        already); the scalars to log with that update."""
+        return {}
 
 
 @dataclass
-class ImitationPhase:
+class ImitationPhase(Phase):
     """DAgger warm start of the actor (``training.imitation``) before any RL update."""
 
     name: ClassVar[str] = "imitation"
     checkpoint_after: ClassVar[bool] = True
 
-    def run(self, trainer: Trainer) -> bool:
-        """Fit the actor to the expert; adds its summary to ``trainer.notes``."""
+    def run(self, ctx: RunContext) -> bool:
+        """Fit the actor to the expert; adds its summary to ``ctx.notes``."""
+        # Imported here: it pulls in the baselines (the expert), which a run without
+        # imitation has no use for.
         from marl_atc.training.imitation import IMITATION_STREAM, imitation_env, pretrain
 
-        cfg = trainer.cfg
+        cfg = ctx.cfg
         im = cfg.training.imitation
         # Its own env and noise stream, apart from the RL env's traffic.
         im_seed = int(np.random.SeedSequence([cfg.seed, IMITATION_STREAM]).generate_state(1)[0])
         t0 = time.perf_counter()
-        stats = pretrain(cfg, trainer.modules, functools.partial(imitation_env, cfg, im_seed),
-                         cfg.seed, trainer.logger)
+        stats = pretrain(cfg, ctx.modules, functools.partial(imitation_env, cfg, im_seed),
+                         cfg.seed, ctx.logger)
         # Its time is its own: the run's wall_time_s (the budget's) counts the RL updates only.
-        trainer.notes.append(f"imitation: {im.rounds} DAgger round{'s' if im.rounds != 1 else ''}"
-                             f" in {time.perf_counter() - t0:.0f} s, accuracy "
-                             f"{stats.get('imitation_accuracy', float('nan')):.3f} on "
-                             f"{stats.get('imitation_samples', 0):.0f} expert-labelled samples")
+        ctx.notes.append(f"imitation: {im.rounds} DAgger round{'s' if im.rounds != 1 else ''}"
+                         f" in {time.perf_counter() - t0:.0f} s, accuracy "
+                         f"{stats.get('imitation_accuracy', float('nan')):.3f} on "
+                         f"{stats.get('imitation_samples', 0):.0f} expert-labelled samples")
         return True
 
 
 @dataclass
-class UpdatePhase:
+class UpdatePhase(Phase):
     """RL updates (A2C or PPO, ``training.algorithm``) with the actor's learning rate
     ``actor_lr``, until ``counters["updates"]`` reaches ``end_update`` (``None``: until the
     budget is spent) or the budget is spent."""
@@ -79,24 +124,24 @@ class UpdatePhase:
     name: str
     actor_lr: float
     end_update: int | None = None
-    checkpoint_after: ClassVar[bool] = False
 
-    def run(self, trainer: Trainer) -> bool:
+    def run(self, ctx: RunContext) -> bool:
         """Collect and update until the phase's end or the budget; True at the phase's end."""
-        trainer.ensure_anchor()
-        while not self._ended(trainer):
-            if trainer.budget_reached():
+        ctx.ensure_anchor()
+        while not self._ended(ctx.counters["updates"]):
+            if ctx.budget_reached():
                 return False
-            trainer.update(self.actor_lr)
+            ctx.update(self.actor_lr)
         return True
 
-    def _ended(self, trainer: Trainer) -> bool:
-        return self.end_update is not None and trainer.counters["updates"] >= self.end_update
+    def _ended(self, updates: int) -> bool:
+        return self.end_update is not None and updates >= self.end_update
 
 
 @dataclass
-class SafetyEvalPhase:
-    """Every ``cfg.every`` updates: the safety figures of a short greedy evaluation."""
+class SafetyEvalPhase(Phase):
+    """Every ``cfg.every`` updates: the safety figures of a short greedy evaluation.  It has no
+    turn of its own (:meth:`run` is the protocol's no-op); it works in :meth:`after_update`."""
 
     cfg: SafetyEvalConfig
     name: ClassVar[str] = "safety_eval"
@@ -105,20 +150,21 @@ class SafetyEvalPhase:
         """Whether to run after update number ``updates``."""
         return bool(self.cfg.every) and updates % self.cfg.every == 0
 
-    def run(self, trainer: Trainer) -> dict[str, float]:
-        """The ``safety/*`` scalars and ``safety/eval_s``, its wall time, which counts in the
-        run's wall time but not in the next update's throughput (``trainer.pause``)."""
-        from marl_atc.training.safety_eval import safety_eval
-
+    def after_update(self, ctx: RunContext) -> dict[str, float]:
+        """When due, the ``safety/*`` scalars and ``safety/eval_s``, its wall time, which counts
+        in the run's wall time but not in the next update's throughput (``ctx.pause``)."""
+        if not self.due(ctx.counters["updates"]):
+            return {}
         t0 = time.perf_counter()
-        metrics = safety_eval(trainer.modules.actor_net, trainer.cfg.obs, self.cfg)
+        metrics = safety_eval(ctx.modules.actor_net, ctx.cfg.obs, self.cfg)
         eval_s = time.perf_counter() - t0
-        trainer.pause(eval_s)
+        ctx.pause(eval_s)
         return {**metrics, "safety/eval_s": eval_s}
 
 
 def phases_for(cfg: TrainConfig) -> list[Phase]:
-    """The phases of a run of ``cfg``, in order."""
+    """The schedule of a run of ``cfg``: the phases whose :meth:`Phase.run` is called, in
+    order."""
     t = cfg.training
     phases: list[Phase] = []
     if t.imitation.rounds > 0:
@@ -129,7 +175,8 @@ def phases_for(cfg: TrainConfig) -> list[Phase]:
     return phases
 
 
-def periodic_phases_for(cfg: TrainConfig) -> list[SafetyEvalPhase]:
-    """The phases run between updates (after the update whose number they are due at)."""
+def periodic_phases_for(cfg: TrainConfig) -> list[Phase]:
+    """The phases of a run of ``cfg`` that only act after updates (:meth:`Phase.after_update`),
+    outside the schedule."""
     se = cfg.training.safety_eval
     return [SafetyEvalPhase(se)] if se.every else []

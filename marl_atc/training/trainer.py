@@ -14,7 +14,8 @@ Run directory layout (``cfg.run_dir``)::
 Budget: ``training.episodes`` finished airspace episodes (root ``done``; paper: 5000), or
 ``training.max_updates`` updates / ``training.max_wall_time_s`` seconds if set and reached first.
 Progress counts the budget's unit; every checkpoint and the end of the run log a line (Hydra's
-``train.log``).
+``train.log``).  The phases (:mod:`marl_atc.training.phases`) are callbacks the trainer calls
+with a :class:`~marl_atc.training.phases.RunContext`.
 
 With ``training.anchor_kl_coef > 0`` a frozen copy of the actor as RL starts is the KL anchor
 (stored in every checkpoint, restored on resume).
@@ -23,14 +24,16 @@ Resume equals never stopping: :meth:`Trainer.state_dict` (the checkpoint,
 :mod:`marl_atc.checkpoint`) holds, besides networks, optimiser, counters and the run's torch
 random stream, the phases done, the episode statistics in progress and the state of data
 collection - the simulator mid-episode with its traffic queues and generators, the collector's
-carrier and counters (:mod:`marl_atc.training.collection`).  ``resume=True`` loads
-``<run_dir>/last.pt``, trims CSV rows logged after it and appends; a run stopped after update
-``k`` and resumed then reaches bit-identical networks and optimiser state to one that never
-stopped (wall-time figures apart).  Not so for a checkpoint without that state (written before
-it existed, or by the Ray backend, whose envs live in its workers): the run then continues
-with fresh episodes from an env seeded with ``(seed, updates done)`` - deterministic, but not
-the uninterrupted run.  The config passed on resume is the one used (e.g. a larger budget); the
+carrier, counters and trajectory-id pool (:mod:`marl_atc.training.collection`).  ``resume=True``
+loads ``<run_dir>/last.pt`` (:meth:`Trainer.load_state_dict` applies all of it, building the
+collector on the stored episodes), trims CSV rows logged after it and appends; a run stopped
+after update ``k`` and resumed then reaches the checkpoint of one that never stopped, bit for
+bit (wall-time figures apart).  Not so for a checkpoint without that state (written before it
+existed, or by the Ray backend, whose envs live in its workers): the run then continues with
+fresh episodes from an env seeded with ``(seed, updates done)`` - deterministic, but not the
+uninterrupted run.  The config passed on resume is the one used (e.g. a larger budget); the
 networks must match, and a changed simulator or batch layout also starts fresh episodes.
+Without stored episodes to continue, the collector is built at the first RL update.
 
 Randomness: the simulator draws from its own ``SeedSequence([seed, ...])`` generators, torch
 from the run's own stream (:class:`~marl_atc.training.rng.TorchStream`, seeded with
@@ -47,6 +50,7 @@ import sys
 import time
 import warnings
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -54,7 +58,6 @@ import torch
 
 from marl_atc.checkpoint import load_checkpoint, save_checkpoint, training_checkpoint
 from marl_atc.rl import keys as K
-from marl_atc.training import builders
 from marl_atc.training.builders import (
     Modules,
     build_env,
@@ -66,11 +69,11 @@ from marl_atc.training.builders import (
     resolve_device,
     warm_start,
 )
-from marl_atc.training.collection import collection_state, restore_collection
+from marl_atc.training.collection import Collection
 from marl_atc.training.config import TrainConfig, config_to_dict
 from marl_atc.training.loggers import EpisodeTracker, log_scalars, make_logger, trim_csv_scalars
 from marl_atc.training.losses import compute_advantage, update
-from marl_atc.training.phases import Phase, periodic_phases_for, phases_for
+from marl_atc.training.phases import Phase, RunContext, periodic_phases_for, phases_for
 from marl_atc.training.rng import TorchStream
 
 __all__ = ["FINAL", "LAST", "Trainer", "train"]
@@ -93,11 +96,12 @@ def _fresh_counters() -> dict[str, Any]:
 
 
 class Trainer:
-    """A training run: env, collector, networks, loss, optimiser, logger, counters and budget.
+    """A training run: env, collection, networks, loss, optimiser, logger, counters and budget.
 
     Build it with :meth:`from_config` (which also resumes ``<run_dir>/last.pt``); :meth:`fit`
     runs the remaining phases and writes ``final.pt``; :meth:`state_dict` is the checkpoint
-    and :meth:`load_state_dict` continues from one.
+    and :meth:`load_state_dict` continues from one.  The phases see the run only through the
+    :class:`~marl_atc.training.phases.RunContext` the trainer hands them.
 
     Args:
         cfg: the job's config, with a concrete ``device`` (:func:`resolve_device`).
@@ -117,14 +121,14 @@ class Trainer:
         self.config_dict = config_to_dict(cfg)
         self.device = torch.device(cfg.device)
         self.modules, self.loss, self.optimizer = modules, loss, optimizer
-        self.env, self.env_maker = env, env_maker
         obs_dim, n_actions = obs_and_action_dims(env)
         self.actor_spec = {"obs_dim": obs_dim, "n_actions": n_actions}
+        self.collection = Collection(cfg, env, env_maker, modules.policy)
         self.rng = rng
         self.logger = logger
         self.counters = _fresh_counters()
         self.phases: list[Phase] = phases_for(cfg)
-        self.periodic = periodic_phases_for(cfg)
+        self.periodic: list[Phase] = periodic_phases_for(cfg)
         self.phases_done: list[str] = []
         self.anchor: torch.nn.Module | None = None      # training.anchor_kl_coef > 0
         t = cfg.training
@@ -133,12 +137,9 @@ class Trainer:
         self.episode_means: dict[str, float] = {}
         self.metrics: dict[str, float] = {}
         self.notes: list[str] = []                        # phase summaries for the last line
-        self.collector = None
-        self._batches = None
+        self._ctx: RunContext | None = None               # the phases' view, set by fit()
         self._bar = None
         self._tic = 0.0
-        self._pending_collection: dict[str, Any] | None = None
-        self._pending_rng: dict[str, Any] | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -177,8 +178,7 @@ class Trainer:
         if cfg.logger.backend == "csv":
             # Rows logged after the checkpoint resumed from (all rows of a run killed before
             # its first checkpoint, which this fresh start replaces).
-            trim_csv_scalars(run_dir, cfg.logger.exp_name,
-                             trainer.counters["updates"] if state else -(2**62))
+            trim_csv_scalars(run_dir, cfg.logger.exp_name, updates if state else -(2**62))
         trainer.logger = make_logger(cfg.logger, run_dir, trainer.config_dict)
         return trainer
 
@@ -186,12 +186,10 @@ class Trainer:
     def state_dict(self) -> dict[str, Any]:
         """The checkpoint of the run as it stands (:func:`marl_atc.checkpoint.training_checkpoint`):
         everything :meth:`load_state_dict` needs to continue exactly from here."""
-        collection = self._pending_collection
-        if self.collector is not None:
-            collection = collection_state(self.collector, self.env)
         resume: dict[str, Any] = {"phases_done": list(self.phases_done),
                                   "tracker": self.tracker.state_dict(),
                                   "episode_means": dict(self.episode_means)}
+        collection = self.collection.state_dict()
         if collection is not None:
             resume["collection"] = collection
         return training_checkpoint(
@@ -203,13 +201,13 @@ class Trainer:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Continue from checkpoint ``state`` (:meth:`state_dict`, or a checkpoint written
-        before the resume state existed: networks, optimiser, counters and RNG only).  Call
-        before :meth:`fit`; the data collection state is applied when collection starts."""
+        before the resume state existed: networks, optimiser, counters and RNG only), all of
+        it at once: with the collection state the collector is built here, on the stored
+        episodes.  Call before :meth:`fit`."""
         self.modules.actor_net.load_state_dict(state["actor"])
         self.modules.critic_net.load_state_dict(state["critic"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.counters = dict(state["counters"])
-        self.rng.set_state(state["rng"])
         if self.cfg.training.anchor_kl_coef > 0 and "anchor" in state:
             self.anchor = frozen_copy(self.modules.actor_net)
             self.anchor.load_state_dict(state["anchor"])
@@ -217,19 +215,26 @@ class Trainer:
         if resume is None:
             # Written before the resume state: every such checkpoint follows the imitation.
             self.phases_done = [p.name for p in self.phases if p.name == "imitation"]
-            return
+        else:
+            self._load_resume(resume, state["config"])
+        # Last: building the collector above drew actions from the stream (TorchRL probes the
+        # policy); the stopped run made that draw before its checkpoint, so the resumed
+        # stream goes on from the checkpoint's state.
+        self.rng.set_state(state["rng"])
+
+    def _load_resume(self, resume: dict[str, Any], stored_config: dict[str, Any]) -> None:
+        """The checkpoint's ``resume`` entry: phases done, episode statistics, collection."""
         self.phases_done = list(resume["phases_done"])
         self.tracker.load_state_dict(resume["tracker"])
         self.episode_means = dict(resume["episode_means"])
         collection = resume.get("collection")
-        if collection is not None and not self._same_collection_setup(state["config"]):
+        if collection is not None and not self._same_collection_setup(stored_config):
             warnings.warn("the simulator or batch settings differ from the checkpoint's: the "
-                          "resumed run starts fresh episodes", stacklevel=2)
+                          "resumed run starts fresh episodes", stacklevel=3)
             collection = None
-        self._pending_collection = collection
-        # Building the collector samples actions from the torch stream (TorchRL probes the
-        # policy), as the stopped run did before its checkpoint: the stream is set back after.
-        self._pending_rng = state["rng"] if collection is not None else None
+        if collection is not None:
+            with self.rng.active():
+                self.collection.load_state_dict(collection)
 
     def _same_collection_setup(self, stored: dict[str, Any]) -> bool:
         def part(config, path):
@@ -251,20 +256,14 @@ class Trainer:
         Summary keys: ``run_dir``, ``final_checkpoint``, ``counters`` and ``last_metrics`` (the
         last update's logged scalars).
         """
+        self._ctx = self._context()
         with self.rng.active():
             try:
-                for phase in self.phases:
-                    if phase.name in self.phases_done:
-                        continue
-                    if not phase.run(self):
-                        break
-                    self.phases_done.append(phase.name)
-                    if phase.checkpoint_after:
-                        self.save(LAST)      # a resumed run continues after this phase
+                self._run_phases()
                 self.save(LAST)
                 final = self.save(FINAL)
             finally:
-                self._stop_collection()
+                self._close()
         parts = [*self.notes, _rl_note(self.counters, self.cfg.training.critic_warmup_updates)]
         if self.metrics:
             parts.append(_summary(self.metrics))
@@ -273,6 +272,24 @@ class Trainer:
         return {"run_dir": str(self.run_dir), "final_checkpoint": str(final),
                 "counters": self.counters, "last_metrics": self.metrics}
 
+    def _context(self) -> RunContext:
+        return RunContext(cfg=self.cfg, modules=self.modules, logger=self.logger,
+                          notes=self.notes, counters=MappingProxyType(self.counters),
+                          update=self._update, budget_reached=self.budget_reached,
+                          ensure_anchor=self._ensure_anchor, pause=self._pause)
+
+    def _run_phases(self) -> None:
+        """Each phase of the schedule not done yet, in turn, until one is stopped by the
+        budget."""
+        for phase in self.phases:
+            if phase.name in self.phases_done:
+                continue
+            if not phase.run(self._ctx):
+                return
+            self.phases_done.append(phase.name)
+            if phase.checkpoint_after:
+                self.save(LAST)      # a resumed run continues after this phase
+
     def budget_reached(self) -> bool:
         """Whether the run's budget (episodes, updates or wall time) is spent."""
         t, c = self.cfg.training, self.counters
@@ -280,30 +297,47 @@ class Trainer:
                 or (t.max_updates is not None and c["updates"] >= t.max_updates)
                 or (t.max_wall_time_s is not None and c["wall_time_s"] >= t.max_wall_time_s))
 
-    def ensure_anchor(self) -> None:
-        """Freeze the KL anchor (``training.anchor_kl_coef > 0``) as the actor RL starts from,
-        unless a checkpoint gave it."""
+    def _ensure_anchor(self) -> None:
+        """The context's ``ensure_anchor``: freeze the KL anchor (``training.anchor_kl_coef >
+        0``) as the actor RL starts from, unless a checkpoint gave it."""
         if self.cfg.training.anchor_kl_coef > 0 and self.anchor is None:
             self.anchor = frozen_copy(self.modules.actor_net)
 
-    def pause(self, seconds: float) -> None:
-        """Count ``seconds`` of work between updates (an evaluation) in the run's wall time,
-        but not in the next update's throughput."""
+    def _pause(self, seconds: float) -> None:
+        """The context's ``pause``: count ``seconds`` of work between updates (an evaluation)
+        in the run's wall time, but not in the next update's throughput."""
         self.counters["wall_time_s"] += seconds
         self._tic += seconds
 
-    def update(self, actor_lr: float) -> dict[str, float]:
-        """Collect one batch and make one update with the actor's learning rate ``actor_lr``;
-        log it, run the periodic phases due, checkpoint when due; return its scalars."""
-        self._start_collection()
-        t, c = self.cfg.training, self.counters
-        batch = next(self._batches)
-        if batch.ndim > 2:  # Ray's sync collector may stack workers: [k, B, T]
-            batch = batch.flatten(0, -2)
-        batch = batch.to(self.device)
-        n_eps = self.tracker.update(batch)
-        airspace_steps = batch.numel()
-        aircraft_steps = int(batch.get(K.MASK_KEY).sum())
+    def _update(self, actor_lr: float) -> dict[str, float]:
+        """The context's ``update``: collect one ``[B, T]`` batch and make one update with the
+        actor's learning rate ``actor_lr``; log it with every phase's
+        :meth:`~marl_atc.training.phases.Phase.after_update` scalars, checkpoint when due;
+        return its scalars."""
+        self._start_updates()
+        batch = self.collection.next_batch().to(self.device)
+        n_eps = self.tracker.update(batch)              # before the reward scale: env units
+        airspace_steps, aircraft_steps = batch.numel(), int(batch.get(K.MASK_KEY).sum())
+        stats = self._learn(batch, actor_lr)
+        self.collection.sync_policy()
+        elapsed = self._count(n_eps, airspace_steps, aircraft_steps)
+        # Last finished episodes' means stay logged until newer episodes finish.
+        self.episode_means = self.tracker.pop_means() or self.episode_means
+        metrics = {**stats, **self.episode_means,
+                   "episodes": self.counters["episodes"],
+                   "aircraft_steps_per_s": aircraft_steps / elapsed,
+                   "airspace_steps_per_s": airspace_steps / elapsed,
+                   "mean_aircraft_present": aircraft_steps / airspace_steps}
+        for phase in (*self.phases, *self.periodic):
+            metrics.update(phase.after_update(self._ctx))
+        self.metrics = metrics
+        self._log_update(metrics)
+        return metrics
+
+    def _learn(self, batch, actor_lr: float) -> dict[str, float]:
+        """GAE and one A2C/PPO update on ``batch`` ``[B, T]`` (its rewards scaled in place by
+        ``training.reward_scale``); the loss scalars."""
+        t = self.cfg.training
         if t.reward_scale != 1.0:
             key = ("next", *K.REWARD_KEY)
             batch.set(key, batch.get(key) * t.reward_scale)
@@ -311,56 +345,40 @@ class Trainer:
         for group in self.optimizer.param_groups:
             if group.get("name") == "actor":
                 group["lr"] = actor_lr
-        stats = update(self.loss, self.optimizer, self.modules, batch, t)
-        self.collector.update_policy_weights_()
+        return update(self.loss, self.optimizer, self.modules, batch, t)
 
+    def _count(self, episodes: int, airspace_steps: int, aircraft_steps: int) -> float:
+        """Count one update of that many finished episodes and steps; its wall time in s."""
         toc = time.perf_counter()
         elapsed, self._tic = toc - self._tic, toc
+        c = self.counters
         c["updates"] += 1
-        c["episodes"] += n_eps
+        c["episodes"] += episodes
         c["frames"] += airspace_steps
         c["aircraft_steps"] += aircraft_steps
         c["wall_time_s"] += elapsed
-        # Last finished episodes' means stay logged until newer episodes finish.
-        self.episode_means = self.tracker.pop_means() or self.episode_means
-        metrics = {**stats, **self.episode_means,
-                   "episodes": c["episodes"],
-                   "aircraft_steps_per_s": aircraft_steps / elapsed,
-                   "airspace_steps_per_s": airspace_steps / elapsed,
-                   "mean_aircraft_present": aircraft_steps / airspace_steps}
-        for phase in self.periodic:
-            if phase.due(c["updates"]):
-                metrics.update(phase.run(self))
-        self.metrics = metrics
+        return elapsed
+
+    def _log_update(self, metrics: dict[str, float]) -> None:
+        """Log the update's scalars, move the progress bar, write ``last.pt`` when due."""
+        c = self.counters
         log_scalars(self.logger, metrics, c["updates"])
         self._show_progress()
         if c["updates"] % self.cfg.checkpoint_every == 0:
             self.save(LAST)
             log.info("update %d: %d episodes, %d aircraft-steps, %.0f s; %s", c["updates"],
                      c["episodes"], c["aircraft_steps"], c["wall_time_s"], _summary(metrics))
-        return metrics
 
-    # ------------------------------------------------------------------ collection
-    def _start_collection(self) -> None:
-        """Build the collector (and progress bar) on the first update; continue the stored
-        collection state of a resumed run."""
-        if self.collector is not None:
+    # ------------------------------------------------------------------ progress
+    def _start_updates(self) -> None:
+        """At the first update: start the collector (unless a resume started it), the
+        progress bar and the update clock.  Not earlier: TorchRL's probe of the policy as the
+        collector is built draws from the run's stream, after the imitation phase's draws."""
+        if self._bar is not None:
             return
         from tqdm.auto import tqdm
 
-        if self.cfg.training.collector_backend == "sync":
-            # Each batch is consumed within its update: the collector need not copy it.
-            self.collector = builders.build_collector(self.cfg, lambda: self.env,
-                                                      self.modules.policy, reuse_batch=True)
-        else:
-            self.env.close()
-            self.collector = builders.build_collector(self.cfg, self.env_maker,
-                                                      self.modules.policy)
-        if self._pending_collection is not None:
-            restore_collection(self.collector, self.env, self._pending_collection)
-            self.rng.set_state(self._pending_rng)
-            self._pending_collection = self._pending_rng = None
-        self._batches = iter(self.collector)
+        self.collection.start()
         unit, total = _progress_unit(self.cfg.training)
         # Non-interactive output (a log file, a cluster job): a line every 30 s, not a flood.
         interactive = sys.stderr.isatty()
@@ -382,13 +400,10 @@ class Trainer:
                                   crashes=f"{means.get('crashed_aircraft_per_episode', 0.0):.1f}",
                                   refresh=False)
 
-    def _stop_collection(self) -> None:
+    def _close(self) -> None:
         if self._bar is not None:
             self._bar.close()
-        if self.collector is not None:
-            self.collector.shutdown()
-        else:
-            self.env.close()
+        self.collection.close()
 
 
 def _resume_point(cfg: TrainConfig) -> dict[str, Any] | None:
