@@ -370,7 +370,7 @@ def test_departed_aircraft_are_observed_alone():
     gone = np.zeros_like(sim.present)
     gone[0, np.flatnonzero(sim.present[0])[:2]] = True
     before = spec.compute(sim)
-    sim.present &= ~gone                         # as if they had just left
+    sim.state.present &= ~gone                        # as if they had just left
     sim.pair_state.forget_derived()              # drop what was derived from the old state
     obs = spec.compute(sim, departed=gone)
     np.testing.assert_array_equal(obs[gone][:, :9], before[gone][:, :9])

@@ -55,7 +55,7 @@ def test_fork_steps_like_its_source_without_newcomers():
     assert fork.n_airspaces == 3 and fork.los_events.sum() == 0
     # the fork draws from generators of its own; given the source's, it must fly identically
     # (who loses control in a new conflict comes from them)
-    fork.rngs = [copy.deepcopy(src.rngs[b]) for b in index]
+    fork.state.rngs = [copy.deepcopy(src.rngs[b]) for b in index]
     for _ in range(60):
         a = rng.integers(0, 7, (2, src.n_slots))
         src.step(a)

@@ -8,7 +8,7 @@ import pytest
 from reference import loop_predicted_depth
 
 from marl_atc.baselines.simple import sim_nominal_actions
-from marl_atc.sim import BatchedAirspace, SimConfig
+from marl_atc.sim import BatchedAirspace, SimConfig, reward_step
 from marl_atc.sim.config import RewardConfig
 from marl_atc.sim.reward import at_goal, compute, predicted_threat, safety_cost
 
@@ -200,13 +200,13 @@ def test_present_pair_cpa_terms_equal_the_dense_computation(monkeypatch):
             t, mh, mz, _ = cpa_blocks(sim, cfg.airspace, cfg.cpa_lookahead_s)
             depth = predicted_threat(t, mh, mz, valid, cfg.airspace)
             sep = separation_potential(t, mh, mz, valid, cfg.airspace, rew)
-        groups = [c.view.slots for c in cpa_present(sim, sim.pair_state)]
+        groups = [c.view.slots for c in cpa_present(sim.state, sim.config)]
         assert max((g.n for g in groups), default=0) < sim.n_slots // 2
         seen_groups = max(seen_groups, len(groups))
-        got = present_pair_term(sim, sim.pair_state, lambda t, mh, mz, v: predicted_threat(
+        got = present_pair_term(sim.state, sim.config, lambda t, mh, mz, v: predicted_threat(
             t, mh, mz, v, cfg.airspace))
         assert np.array_equal(got, depth)
-        assert np.array_equal(sim._separation_potential()[p], sep[p])
+        assert np.array_equal(reward_step.separation_term(sim.state, sim.config)[p], sep[p])
         threats += np.count_nonzero(depth)
     assert threats > 0 and seen_groups > 1
 

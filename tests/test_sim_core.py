@@ -446,7 +446,7 @@ def test_env_copied_mid_episode_flies_on_like_the_original(copier, fixed_agents)
     for _ in range(5):
         env.step({a: int(rng.integers(7)) for a in env.agents})
     twin = pickle.loads(pickle.dumps(env)) if copier == "pickle" else copy.deepcopy(env)
-    assert twin.sim.x_m.base is twin.sim._fbuf                  # a view again, of the copy
+    assert twin.sim.x_m.base is twin.sim.state.fbuf             # a view again, of the copy
     for _ in range(40):
         if not env.agents:
             break

@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 
 import numpy as np
 import pytest
 
 from marl_atc.sim import BatchedAirspace, SimConfig
+from marl_atc.sim.pairs import PairState
 from marl_atc.sim.snapshot import restore, snapshot
+from marl_atc.sim.state import FORMAT_VERSION, SimState
 
 
 def _config(mode: str) -> SimConfig:
@@ -45,7 +48,9 @@ def _plain_leaves(tree) -> set[type]:
 
 
 def _state_arrays(sim: BatchedAirspace) -> dict[str, np.ndarray]:
-    return {k: v for k, v in sim.__getstate__().items() if isinstance(v, np.ndarray)}
+    state = sim.state
+    return {f.name: getattr(state, f.name) for f in dataclasses.fields(state)
+            if isinstance(getattr(state, f.name), np.ndarray)}
 
 
 @pytest.mark.parametrize("mode", ["training", "poisson"])
@@ -73,13 +78,34 @@ def test_restored_simulator_steps_like_the_original(mode):
     _run(sim, np.random.default_rng(2), 5)
     assert pickle.dumps(snap) == frozen
 
-def test_restore_refuses_another_batch_and_foreign_classes():
+def test_snapshot_lists_simstate_fields_with_a_format_version():
+    sim = BatchedAirspace(SimConfig(), n_airspaces=2)
+    sim.reset(seed=0)
+    snap = snapshot(sim)
+    assert snap["format"] == FORMAT_VERSION
+    assert list(snap["fields"]) == [f.name for f in dataclasses.fields(SimState)]
+    # no cache is stored: the pair state keeps its neighbour list, not its dense views
+    pair = snap["fields"]["pair_state"]["fields"]
+    assert not set(pair) & set(PairState.CACHES)
+
+
+def test_restore_refuses_another_batch_format_fields_and_foreign_classes():
     sim = BatchedAirspace(SimConfig(), n_airspaces=2)
     sim.reset(seed=0)
     snap = snapshot(sim)
     with pytest.raises(ValueError, match="airspaces"):
         restore(BatchedAirspace(SimConfig(), n_airspaces=3), snap)
-    forged = {"n_airspaces": 2, "state": {"kind": "object", "id": 0, "class": "os:system",
-                                          "state": None}}
-    with pytest.raises(ValueError, match="only hold classes of marl_atc.sim"):
+    # format 1: the raw attribute dict of the simulator before SimState
+    old = {"n_airspaces": 2, "state": {"kind": "dict", "id": 0, "items": []}}
+    with pytest.raises(ValueError, match="format 1.*reads format 2"):
+        restore(sim, old)
+    with pytest.raises(ValueError, match="format 7"):
+        restore(sim, {**snap, "format": 7})
+    short = {**snap, "fields": {k: v for k, v in snap["fields"].items() if k != "rngs"}}
+    with pytest.raises(ValueError, match=r"missing \['rngs'\]"):
+        restore(sim, short)
+    forged = {**snap, "fields": {**snap["fields"],
+                                 "log": {"kind": "object", "id": 999, "class": "system",
+                                         "fields": {}}}}
+    with pytest.raises(ValueError, match="may not hold a 'system'"):
         restore(sim, forged)

@@ -44,10 +44,10 @@ from pathlib import Path
 import numpy as np
 
 from marl_atc.sim.config import SimConfig
+from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.crashes import Crashes
 from marl_atc.sim.dynamics import apply_valid_actions
 from marl_atc.sim.external import FlownStep
-from marl_atc.sim.state import AirspaceState
 
 from .bluesky_export import GeoReference, aircraft_id, tas_to_cas
 from .metrics import RunRecord
@@ -137,7 +137,7 @@ class BlueSkyFlight:
             raise ValueError(f"sim_dt_s={self.sim_dt_s} must divide the decision step {dt_s}")
         return n
 
-    def _sync_traffic(self, sim: AirspaceState, slots: np.ndarray) -> np.ndarray:
+    def _sync_traffic(self, sim: BatchedAirspace, slots: np.ndarray) -> np.ndarray:
         """Make BlueSky's aircraft those of the mirror's ``slots`` of airspace 0 (delete the
         others, create the new ones at their mirror state); returns their BlueSky indices."""
         traf = self.bs.traf
@@ -168,7 +168,7 @@ class BlueSkyFlight:
         x, y = self.ref.to_xy(traf.lat[idx], traf.lon[idx])
         return np.stack([x, y, traf.alt[idx]], axis=-1)
 
-    def fly(self, sim: AirspaceState, actions: np.ndarray, acting: np.ndarray) -> FlownStep:
+    def fly(self, sim: BatchedAirspace, actions: np.ndarray, acting: np.ndarray) -> FlownStep:
         """One decision step of airspace 0 in BlueSky (module docstring, steps 1–4)."""
         if sim.n_airspaces != 1:
             raise ValueError(f"BlueSky flies one airspace at a time, got {sim.n_airspaces}")

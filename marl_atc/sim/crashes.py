@@ -20,7 +20,8 @@ from .kinematics import segment_min_distance
 from .pairs import Neighbours
 
 if TYPE_CHECKING:
-    from .state import AirspaceState
+    from .config import AirspaceConfig
+    from .state import SimState
 
 
 class Crashes(NamedTuple):
@@ -33,8 +34,8 @@ class Crashes(NamedTuple):
     j: np.ndarray
 
 
-def crashes(sim: AirspaceState, c: StepConstants, nl: Neighbours | None, motion: StepMotion,
-            acting: np.ndarray, x1: np.ndarray, y1: np.ndarray, z1: np.ndarray
+def crashes(sim: SimState, air: AirspaceConfig, c: StepConstants, nl: Neighbours | None,
+            motion: StepMotion, acting: np.ndarray, x1: np.ndarray, y1: np.ndarray, z1: np.ndarray
             ) -> Crashes | None:
     """The aircraft of ``acting`` ``[B, M]`` whose 3-D distance to another drops below
     ``crash_distance_m`` during the step flown as ``motion`` from the current state of
@@ -46,7 +47,6 @@ def crashes(sim: AirspaceState, c: StepConstants, nl: Neighbours | None, motion:
     A pair's relative position moves at most ``(v_i + v_j)`` m/s, so no point of the sampled
     polyline is closer than ``(|r0| + |r1| − (v_i + v_j)·dt)/2`` minus half a sample chord;
     pairs where that bound is at least ``crash_distance_m`` are not sampled."""
-    air = sim.config.airspace
     dt = air.decision_dt_s
     reach_h, reach_v = c.reach_h, c.reach_v
     m = sim.n_slots
@@ -100,3 +100,13 @@ def crashes(sim: AirspaceState, c: StepConstants, nl: Neighbours | None, motion:
     crashed[bs, is_] = True
     crashed[bs, js] = True
     return Crashes(crashed, bs, is_, js)
+
+
+def note_crashes(sim: SimState, hits: Crashes) -> SimState:
+    """Write each crashed aircraft's partner into ``crash_with`` and count the crashes per
+    airspace in ``crash_events``; returns ``sim``."""
+    bs, is_, js = hits.b, hits.i, hits.j
+    sim.crash_with[bs, is_] = sim.agent_id[bs, js]
+    sim.crash_with[bs, js] = sim.agent_id[bs, is_]
+    np.add.at(sim.crash_events, bs, 1)
+    return sim

@@ -23,7 +23,7 @@ import numpy as np
 from .crashes import Crashes
 
 if TYPE_CHECKING:
-    from .state import AirspaceState
+    from .core import BatchedAirspace
 
 __all__ = ["ExternalFlight", "FlownStep"]
 
@@ -45,7 +45,7 @@ class FlownStep:
 class ExternalFlight(Protocol):
     """Flies one decision step of the aircraft of an airspace batch somewhere else."""
 
-    def fly(self, sim: AirspaceState, actions: np.ndarray, acting: np.ndarray) -> FlownStep:
+    def fly(self, sim: BatchedAirspace, actions: np.ndarray, acting: np.ndarray) -> FlownStep:
         """Fly the step from the current state of ``sim``: ``actions`` int ``[B, M]`` are the
         actions that apply (0 where ignored: empty slots, uncontrollable aircraft), ``acting``
         bool ``[B, M]`` the aircraft that fly it (present in a running airspace)."""

@@ -294,8 +294,7 @@ class PresentView:
         # Only reached for attributes not set yet: gather a state array once, then keep it.
         if name not in PresentView._STATE:
             raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
-        value = self.slots.gather(getattr(self._sim, name))
-        setattr(self, name, value)
+        value = vars(self)[name] = self.slots.gather(getattr(self._sim, name))
         return value
 
     @cached_property

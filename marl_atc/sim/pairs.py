@@ -9,17 +9,17 @@ conflicts and applies the uncontrollable rule, and (optionally) the CPA predicti
 ``[B, M, M]`` views (:func:`~marl_atc.sim.kinematics.dense_geometry`) and the CPA of the
 present pairs (:func:`cpa_present`) are computed only on demand.
 
-The functions take the airspace as an :class:`~marl_atc.sim.state.AirspaceState` (its public
-arrays, read and updated in place), the state this module keeps between steps as a
-:class:`PairState` (the neighbour list, its age and the airspaces to rebuild, the nearest-C2
-norm, the caches of the dense views and of the CPA) and the step's
+The functions take the :class:`~marl_atc.sim.state.SimState` (its arrays, read and updated in
+place; what this module keeps between steps is its ``pair_state``, a :class:`PairState`: the
+neighbour list, its age and the airspaces to rebuild, the nearest-C2 norm, the caches of the
+dense views and of the CPA), the config and the step's
 :class:`~marl_atc.sim.constants.StepConstants`, all passed in by the core that owns them.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -33,8 +33,9 @@ from .kinematics import (
 )
 
 if TYPE_CHECKING:
+    from .config import SimConfig
     from .observation import PresentView
-    from .state import AirspaceState
+    from .state import SimState
 
 __all__ = ["NEIGHBOUR_SKIN_M", "Neighbours", "PairState", "PresentCPA", "cpa_present",
            "neighbours", "offdiag", "present_pair_term", "triu", "update_pairs"]
@@ -94,6 +95,10 @@ class PairState:
             for (``BatchedAirspace.hdist_m``); ``nearest_c2_norm``: ``[B, M]``, the same.
     """
 
+    #: fields derived from the state on demand: not state (a snapshot leaves them out)
+    CACHES: ClassVar[tuple[str, ...]] = ("present_pairs", "cpa", "hdist_m", "dz_abs_m",
+                                         "nearest_c2_norm")
+
     dirty: np.ndarray
     near: np.ndarray
     any_c2: bool = False
@@ -119,7 +124,7 @@ class PairState:
 
 
 # ------------------------------------------------------------------ neighbour list
-def neighbours(sim: AirspaceState, state: PairState, c: StepConstants,
+def neighbours(sim: SimState, state: PairState, c: StepConstants,
                spawned: np.ndarray | None, gone_any: bool) -> Neighbours:
     """The neighbour list of ``state``, made valid for the current positions: rebuilt in full
     every ``max_steps`` updates (or when slots or the config ``c`` changed), rebuilt for the
@@ -144,7 +149,7 @@ def neighbours(sim: AirspaceState, state: PairState, c: StepConstants,
     return state.neighbours
 
 
-def _add_newcomers(sim: AirspaceState, nl: Neighbours, spawned: np.ndarray,
+def _add_newcomers(sim: SimState, nl: Neighbours, spawned: np.ndarray,
                    radius_m: float) -> None:
     """Append the pairs of newly spawned aircraft (``spawned`` ``[B, M]``) within ``radius_m``
     (their slots have no entries: leavers are purged when they leave, and a freed slot is not
@@ -171,7 +176,7 @@ def _add_newcomers(sim: AirspaceState, nl: Neighbours, spawned: np.ndarray,
     nl.upper = np.concatenate([nl.upper, i < j, (j < i)[back]])
 
 
-def _rebuild_neighbours(sim: AirspaceState, state: PairState, need: np.ndarray | None,
+def _rebuild_neighbours(sim: SimState, state: PairState, need: np.ndarray | None,
                         key: tuple) -> None:
     """Rebuild the list of the airspaces in ``need`` ``[B]`` (all of them, and reset the age,
     when None or all True) from the current positions; clears ``state.dirty``."""
@@ -215,8 +220,8 @@ def _rebuild_neighbours(sim: AirspaceState, state: PairState, need: np.ndarray |
 
 
 # ------------------------------------------------------------------ geometry of one instant
-def update_pairs(sim: AirspaceState, state: PairState, c: StepConstants,
-                 spawned: np.ndarray | None, gone_any: bool = False) -> None:
+def update_pairs(sim: SimState, config: SimConfig, c: StepConstants,
+                 spawned: np.ndarray | None, gone_any: bool = False) -> SimState:
     """Pairwise geometry at the current instant; new conflicts and the uncontrollable rule.
 
     Evaluated on the neighbour list of ``state`` (``spawned``, ``gone_any``: see
@@ -224,8 +229,10 @@ def update_pairs(sim: AirspaceState, state: PairState, c: StepConstants,
     scattered from it (a pair outside the list is not in C1, hence not in C2).  Replaces
     ``sim.in_c1``, ``any_c1``, ``in_c2``, ``controllable`` and ``state.near`` /
     ``state.any_c2``, updates ``lock``, ``los_ever`` and the conflict counters in place and
-    drops what ``state`` derived from the previous positions."""
-    air = sim.config.airspace
+    drops what ``state`` (``sim.pair_state``) derived from the previous positions.  Returns
+    ``sim``."""
+    air = config.airspace
+    state = sim.pair_state
     b, m = sim.n_airspaces, sim.n_slots
     state.forget_derived()
     nl = neighbours(sim, state, c, spawned, gone_any)
@@ -276,11 +283,12 @@ def update_pairs(sim: AirspaceState, state: PairState, c: StepConstants,
         sim.controllable = sim.present & ~lock_any.reshape(b, m)
     else:
         sim.controllable = sim.present.copy()
-    if sim.config.track_predicted_conflicts:
-        _predict_conflicts(sim, state)
+    if config.track_predicted_conflicts:
+        _predict_conflicts(sim, state, config)
+    return sim
 
 
-def _new_conflicts(sim: AirspaceState, nl: Neighbours, new: np.ndarray) -> None:
+def _new_conflicts(sim: SimState, nl: Neighbours, new: np.ndarray) -> None:
     """Count new C2 entries (``new``: list entries with i < j) and make one member of each
     new pair uncontrollable."""
     m = sim.n_slots
@@ -314,11 +322,11 @@ def _new_conflicts(sim: AirspaceState, nl: Neighbours, new: np.ndarray) -> None:
         sim.lock[bb, own, other] = True
 
 
-def _predict_conflicts(sim: AirspaceState, state: PairState) -> None:
+def _predict_conflicts(sim: SimState, state: PairState, config: SimConfig) -> None:
     """State-based CPA (lookahead ``cpa_lookahead_s``) of every pair of present aircraft;
     counts new pairs whose predicted miss falls inside C2 (the IPR denominator).  The pair
     indices are cached per presence mask in ``state.present_pairs``."""
-    air = sim.config.airspace
+    air = config.airspace
     b, m = sim.n_airspaces, sim.n_slots
     pairs = state.present_pairs
     p = sim.present
@@ -339,7 +347,7 @@ def _predict_conflicts(sim: AirspaceState, state: PairState) -> None:
     # [P, 3] C-contiguous, as the dense original's last axis (einsum sums the same way)
     rel_p = np.ascontiguousarray(pair_delta(pos, fi, fj).T)
     rel_v = np.ascontiguousarray(pair_delta(vel, fi, fj).T)
-    _, miss = cpa_time_and_distance(rel_p, rel_v, sim.config.cpa_lookahead_s)
+    _, miss = cpa_time_and_distance(rel_p, rel_v, config.cpa_lookahead_s)
     pred = np.hypot(miss[:, 0], miss[:, 1]) < air.c2_radius_m
     pred &= np.abs(miss[:, 2]) < air.c2_half_height_m
     if not np.count_nonzero(pred):
@@ -364,7 +372,7 @@ class PresentCPA(NamedTuple):
     predicted: np.ndarray
 
 
-def cpa_present(sim: AirspaceState, state: PairState,
+def cpa_present(sim: SimState, config: SimConfig,
                 lookahead_s: float | None = None) -> list[PresentCPA]:
     """The CPA (lookahead ``lookahead_s``, default ``cpa_lookahead_s``) of every pair of
     present aircraft of the current state, one :class:`PresentCPA` per group of airspaces of
@@ -375,8 +383,9 @@ def cpa_present(sim: AirspaceState, state: PairState,
     are left out.  Computed once per state and lookahead and cached in ``state.cpa``: the
     predicted-separation potential, the predicted-intrusion cost and the observation's CPA
     features share it; :func:`update_pairs` drops it."""
+    state = sim.pair_state
     if lookahead_s is None:
-        lookahead_s = sim.config.cpa_lookahead_s
+        lookahead_s = config.cpa_lookahead_s
     if state.cpa is None:
         state.cpa = {}
     blocks = state.cpa.get(lookahead_s)
@@ -387,18 +396,18 @@ def cpa_present(sim: AirspaceState, state: PairState,
         for group in present_groups(sim.present):
             view = PresentView(sim, group)
             with np.errstate(invalid="ignore", divide="ignore"):   # padding: empty slots
-                blocks.append(PresentCPA(view, *cpa_blocks(view, sim.config.airspace,
+                blocks.append(PresentCPA(view, *cpa_blocks(view, config.airspace,
                                                            lookahead_s)))
         state.cpa[lookahead_s] = blocks
     return blocks
 
 
-def present_pair_term(sim: AirspaceState, state: PairState, term) -> np.ndarray:
+def present_pair_term(sim: SimState, config: SimConfig, term) -> np.ndarray:
     """``[B, M]``: ``term(t_cpa_s, miss_h_m, miss_z_m, valid) -> [B_g, P]`` of every group of
     :func:`cpa_present` (``valid``: ``PresentSlots.pair_valid``) scattered into its slots, 0
     in empty slots (which have no pair)."""
     out = np.zeros(sim.present.shape)
-    for cpa in cpa_present(sim, state):
+    for cpa in cpa_present(sim, config):
         group = cpa.view.slots
         with np.errstate(invalid="ignore", divide="ignore"):   # padding holds stale values
             group.scatter_into(out, term(cpa.t_cpa_s, cpa.miss_h_m, cpa.miss_z_m,

@@ -49,13 +49,14 @@ class RecordLog:
     (cleared with :meth:`clear` when an airspace resets)."""
 
     def __init__(self, n_airspaces: int):
-        # per airspace: (column blocks of one note, lo, hi) — that airspace's columns lo:hi
-        self._parts: list[list[tuple[tuple[np.ndarray, ...], int, int]]] = [
+        # per airspace: (column blocks of one note, lo, hi) — that airspace's columns lo:hi;
+        # the blocks of one note are shared by the airspaces it covers (a snapshot keeps that)
+        self.parts: list[list[tuple[tuple[np.ndarray, ...], int, int]]] = [
             [] for _ in range(n_airspaces)]
 
     def clear(self, b: int) -> None:
         """Forget the records of airspace ``b`` (a new episode starts there)."""
-        self._parts[b] = []
+        self.parts[b] = []
 
     def note(self, gone: np.ndarray, crashed: np.ndarray, exited: np.ndarray,
              goal: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, bbuf: np.ndarray,
@@ -74,12 +75,12 @@ class RecordLog:
         # bs is sorted: one slice per airspace
         cuts = (bs[1:] != bs[:-1]).nonzero()[0] + 1
         for lo, hi in zip([0, *cuts], [*cuts, bs.size], strict=True):
-            self._parts[int(bs[lo])].append((chunk, lo, hi))
+            self.parts[int(bs[lo])].append((chunk, lo, hi))
 
     def finished(self, b: int) -> np.ndarray:
         """Structured array (``RECORD_DTYPE``) of every aircraft noted for airspace ``b`` since
         its last :meth:`clear`, in the order they left."""
-        parts = self._parts[b]
+        parts = self.parts[b]
         if not parts:
             return np.zeros(0, RECORD_DTYPE)
         cols = [np.concatenate([chunk[k][..., lo:hi] for chunk, lo, hi in parts], axis=-1)

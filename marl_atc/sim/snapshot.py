@@ -1,69 +1,103 @@
-"""A simulator's whole state as plain data, and back: what a training checkpoint stores so that a
+"""A simulator's state as plain data, and back: what a training checkpoint stores so that a
 resumed run continues mid-episode exactly where it stopped.
 
-:func:`snapshot` takes what pickling a :class:`~marl_atc.sim.BatchedAirspace` takes (its
-``__getstate__``: every state array, the traffic queues, the finished-aircraft records, the
-pair module's state and caches, each airspace's numpy generator) and writes it as nested
-plain containers, numbers, strings and numpy arrays - no pickled objects - so that a file
-holding it can be loaded without running code (``torch.load(weights_only=True)`` once the
-arrays are stored as tensors).  :func:`restore` writes such a snapshot into a simulator built
-from the same config, and the two then step identically, bit for bit.
+:func:`snapshot` stores the :class:`~marl_atc.sim.state.SimState` of a simulator by its field
+list (``dataclasses.fields(SimState)``), with the format version
+:data:`~marl_atc.sim.state.FORMAT_VERSION`, as nested plain containers, numbers, strings and
+numpy arrays — no pickled objects — so that a file holding it can be loaded without running code
+(``torch.load(weights_only=True)`` once the arrays are stored as tensors).  :func:`restore`
+writes such a snapshot into a simulator built from the same config, and the two then step
+identically, bit for bit.  Nothing but the state is stored: the config, the traffic mode, the
+step's constants and every cache come from the simulator restored into.
 
-Left out: the config and the traffic mode built from it (``config``, ``traffic_mode``): they
-come from the simulator restored into, whose config must equal the snapshot's source.
-
-Encoding: ``None``, ``bool``, ``int``, ``float`` and ``str`` stay as they are, ``list`` stays a
-list; everything else is a dict with the key ``"kind"``:
+Encoding: ``None``, ``bool``, ``int``, ``float`` and ``str`` stay as they are; everything else
+is a dict with the key ``"kind"``:
 
 * ``array``: a numpy array (``data``, a copy); ``scalar``: a numpy scalar (``data``, 0-d);
-* ``tuple`` / ``dict``: ``items`` (a dict's as ``[key, value]`` pairs, keys encoded too);
+* ``list`` / ``tuple`` / ``dict``: ``items`` (a dict's as ``[key, value]`` pairs);
 * ``rng``: a numpy ``Generator`` (``state``: its bit generator's state dict);
-* ``object``: an instance of a class of :mod:`marl_atc.sim` (``class``: module and name;
-  ``state``: its attribute dict, or ``items`` for a named tuple) - only this package's classes
-  are ever rebuilt, and without calling their constructors;
-* ``ref``: the ``id``-th object already encoded (shared references stay shared, as in pickle).
+* ``object``: one of the state's own types (:data:`_TYPES`, by name), with its ``fields``
+  (a dataclass: its fields less its ``CACHES``);
+* ``ref``: the ``id``-th object already encoded (shared references stay shared, as in pickle:
+  the record log's blocks are shared by the airspaces of one note).
+
+A snapshot of another format version — format 1 was the simulator's raw attribute dict, before
+``SimState`` — is refused with a :class:`ValueError` that says so.
 """
 
 from __future__ import annotations
 
-import importlib
+import dataclasses
 from typing import Any
 
 import numpy as np
 
 from .core import BatchedAirspace
+from .pairs import Neighbours, PairState
+from .records import RecordLog
+from .state import FORMAT_VERSION, SimState
+from .traffic import SpawnQueue
 
 __all__ = ["restore", "snapshot"]
 
-#: ``__getstate__`` entries that a snapshot does not hold (rebuilt from the config).
-_FROM_CONFIG = ("config", "traffic_mode")
-#: The only package whose classes :func:`_decode` rebuilds.
-_PACKAGE = "marl_atc.sim."
 _PRIMITIVES = (type(None), bool, int, float, str)
+#: The only classes a snapshot holds besides numpy's, by name.
+_TYPES = {cls.__name__: cls for cls in (SpawnQueue, RecordLog, PairState, Neighbours)}
+_FIELDS = tuple(f.name for f in dataclasses.fields(SimState))
 
 
 def snapshot(sim: BatchedAirspace) -> dict[str, Any]:
     """The state of ``sim`` as plain data (see the module docstring); ``sim`` is not changed
     and the snapshot shares no array with it."""
-    state = {k: v for k, v in sim.__getstate__().items() if k not in _FROM_CONFIG}
-    return {"n_airspaces": sim.n_airspaces, "state": _Encoder().encode(state)}
+    enc = _Encoder()
+    return {"format": FORMAT_VERSION, "n_airspaces": sim.n_airspaces,
+            "fields": {name: enc.encode(getattr(sim.state, name)) for name in _FIELDS}}
 
 
 def restore(sim: BatchedAirspace, snap: dict[str, Any]) -> None:
     """Put ``sim`` in the state of :func:`snapshot` ``snap`` (taken from a simulator of the same
-    config; ``sim`` keeps its own config and traffic mode).
+    config; ``sim`` keeps its own config, traffic mode and caches).
 
     Raises:
-        ValueError: ``snap`` is of another number of airspaces, or not a snapshot.
+        ValueError: ``snap`` is of another format version or number of airspaces, its field
+            list is not :class:`~marl_atc.sim.state.SimState`'s, or it is not a snapshot.
     """
+    if not isinstance(snap, dict):
+        raise ValueError(f"not a simulator snapshot: a {type(snap).__name__}")
+    version = snap.get("format", 1 if "state" in snap else None)
+    if version != FORMAT_VERSION:
+        raise ValueError(f"the simulator snapshot is of format {version!r}; this version reads "
+                         f"format {FORMAT_VERSION} (format 1 was saved before the simulator kept "
+                         "its state as SimState): a checkpoint that holds it cannot resume "
+                         "mid-episode here; start the run again, or initialise from its weights")
     if snap.get("n_airspaces") != sim.n_airspaces:
         raise ValueError(f"the snapshot holds {snap.get('n_airspaces')!r} airspaces, the "
                          f"simulator {sim.n_airspaces}")
-    state = _Decoder().decode(snap["state"])
-    if not isinstance(state, dict):
-        raise ValueError("not a simulator snapshot (its state is not a dict)")
-    kept = {k: v for k, v in sim.__getstate__().items() if k in _FROM_CONFIG}
-    sim.__setstate__({**state, **kept})
+    stored = snap.get("fields", {})
+    if set(stored) != set(_FIELDS):
+        missing, extra = sorted(set(_FIELDS) - set(stored)), sorted(set(stored) - set(_FIELDS))
+        raise ValueError(f"the snapshot's fields are not SimState's: missing {missing}, "
+                         f"unknown {extra}")
+    dec = _Decoder()
+    sim.state = SimState(**{name: dec.decode(stored[name]) for name in _FIELDS})
+    sim._c = sim._consts()
+
+
+def _fields_of(obj: Any) -> dict[str, Any]:
+    """What a snapshot keeps of one of :data:`_TYPES`."""
+    if isinstance(obj, RecordLog):
+        return {"parts": obj.parts}
+    caches = getattr(obj, "CACHES", ())
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.name not in caches}
+
+
+def _rebuild(cls: type, values: dict[str, Any]) -> Any:
+    """An instance of one of :data:`_TYPES` from :func:`_fields_of`'s values."""
+    if cls is RecordLog:
+        log = RecordLog(0)
+        log.parts = values["parts"]
+        return log
+    return cls(**values)
 
 
 class _Encoder:
@@ -91,22 +125,16 @@ class _Encoder:
             return {"kind": "scalar", "data": np.asarray(obj).copy()}
         if isinstance(obj, np.random.Generator):
             return {"kind": "rng", "state": obj.bit_generator.state}
-        if isinstance(obj, list):
-            return {"kind": "list", "items": [self.encode(v) for v in obj]}
-        if type(obj) is tuple:
-            return {"kind": "tuple", "items": [self.encode(v) for v in obj]}
+        if type(obj) in (list, tuple):
+            return {"kind": type(obj).__name__, "items": [self.encode(v) for v in obj]}
         if type(obj) is dict:
             return {"kind": "dict", "items": [[self.encode(k), self.encode(v)]
                                               for k, v in obj.items()]}
-        cls = type(obj)
-        name = f"{cls.__module__}:{cls.__qualname__}"
-        if not cls.__module__.startswith(_PACKAGE):
-            raise TypeError(f"cannot store a {name} as plain data")
-        if isinstance(obj, tuple):          # a named tuple of this package
-            return {"kind": "object", "class": name, "items": [self.encode(v) for v in obj]}
-        own = getattr(cls, "__getstate__", None) is not getattr(object, "__getstate__", None)
-        state = obj.__getstate__() if own else dict(vars(obj))
-        return {"kind": "object", "class": name, "state": self.encode(state)}
+        name = type(obj).__name__
+        if _TYPES.get(name) is not type(obj):
+            raise TypeError(f"a simulator snapshot cannot hold a {type(obj).__qualname__}")
+        return {"kind": "object", "class": name,
+                "fields": {k: self.encode(v) for k, v in _fields_of(obj).items()}}
 
 
 class _Decoder:
@@ -139,26 +167,12 @@ class _Decoder:
             out.update((self.decode(k), self.decode(v)) for k, v in data["items"])
             return out
         if kind == "object":
-            return self._object(data)
+            cls = _TYPES.get(data["class"])
+            if cls is None:
+                raise ValueError(f"a simulator snapshot may not hold a {data['class']!r}")
+            values = {k: self.decode(v) for k, v in data["fields"].items()}
+            return self._keep(data, _rebuild(cls, values))
         raise ValueError(f"not a simulator snapshot entry: kind {kind!r}")
-
-    def _object(self, data: dict[str, Any]) -> Any:
-        module, _, qualname = data["class"].partition(":")
-        if not module.startswith(_PACKAGE):
-            raise ValueError(f"a snapshot may only hold classes of {_PACKAGE[:-1]}, not "
-                             f"{data['class']}")
-        cls: Any = importlib.import_module(module)
-        for part in qualname.split("."):
-            cls = getattr(cls, part)
-        if "items" in data:                  # a named tuple
-            return self._keep(data, cls._make(self.decode(v) for v in data["items"]))
-        obj = self._keep(data, cls.__new__(cls))
-        state = self.decode(data["state"])
-        if getattr(cls, "__setstate__", None) is not None:
-            obj.__setstate__(state)
-        else:
-            vars(obj).update(state)
-        return obj
 
     def _keep(self, data: dict[str, Any], obj: Any) -> Any:
         self.objects[data["id"]] = obj
