@@ -47,11 +47,40 @@ def crashes(sim: SimState, air: AirspaceConfig, c: StepConstants, nl: Neighbours
     A pair's relative position moves at most ``(v_i + v_j)`` m/s, so no point of the sampled
     polyline is closer than ``(|r0| + |r1| − (v_i + v_j)·dt)/2`` minus half a sample chord;
     pairs where that bound is at least ``crash_distance_m`` are not sampled."""
-    dt = air.decision_dt_s
-    reach_h, reach_v = c.reach_h, c.reach_v
     m = sim.n_slots
+    cand = _candidate_pairs(sim, c, nl)
+    if cand is None:
+        return None
+    fi, fj, r0 = cand
+    af = acting.reshape(-1)
+    keep = af[fi] & af[fj]
+    n_sub = max(1, int(np.ceil(air.decision_dt_s / air.tick_s - 1e-9)))
+    if np.count_nonzero(keep):
+        keep &= _may_touch(air, motion, x1, y1, z1, fi, fj, r0, n_sub)
+    if not np.count_nonzero(keep):
+        return None
+    fi, fj = fi[keep], fj[keep]
+    hit = _sampled_hits(air, motion, fi, fj, n_sub)
+    if not np.count_nonzero(hit):
+        return None
+    crashed = np.zeros(acting.shape, bool)
+    bs = fi[hit] // m
+    is_, js = fi[hit] - bs * m, fj[hit] - bs * m
+    crashed[bs, is_] = True
+    crashed[bs, js] = True
+    return Crashes(crashed, bs, is_, js)
+
+
+def _candidate_pairs(sim: SimState, c: StepConstants, nl: Neighbours | None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The pairs ``i < j`` close enough at the step's start to meet within it: their flat
+    slot indices ``fi, fj`` (``b·M + slot``) and start distances ``r0`` (m), each ``[K]``, in
+    ``(b, i, j)`` order; None when the neighbour list proves there are none."""
+    m = sim.n_slots
+    # The list only holds the pairs within its build reach less the skin the aircraft may have
+    # flown since, so it answers for a crash reach no larger than that.
     if (nl is not None and nl.hd is not None and nl.key[0] == m
-            and reach_h <= nl.key[1] - NEIGHBOUR_SKIN_M):
+            and c.reach_h <= nl.key[1] - NEIGHBOUR_SKIN_M):
         near = nl.hd < c.reach_h0
         if not np.count_nonzero(near):
             return None
@@ -61,29 +90,43 @@ def crashes(sim: SimState, air: AirspaceConfig, c: StepConstants, nl: Neighbours
         e = e[np.argsort(nl.f[e], kind="stable")]    # (b, i, j) order, as np.nonzero
         fi, fj = nl.row[e], nl.col[e]
         r0 = np.sqrt(nl.hd[e] ** 2 + nl.dz[e] ** 2)
-    else:  # no list yet, or a reconfigured reach: the dense original
-        hd, dz = sim.hdist_m, sim.dz_abs_m
-        bs, is_, js = np.nonzero((hd < reach_h) & (dz < reach_v))
-        up = is_ < js
-        bs, is_, js = bs[up], is_[up], js[up]
-        fi, fj = bs * m + is_, bs * m + js
-        r0 = np.sqrt(hd[bs, is_, js] ** 2 + dz[bs, is_, js] ** 2)
-    af = acting.reshape(-1)
-    keep = af[fi] & af[fj]
-    n_sub = max(1, int(np.ceil(dt / air.tick_s - 1e-9)))
-    if np.count_nonzero(keep):
-        x1f, y1f, z1f = x1.reshape(-1), y1.reshape(-1), z1.reshape(-1)
-        r1 = np.sqrt((x1f[fj] - x1f[fi]) ** 2 + (y1f[fj] - y1f[fi]) ** 2
-                     + (z1f[fj] - z1f[fi]) ** 2)
-        vf = motion.speed_mps.reshape(-1)
-        travel = (vf[fi] + vf[fj]) * dt
-        bound = 0.5 * (r0 + r1 - travel) - 0.5 * travel / n_sub - 1.0
-        keep &= bound < air.crash_distance_m
-    if not np.count_nonzero(keep):
-        return None
-    fi, fj = fi[keep], fj[keep]
+        return fi, fj, r0
+    # no list yet, or a reconfigured reach: the dense original
+    hd, dz = sim.hdist_m, sim.dz_abs_m
+    bs, is_, js = np.nonzero((hd < c.reach_h) & (dz < c.reach_v))
+    up = is_ < js
+    bs, is_, js = bs[up], is_[up], js[up]
+    fi, fj = bs * m + is_, bs * m + js
+    r0 = np.sqrt(hd[bs, is_, js] ** 2 + dz[bs, is_, js] ** 2)
+    return fi, fj, r0
+
+
+def _may_touch(air: AirspaceConfig, motion: StepMotion, x1: np.ndarray, y1: np.ndarray,
+               z1: np.ndarray, fi: np.ndarray, fj: np.ndarray, r0: np.ndarray, n_sub: int
+               ) -> np.ndarray:
+    """``[K]`` bool: the candidate pairs ``fi, fj`` (start distance ``r0`` ``[K]``, end
+    positions ``x1, y1, z1`` ``[B, M]``) whose sampled track may come within
+    ``crash_distance_m`` (the bound of :func:`crashes`; sampling only these is the cost
+    saved)."""
+    dt = air.decision_dt_s
+    x1f, y1f, z1f = x1.reshape(-1), y1.reshape(-1), z1.reshape(-1)
+    r1 = np.sqrt((x1f[fj] - x1f[fi]) ** 2 + (y1f[fj] - y1f[fi]) ** 2
+                 + (z1f[fj] - z1f[fi]) ** 2)
+    vf = motion.speed_mps.reshape(-1)
+    travel = (vf[fi] + vf[fj]) * dt
+    # a metre of slack: the bound only decides what to skip, so erring low is always safe
+    bound = 0.5 * (r0 + r1 - travel) - 0.5 * travel / n_sub - 1.0
+    return bound < air.crash_distance_m
+
+
+def _sampled_hits(air: AirspaceConfig, motion: StepMotion, fi: np.ndarray, fj: np.ndarray,
+                  n_sub: int) -> np.ndarray:
+    """``[K]`` bool: the pairs ``fi, fj`` ``[K]`` whose tracks, sampled at the ``n_sub + 1``
+    tick instants of the step and joined by straight segments, come within
+    ``crash_distance_m`` (segment CPA, so a fast pass between two ticks is not missed)."""
     n_pairs = fi.size
-    t = np.linspace(0.0, dt, n_sub + 1)
+    t = np.linspace(0.0, air.decision_dt_s, n_sub + 1)
+    # both aircraft of every pair in one position_at call: the i ends first, then the j ends
     both = np.concatenate([fi, fj])
     sub = StepMotion(**{k: getattr(motion, k).reshape(-1)[both][:, None]
                         for k in motion.__dataclass_fields__})
@@ -91,15 +134,7 @@ def crashes(sim: SimState, air: AirspaceConfig, c: StepConstants, nl: Neighbours
     track = np.stack([x, y, z], axis=-1)       # [2·n_pairs, n_sub + 1, 3] (m)
     rel = track[n_pairs:] - track[:n_pairs]
     d_min = segment_min_distance(rel[:, :-1], rel[:, 1:]).min(axis=1)
-    hit = d_min < air.crash_distance_m
-    if not np.count_nonzero(hit):
-        return None
-    crashed = np.zeros(acting.shape, bool)
-    bs = fi[hit] // m
-    is_, js = fi[hit] - bs * m, fj[hit] - bs * m
-    crashed[bs, is_] = True
-    crashed[bs, js] = True
-    return Crashes(crashed, bs, is_, js)
+    return d_min < air.crash_distance_m
 
 
 def note_crashes(sim: SimState, hits: Crashes) -> SimState:

@@ -428,9 +428,20 @@ def fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.
     # 3. the last piece: straight (rate 0, sinc(0) = 1) at the commanded speed
     chord = speed_cmd_mps * (dt - t2)
     xy = np.add(xy, chord * unit, out=xy if out_xy is None else out_xy)
-    x1, y1 = xy[EAST], xy[NORTH]
     if out is None:
         out = (None,) * 5
+    x1, y1 = _place_xy(xy, out[:2], out_xy)
+    results = _place_results(snap_to_commands(motion, times, rt, alt_cmd_m, heading_cmd_deg,
+                                              dt, active), out[2:], x_m.shape)
+    return (motion, x1, y1, *results)
+
+
+def _place_xy(xy: np.ndarray, out: tuple[np.ndarray | None, ...], out_xy: np.ndarray | None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """``(x1, y1)`` ``[...]`` of :func:`fly_step` from the end positions ``xy`` ``[2, ...]``:
+    views of ``xy`` when it already is the caller's ``out_xy`` (or no ``out`` array is
+    given), else copied into the caller's ``out = (x1, y1)`` arrays."""
+    x1, y1 = xy[EAST], xy[NORTH]
     if out_xy is None:
         if out[0] is not None:
             np.copyto(out[0], x1)
@@ -438,14 +449,22 @@ def fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.
         if out[1] is not None:
             np.copyto(out[1], y1)
             y1 = out[1]
+    return x1, y1
+
+
+def _place_results(values: tuple[np.ndarray, ...], out: tuple[np.ndarray | None, ...],
+                   shape: tuple[int, ...]) -> list[np.ndarray]:
+    """``[z1, heading1, vz1]`` of :func:`fly_step` from :func:`snap_to_commands`' ``values``:
+    copied into the caller's ``out`` arrays where given, else the values themselves, the 0-d
+    zero ``vz1`` of a step without unfinished phases spread to ``shape``, so that every
+    result is per aircraft."""
     results = []
-    for value, target in zip(snap_to_commands(motion, times, rt, alt_cmd_m, heading_cmd_deg,
-                                              dt, active), out[2:], strict=True):
+    for value, target in zip(values, out, strict=True):
         if target is None:
             if value is _C0:
-                value = np.zeros(x_m.shape)
+                value = np.zeros(shape)
             target = value
         else:
             np.copyto(target, value)
         results.append(target)
-    return (motion, x1, y1, *results)
+    return results

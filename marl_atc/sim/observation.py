@@ -406,64 +406,102 @@ def dense_intruder_features(sim, air: AirspaceConfig, k: int, kind: str = "basic
     out = np.zeros((b, m, k, len(names)))
     if kk > 0:
         hd = sim.hdist_m
-        if kind != "basic":
-            t_cpa, miss_h, miss_z, pred = blocks.cpa
-            # Three tiers (absent aircraft have hd = inf and stay last): predicted C2 intrusions
-            # by time to CPA; other approaching aircraft by how close their CPA comes
-            # (max(miss_h/R_C2, |miss_z|/H_C2) >= 1: just-resolved conflicts first, which a
-            # resolver must keep watching); then diverging ones by distance.
-            closeness = np.minimum(np.maximum(miss_h / air.c2_radius_m,
-                                              np.abs(miss_z) / air.c2_half_height_m), 999.0)
-            key = np.where(t_cpa > 0.0, closeness, 1000.0 + hd / air.c1_radius_m)
-            key = np.where(pred, t_cpa / lookahead_s - 10.0, key)
-            key = np.where(np.isfinite(hd), key, np.inf)
-        else:
-            key = hd
+        key = hd if kind == "basic" else _threat_key(air, blocks.cpa, hd, lookahead_s)
         order = np.argsort(key, axis=-1, kind="stable")[..., :kk]      # [B, M, kk]
         dist = np.take_along_axis(hd, order, axis=-1)
         valid = np.isfinite(dist)
-
-        rows = np.arange(b)[:, None, None]
-
-        def rel(values):
-            return values[rows, order] - values[..., None]
-
-        vx, vy = horizontal_velocity(sim.speed_mps, sim.heading_deg)
-        vmax2 = 2.0 * air.speed_max_mps
-        cols = [rel(sim.x_m) / air.c1_radius_m, rel(sim.y_m) / air.c1_radius_m,
-                rel(sim.z_m) / air.c1_half_height_m, rel(vx) / vmax2, rel(vy) / vmax2,
-                np.where(valid, dist, 0.0) / air.c1_radius_m, valid.astype(float)]
-        if kind != "basic":
-            def pick(block):
-                return np.take_along_axis(block, order, axis=-1)
-
-            c = CPA_MISS_CLIP
-            cols += [pick(t_cpa) / lookahead_s,
-                     np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
-                     np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
-        if kind in ("cpa_goal", "cpa_goal_body"):
-            _, g_h, g_z = blocks.goal
-            cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, c),
-                     np.clip(pick(g_z) / air.c2_half_height_m, -c, c)]
-        if kind == "cpa_goal_body":
-            # unit vectors of the own track (along) and of its right-hand normal (cross)
-            h = np.deg2rad(sim.heading_deg)[..., None]
-            ux, uy = np.sin(h), np.cos(h)
-            dx, dy = rel(sim.x_m), rel(sim.y_m)
-            dvx, dvy = rel(vx), rel(vy)
-            t = pick(t_cpa)
-            mx, my = extrapolate(dx, dvx, t), extrapolate(dy, dvy, t)
-
-            def frame(ex, ey, scale, clip=None):
-                a, r = (ex * ux + ey * uy) / scale, (ex * uy - ey * ux) / scale
-                return [a, r] if clip is None else [np.clip(a, -clip, clip),
-                                                    np.clip(r, -clip, clip)]
-
-            cols += frame(dx, dy, air.c1_radius_m) + frame(dvx, dvy, vmax2) \
-                + frame(mx, my, air.c2_radius_m, c)
+        cols = _intruder_columns(sim, air, blocks, kind, _Chosen(order), dist, valid)
         block = np.stack(cols, axis=-1)
         out[:, :, :kk] = np.where(valid[..., None], block, 0.0)
     return out.reshape(b, m, k * len(names))
+
+
+def _threat_key(air: AirspaceConfig, cpa: tuple, hd: np.ndarray, lookahead_s: float
+                ) -> np.ndarray:
+    """``[B, M, M]`` sort key of the CPA kinds' intruders (ascending = shown first), from the
+    ``cpa_blocks`` ``cpa`` and the horizontal distances ``hd`` ``[B, M, M]``."""
+    t_cpa, miss_h, miss_z, pred = cpa
+    # Three tiers (absent aircraft have hd = inf and stay last): predicted C2 intrusions
+    # by time to CPA; other approaching aircraft by how close their CPA comes
+    # (max(miss_h/R_C2, |miss_z|/H_C2) >= 1: just-resolved conflicts first, which a
+    # resolver must keep watching); then diverging ones by distance.
+    closeness = np.minimum(np.maximum(miss_h / air.c2_radius_m,
+                                      np.abs(miss_z) / air.c2_half_height_m), 999.0)
+    key = np.where(t_cpa > 0.0, closeness, 1000.0 + hd / air.c1_radius_m)
+    key = np.where(pred, t_cpa / lookahead_s - 10.0, key)
+    return np.where(np.isfinite(hd), key, np.inf)
+
+
+class _Chosen:
+    """The intruders shown to each aircraft: ``order`` ``[B, M, K]``, their slots, nearest or
+    most threatening first."""
+
+    def __init__(self, order: np.ndarray) -> None:
+        self.order = order
+        self.rows = np.arange(order.shape[0])[:, None, None]
+
+    def rel(self, values: np.ndarray) -> np.ndarray:
+        """``[B, M, K]``: each chosen intruder's entry of ``values`` ``[B, M]`` minus the own
+        aircraft's."""
+        return values[self.rows, self.order] - values[..., None]
+
+    def pick(self, block: np.ndarray) -> np.ndarray:
+        """``[B, M, K]``: the chosen intruders' entries of the pair block ``block``
+        ``[B, M, M]``."""
+        return np.take_along_axis(block, self.order, axis=-1)
+
+
+def _intruder_columns(sim, air: AirspaceConfig, blocks: PairBlocks, kind: str,
+                      chosen: _Chosen, dist: np.ndarray, valid: np.ndarray
+                      ) -> list[np.ndarray]:
+    """The ``intruder_feature_names(kind)`` columns, each ``[B, M, K]``, of the ``chosen``
+    intruders (``dist`` their horizontal distance, ``valid`` whether finite, ``[B, M, K]``);
+    invalid entries are masked by the caller."""
+    vx, vy = horizontal_velocity(sim.speed_mps, sim.heading_deg)
+    vmax2 = 2.0 * air.speed_max_mps
+    rel = chosen.rel
+    cols = [rel(sim.x_m) / air.c1_radius_m, rel(sim.y_m) / air.c1_radius_m,
+            rel(sim.z_m) / air.c1_half_height_m, rel(vx) / vmax2, rel(vy) / vmax2,
+            np.where(valid, dist, 0.0) / air.c1_radius_m, valid.astype(float)]
+    if kind == "basic":
+        return cols
+    t_cpa, miss_h, miss_z, _ = blocks.cpa
+    pick, c = chosen.pick, CPA_MISS_CLIP
+    cols += [pick(t_cpa) / blocks.lookahead_s,
+             np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
+             np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
+    if kind in ("cpa_goal", "cpa_goal_body"):
+        _, g_h, g_z = blocks.goal
+        cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, c),
+                 np.clip(pick(g_z) / air.c2_half_height_m, -c, c)]
+    if kind == "cpa_goal_body":
+        cols += _body_columns(sim, air, chosen, vx, vy, t_cpa)
+    return cols
+
+
+def _body_columns(sim, air: AirspaceConfig, chosen: _Chosen, vx: np.ndarray, vy: np.ndarray,
+                  t_cpa: np.ndarray) -> list[np.ndarray]:
+    """The 6 ``BODY_FEATURES`` columns ``[B, M, K]`` of the ``chosen`` intruders, from the
+    velocities ``vx, vy`` ``[B, M]`` and the CPA times ``t_cpa`` ``[B, M, M]``."""
+    # unit vectors of the own track (along) and of its right-hand normal (cross)
+    h = np.deg2rad(sim.heading_deg)[..., None]
+    ux, uy = np.sin(h), np.cos(h)
+    dx, dy = chosen.rel(sim.x_m), chosen.rel(sim.y_m)
+    dvx, dvy = chosen.rel(vx), chosen.rel(vy)
+    t = chosen.pick(t_cpa)
+    mx, my = extrapolate(dx, dvx, t), extrapolate(dy, dvy, t)
+    return (_heading_frame(dx, dy, ux, uy, air.c1_radius_m)
+            + _heading_frame(dvx, dvy, ux, uy, 2.0 * air.speed_max_mps)
+            + _heading_frame(mx, my, ux, uy, air.c2_radius_m, CPA_MISS_CLIP))
+
+
+def _heading_frame(ex: np.ndarray, ey: np.ndarray, ux: np.ndarray, uy: np.ndarray,
+                   scale: float, clip: float | None = None) -> list[np.ndarray]:
+    """``[along, cross]`` ``[B, M, K]``: the east/north vector ``ex, ey`` in the own frame
+    of unit track ``(ux, uy)`` ``[B, M, 1]`` (cross positive to the right), / ``scale``,
+    clipped to ``±clip`` when given."""
+    a, r = (ex * ux + ey * uy) / scale, (ex * uy - ey * ux) / scale
+    return [a, r] if clip is None else [np.clip(a, -clip, clip), np.clip(r, -clip, clip)]
 
 
 def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",

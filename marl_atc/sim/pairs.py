@@ -231,17 +231,39 @@ def update_pairs(sim: SimState, config: SimConfig, c: StepConstants,
     ``state.any_c2``, updates ``lock``, ``los_ever`` and the conflict counters in place and
     drops what ``state`` (``sim.pair_state``) derived from the previous positions.  Returns
     ``sim``."""
-    air = config.airspace
     state = sim.pair_state
-    b, m = sim.n_airspaces, sim.n_slots
     state.forget_derived()
     nl = neighbours(sim, state, c, spawned, gone_any)
+    hd, dz = _list_geometry(sim, nl)
+    _scatter_c1(sim, nl, c, hd, dz)
+    in_c2, k2 = _scatter_c2(sim, config, nl, c, hd, dz)
+    locked = _locked_rows(sim, config, nl, in_c2, k2)
+    sim.in_c2 = in_c2
+    _set_controllable(sim, locked)
+    if config.track_predicted_conflicts:
+        _predict_conflicts(sim, state, config)
+    return sim
+
+
+def _list_geometry(sim: SimState, nl: Neighbours) -> tuple[np.ndarray, np.ndarray]:
+    """``(hd, dz)`` ``[E]``: horizontal distance and absolute altitude difference (m) of each
+    entry of the neighbour list ``nl``, also kept on ``nl`` (the crash check of the next step
+    reads them there instead of recomputing)."""
     pos = sim.positions_m.reshape(3, -1)
     d = pair_delta(pos, nl.row, nl.col)        # [x, y, z]_j − [x, y, z]_i
     sq = d[:2] * d[:2]                         # rows of the XYZ stack: x, y | z
     hd = np.sqrt(sq[0] + sq[1])
     dz = np.abs(d[2])
     nl.hd, nl.dz = hd, dz
+    return hd, dz
+
+
+def _scatter_c1(sim: SimState, nl: Neighbours, c: StepConstants, hd: np.ndarray,
+                dz: np.ndarray) -> None:
+    """Replace ``sim.in_c1`` ``[B, M, M]`` and ``sim.any_c1`` ``[B, M]`` from the list
+    entries' geometry ``hd, dz`` ``[E]`` (every C1 pair is on the list, so the rest is
+    False)."""
+    b, m = sim.n_airspaces, sim.n_slots
     c1 = hd < c.c1_r
     c1 &= dz < c.c1_h
     in_c1 = np.zeros((b, m, m), bool)
@@ -250,6 +272,17 @@ def update_pairs(sim: SimState, config: SimConfig, c: StepConstants,
     any_c1[nl.row[c1]] = True
     sim.in_c1 = in_c1
     sim.any_c1 = any_c1.reshape(b, m)
+
+
+def _scatter_c2(sim: SimState, config: SimConfig, nl: Neighbours, c: StepConstants,
+                hd: np.ndarray, dz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The C2 pairs of the list entries' geometry ``hd, dz`` ``[E]``: returns the new
+    ``in_c2`` ``[B, M, M]`` (not yet stored: ``sim.in_c2`` still holds the previous step's,
+    which tells the new conflicts apart) and the C2 entries ``k2`` ``[K]``.  Counts the new
+    conflicts, marks ``los_ever`` and sets ``state.near`` / ``state.any_c2``."""
+    air = config.airspace
+    state = sim.pair_state
+    b, m = sim.n_airspaces, sim.n_slots
     # norm = max(d/R, |dz|/H) < 1  ⇔  d < R and |dz| < H  (exact for a correctly rounded /)
     c2 = hd < c.c2_r
     c2 &= dz < c.c2_h
@@ -262,6 +295,8 @@ def update_pairs(sim: SimState, config: SimConfig, c: StepConstants,
                                                    dz[k2] / air.c2_half_height_m))
         new = k2[~sim.in_c2.reshape(-1)[f2] & nl.upper[k2]]
         if new.size:
+            # before los_ever is marked: it tells a pair's first loss of separation ever
+            # (los_pairs) from a repeated one
             _new_conflicts(sim, nl, new)
         in_c2.reshape(-1)[f2] = True
         sim.los_ever.reshape(-1)[f2] = True
@@ -269,23 +304,32 @@ def update_pairs(sim: SimState, config: SimConfig, c: StepConstants,
     # reward reads it), +inf elsewhere.
     state.near = near.reshape(b, m)
     state.any_c2 = k2.size > 0
-    if not air.uncontrollable_permanent:
+    return in_c2, k2
+
+
+def _locked_rows(sim: SimState, config: SimConfig, nl: Neighbours, in_c2: np.ndarray,
+                 k2: np.ndarray):
+    """Flat slot indices (``b·M + i``, with repeats; ``()`` when none) of the aircraft that
+    the uncontrollable rule locks now.  Unless locks are permanent, ``sim.lock`` ``[B, M, M]``
+    is first released on the pairs that left C2 (``in_c2``, the new C2 matrix)."""
+    m = sim.n_slots
+    if not config.airspace.uncontrollable_permanent:
         sim.lock &= in_c2
-        # every lock now sits on a C2 pair, i.e. on an entry of k2
-        locked = nl.row[k2[sim.lock.reshape(-1)[nl.f[k2]]]] if k2.size else ()
-    else:
-        locked = sim.lock.reshape(-1).nonzero()[0] // m if np.count_nonzero(sim.lock) \
-            else ()
-    sim.in_c2 = in_c2
+        # every lock now sits on a C2 pair, i.e. on an entry of k2: look only at those
+        return nl.row[k2[sim.lock.reshape(-1)[nl.f[k2]]]] if k2.size else ()
+    return sim.lock.reshape(-1).nonzero()[0] // m if np.count_nonzero(sim.lock) else ()
+
+
+def _set_controllable(sim: SimState, locked) -> None:
+    """Replace ``sim.controllable`` ``[B, M]``: present and not among the flat slot indices
+    ``locked`` (of :func:`_locked_rows`)."""
+    b, m = sim.n_airspaces, sim.n_slots
     if len(locked):
         lock_any = np.zeros(b * m, bool)
         lock_any[locked] = True
         sim.controllable = sim.present & ~lock_any.reshape(b, m)
     else:
         sim.controllable = sim.present.copy()
-    if config.track_predicted_conflicts:
-        _predict_conflicts(sim, state, config)
-    return sim
 
 
 def _new_conflicts(sim: SimState, nl: Neighbours, new: np.ndarray) -> None:
