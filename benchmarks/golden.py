@@ -26,6 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from marl_atc.sim import BatchedAirspace, SimConfig, observations  # noqa: E402
+from marl_atc.task import Task  # noqa: E402
 
 STATE = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "vz_mps", "alt_cmd_m",
          "heading_cmd_deg", "phi", "nearest_c2_norm", "agent_id", "pair_id", "n_actions",
@@ -125,22 +126,29 @@ def _small_workloads():
 
 def run_workload(cfg, b, seed, steps):
     sim = BatchedAirspace(cfg, n_airspaces=b)
+    task = Task()                       # the paper's reward, over the state after each step
     sim.reset(seed=seed)
+    task.sync(sim)
     rng = np.random.default_rng(seed + 1)
     frames = []
     for t in range(steps):
         acts = rng.integers(0, 7, size=(b, 256))[:, :sim.n_slots]
+        task.begin_step(sim)
         res = sim.step(acts)
-        frame = {f"s.{k}": np.array(getattr(sim, k)) for k in STATE}
-        frame.update({f"r.{k}": np.array(getattr(res, k)) for k in RESULT})
+        reward = task.rewards(sim, res)
+        frame = {f"s.{k}": np.array(task.phi if k == "phi" else getattr(sim, k)) for k in STATE}
+        frame.update({f"r.{k}": np.array(reward if k == "reward" else getattr(res, k))
+                      for k in RESULT})
         frame["obs"] = observations(sim, cfg.airspace, 4)
         frame["mask"] = sim.action_mask()
         frame["adj"] = np.stack(sim.adjacency())
         frames.append(frame)
         if sim.done.all():
             sim.reset(mask=sim.done)
+            task.sync(sim)
         elif t % 97 == 50 and b > 1:
             sim.reset(mask=np.arange(b) == 0)
+            task.sync(sim)
     recs = [sim.finished_records(i) for i in range(b)]
     return frames, recs
 

@@ -21,11 +21,10 @@ defaults:
 # run belongs to, 1.0 = 1300 flights/day, stored in the checkpoint; training traffic is the
 # `traffic` group's, by default the paper's scenario).
 run_dir: ${hydra:runtime.output_dir}
-sim:
-  reward:
-    # One discount factor: the shaping F = γΦ(s') − Φ(s) uses the learner's γ, so setting
-    # training.gamma sets both (a different sim.reward.gamma is rejected).
-    gamma: ${training.gamma}
+reward:
+  # One discount factor: the task's shaping F = γΦ(s') − Φ(s) uses the learner's γ, so setting
+  # training.gamma sets both (a different reward.gamma is rejected).
+  gamma: ${training.gamma}
 
 hydra:
   # Variants are looked up in conf/variant/ (the paper's and the best recipe's stages), then in

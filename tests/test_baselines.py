@@ -23,7 +23,7 @@ from marl_atc.baselines.mvp import conflict_matrix, nearest_action
 from marl_atc.models import GraphNet, ModelConfig
 from marl_atc.sim import BatchedAirspace, ObsSpec, SimConfig, obs_dim
 from marl_atc.sim.core import OUTCOME_EXIT
-from marl_atc.sim.reward import at_goal
+from marl_atc.sim.goal import at_goal
 
 
 def ac(x, y, heading, z=8000.0, speed=230.0, pair=0, dz=None, ds=None, dh=None, t=0.0):

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from marl_atc.sim import layout, records
-from marl_atc.sim.config import RewardConfig
-from marl_atc.sim.reward import RewardConstants, compute
+from marl_atc.task.config import RewardConfig
+from marl_atc.task.reward import RewardConstants, compute
 
 
 def test_named_rows_name_the_rows_they_slice():

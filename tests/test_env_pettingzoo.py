@@ -105,7 +105,8 @@ def test_flat_overrides_reach_the_sub_configs_and_leave_config_untouched():
                        c2_radius_m=9000, gamma=0.9)
     cfg = env.config
     assert (cfg.traffic.mode, cfg.traffic.density, env.obs.n_intruders) == ("poisson", 1.5, 3)
-    assert (cfg.airspace.c2_radius_m, cfg.reward.gamma) == (9000.0, 0.9)
+    assert (cfg.airspace.c2_radius_m, env.task.reward.gamma) == (9000.0, 0.9)
+    assert not hasattr(cfg, "reward")             # the reward is the task's, not the simulator's
     assert base.traffic.mode == "training"
     assert env.observation_space("aircraft_0").shape == (9 + 7 * 3,)
     # The plain-data form (RLlib's env_config, pettingzoo.make) builds the same spec.

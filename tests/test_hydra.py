@@ -167,32 +167,32 @@ def test_reward_group_paper_is_the_default_and_safety_composes():
     """``reward=paper`` (the default) is RewardConfig(); ``reward=safety`` sets the safety
     terms, equal to what the reward ranking check loads; a variant still overrides on top."""
     from marl_atc.evaluation.reward_ranking import reward_config
-    from marl_atc.sim.config import RewardConfig
+    from marl_atc.task import RewardConfig
 
-    assert compose_train().sim.reward == RewardConfig()
+    assert compose_train().reward == RewardConfig()
     assert compose_train("reward=paper") == compose_train()
     cfg = compose_train("reward=safety")
-    assert cfg.sim.reward == reward_config("safety", conf_dir=CONF / "reward")
-    assert cfg.sim.reward.safety and cfg.sim.reward.los_penalty < 0
+    assert cfg.reward == reward_config("safety", conf_dir=CONF / "reward")
+    assert cfg.reward.safety and cfg.reward.los_penalty < 0
     sep = compose_unchecked("reward=safety", "training=grid", "variant=dagger_cpa6_rl_sep")
-    assert sep.sim.reward.predicted_conflict_potential == 2.0
-    assert sep.sim.reward.predicted_penalty == cfg.sim.reward.predicted_penalty
+    assert sep.reward.predicted_conflict_potential == 2.0
+    assert sep.reward.predicted_penalty == cfg.reward.predicted_penalty
 
 
 @pytest.mark.parametrize("override, named", [
-    ("sim.reward.los_penatly=-5", "los_penatly"),
+    ("reward.los_penatly=-5", "los_penatly"),
     ("reward=safty", "safty"),
 ])
 def test_reward_typo_fails_at_compose(override, named):
     with pytest.raises(ConfigCompositionException) as err:
-        compose_train("reward=safety", override) if override.startswith("sim.") \
+        compose_train("reward=safety", override) if override.startswith("reward.") \
             else compose_train(override)
     assert named in str(err.value) + str(err.value.__cause__)
 
 
 def test_reward_safety_wrong_sign_is_rejected():
     with pytest.raises(ValueError, match="los_penalty"):
-        compose_train("reward=safety", "sim.reward.los_penalty=100")
+        compose_train("reward=safety", "reward.los_penalty=100")
 
 
 def test_variant_equals_the_overrides_of_its_exploratory_run():
@@ -263,10 +263,11 @@ def test_each_variant_is_named_after_its_file(name):
 
 def test_one_discount_factor_sets_the_shaping_gamma():
     cfg = compose_train("training.gamma=0.95")
-    assert cfg.sim.reward.gamma == cfg.training.gamma == 0.95
+    assert cfg.reward.gamma == cfg.training.gamma == 0.95
     cfg.validate()
-    with pytest.raises(ValueError, match="sim.reward.gamma"):
-        compose_train("training.gamma=0.95", "sim.reward.gamma=0.9").validate()
+    with pytest.raises(ValueError, match="reward.gamma"):
+        compose_train("training.gamma=0.95", "reward.gamma=0.9").validate()
+    assert not hasattr(cfg.sim, "reward")   # the reward is the task's, not the simulator's
 
 
 def test_avoid_fast_batches_the_avoidance_recipe_differently_and_nothing_else():

@@ -11,11 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tasked import TaskedSim
 
 from marl_atc.baselines import make_policy
 from marl_atc.evaluation.protocol import fly, fly_sim
 from marl_atc.sim import AirspaceConfig, BatchedAirspace, SimConfig, TrafficConfig
 from marl_atc.sim.traffic import SPAWN_FIELDS, load_scenario, scenario_sources, traffic_mode
+from marl_atc.task import Task
 
 STATE = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "vz_mps", "alt_cmd_m",
          "heading_cmd_deg", "phi", "pair_id", "n_actions", "n_conflicts", "present",
@@ -102,8 +104,8 @@ SEEDS = [5, 17, 5, 99]
 def test_each_airspace_flies_as_a_single_airspace_simulator_of_its_scenario():
     """The batch needs more than 16 slots (the 24-aircraft scenario), the others do not: slot
     growth of the batch must not change any airspace."""
-    batched = BatchedAirspace(scenario_config(SCENARIOS), len(SCENARIOS))
-    singles = [BatchedAirspace(scenario_config(s), 1) for s in SCENARIOS]
+    batched = TaskedSim(BatchedAirspace(scenario_config(SCENARIOS), len(SCENARIOS)))
+    singles = [TaskedSim(BatchedAirspace(scenario_config(s), 1)) for s in SCENARIOS]
     batched.reset(seeds=SEEDS)
     for sim, seed in zip(singles, SEEDS, strict=True):
         sim.reset(seeds=[seed])
@@ -188,12 +190,12 @@ def test_fly_sim_on_a_caller_built_simulator_equals_fly(compute_nominal):
     seeds = [3, 4, 3]
     steps_a, steps_b, prog_a, prog_b = [], [], [], []
     want = fly(make_policy("nominal"), cfg, seeds, compute_nominal=compute_nominal,
-               on_step=lambda sim, res: steps_a.append(res.reward.sum()),
-               progress=prog_a.append)
+               on_step=lambda sim, res, r: steps_a.append(r.sum()),
+               progress=prog_a.append, task=Task())
     sim = BatchedAirspace(cfg, len(seeds))
     got = fly_sim(make_policy("nominal"), sim, seeds, compute_nominal=compute_nominal,
-                  on_step=lambda sim, res: steps_b.append(res.reward.sum()),
-                  progress=prog_b.append)
+                  on_step=lambda sim, res, r: steps_b.append(r.sum()),
+                  progress=prog_b.append, task=Task())
     assert len(got) == len(want) == 3 and steps_a == steps_b and prog_a == prog_b == [1] * 40
     for k, (g, w) in enumerate(zip(got, want, strict=True)):
         assert_runs_equal(g, w, f"airspace {k}")

@@ -19,7 +19,7 @@ from marl_atc.evaluation.reward_ranking import (
     reward_label,
 )
 from marl_atc.sim import BatchedAirspace, SimConfig
-from marl_atc.sim.config import RewardConfig
+from marl_atc.task import RewardConfig, Task, TaskConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf" / "reward"
@@ -36,17 +36,22 @@ def short_day():
 def loop_return(name, reward, hours, density, seed):
     """The plain reference: fly one airspace, add every reward paid to an aircraft present at
     the step's start, one slot at a time."""
-    cfg = day_config(density, hours * 3600.0, base=SimConfig(reward=reward))
+    cfg = day_config(density, hours * 3600.0, base=SimConfig())
     sim = BatchedAirspace(cfg, 1)
+    task = Task(TaskConfig(reward=reward))
     sim.reset(seeds=[seed])
+    task.sync(sim)
     policy = make_policy(name)
     policy.reset(sim, [seed])
     total = 0.0
     while not sim.done.all():
-        res = sim.step(policy.act(sim, None))
-        for i in range(res.reward.shape[1]):
+        actions = policy.act(sim, None)
+        task.begin_step(sim)
+        res = sim.step(actions)
+        r = task.rewards(sim, res)
+        for i in range(r.shape[1]):
             if res.was_present[0, i]:
-                total += float(res.reward[0, i])
+                total += float(r[0, i])
     return total / int(sim.n_spawned[0]), int(sim.los_events[0]), int(sim.crash_events[0])
 
 
@@ -104,7 +109,7 @@ def test_reward_config_presets_and_overrides():
     assert reward_label(RewardConfig()) == "paper"
     safety = reward_config("safety", conf_dir=CONF)
     assert safety.safety and safety.los_penalty < 0 and safety.goal_reward > 0
-    cp = reward_config(None, ["conflict_penalty=-50", "sim.reward.gamma=0.95"])
+    cp = reward_config(None, ["conflict_penalty=-50", "reward.gamma=0.95"])
     assert (cp.conflict_penalty, cp.gamma) == (-50.0, 0.95)
     assert reward_label(cp) == "conflict_penalty=-50.0, gamma=0.95"
     assert reward_config(CONF / "safety.yaml") == safety

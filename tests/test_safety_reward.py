@@ -6,11 +6,13 @@ import math
 import numpy as np
 import pytest
 from reference import loop_predicted_depth
+from tasked import TaskedSim
 
 from marl_atc.baselines.simple import sim_nominal_actions
-from marl_atc.sim import BatchedAirspace, SimConfig, reward_step
-from marl_atc.sim.config import RewardConfig
-from marl_atc.sim.reward import at_goal, compute, predicted_threat, safety_cost
+from marl_atc.sim import BatchedAirspace, SimConfig
+from marl_atc.sim.goal import at_goal
+from marl_atc.task import RewardConfig, terms
+from marl_atc.task.reward import compute, predicted_threat, safety_cost
 
 SAFETY = dict(los_penalty=-100.0, intrusion_penalty=-10.0, predicted_penalty=-3.0)
 
@@ -75,12 +77,13 @@ def test_core_safety_reward_against_loop(permanent, grow):
     rew_kw = dict(crash_penalty=-500.0)
     sims = []
     for extra in ({}, SAFETY):
-        cfg = SimConfig(reward=RewardConfig(**rew_kw, **extra))
+        cfg = SimConfig()
         cfg.airspace.uncontrollable_permanent = permanent
         if grow:
             cfg.initial_slots = 2
             cfg.traffic.mode, cfg.traffic.density = "poisson", 3.0
-        sims.append(BatchedAirspace(cfg, n_airspaces=2))
+        sims.append(TaskedSim(BatchedAirspace(cfg, n_airspaces=2),
+                              RewardConfig(**rew_kw, **extra)))
     paper, safe = sims
     for s in sims:
         s.reset(seed=5)
@@ -124,7 +127,7 @@ def test_core_safety_reward_against_loop(permanent, grow):
                 seen["uncontrollable"] += (not r1.was_controllable[b, i]) and cost[b, i] < 0
         in_c2 = safe.nearest_c2_norm < 1.0
         ref = compute(goal, in_c2, r1.was_controllable, phi_before, safe.phi,
-                      safe.config.reward, crashed=r1.crashed, safety=cost,
+                      safe.reward_config, crashed=r1.crashed, safety=cost,
                       was_present=r1.was_present)
         np.testing.assert_allclose(r1.reward, ref, atol=1e-9)
         if safe.done.any():
@@ -139,13 +142,13 @@ def test_los_penalty_once_per_entry_for_both_aircraft():
     every step inside C2 both pay intrusion_penalty·(1 − d/R_C2), also the one made
     uncontrollable (whose paper reward is 0)."""
     def sim_with(reward):
-        cfg = SimConfig(reward=reward)
+        cfg = SimConfig()
         cfg.traffic.mode = "scenario"
         cfg.traffic.scenario = [
             {"x_m": -15_000.0 + dx, "y_m": 0.0, "z_m": 8000.0, "heading_deg": h,
              "speed_mps": 230.0, "desired_alt_m": 8000.0, "desired_speed_mps": 230.0,
              "desired_heading_deg": h} for dx, h in ((0.0, 90.0), (30_000.0, 270.0))]
-        sim = BatchedAirspace(cfg, n_airspaces=1)
+        sim = TaskedSim(BatchedAirspace(cfg, n_airspaces=1), reward)
         sim.reset(seed=0)
         return sim
 
@@ -178,12 +181,12 @@ def test_present_pair_cpa_terms_equal_the_dense_computation(monkeypatch):
     from marl_atc.sim import compact
     from marl_atc.sim.observation import cpa_blocks
     from marl_atc.sim.pairs import cpa_present, present_pair_term
-    from marl_atc.sim.reward import separation_potential
+    from marl_atc.task.reward import separation_potential
 
     monkeypatch.setattr(compact, "GROUP_PAIRS", 0.0)     # every distinct count apart
 
     rew = RewardConfig(**SAFETY, predicted_conflict_potential=0.5, predicted_margin=2.0)
-    cfg = SimConfig(reward=rew, initial_slots=128, grow_slots=False)
+    cfg = SimConfig(initial_slots=128, grow_slots=False)
     cfg.traffic.mode, cfg.traffic.density = "poisson", 2.0
     sim = BatchedAirspace(cfg, n_airspaces=6)
     sim.reset(seed=2)
@@ -206,7 +209,7 @@ def test_present_pair_cpa_terms_equal_the_dense_computation(monkeypatch):
         got = present_pair_term(sim.state, sim.config, lambda t, mh, mz, v: predicted_threat(
             t, mh, mz, v, cfg.airspace))
         assert np.array_equal(got, depth)
-        assert np.array_equal(reward_step.separation_term(sim.state, sim.config)[p], sep[p])
+        assert np.array_equal(terms.separation_term(sim.state, sim.config, rew)[p], sep[p])
         threats += np.count_nonzero(depth)
     assert threats > 0 and seen_groups > 1
 
@@ -221,11 +224,12 @@ def test_efficiency_terms_against_loop(grow):
     eff = dict(maneuver_penalty=-0.5, exit_penalty=-7.0)
     sims = []
     for extra in ({}, eff):
-        cfg = SimConfig(reward=RewardConfig(crash_penalty=-500.0, **SAFETY, **extra))
+        cfg = SimConfig()
         cfg.traffic.mode, cfg.traffic.density = "poisson", 3.0
         if grow:
             cfg.initial_slots = 2
-        sims.append(BatchedAirspace(cfg, n_airspaces=2))
+        sims.append(TaskedSim(BatchedAirspace(cfg, n_airspaces=2),
+                              RewardConfig(crash_penalty=-500.0, **SAFETY, **extra)))
     base, eff_sim = sims
     for s in sims:
         s.reset(seed=3)

@@ -6,9 +6,11 @@ import math
 import numpy as np
 import pytest
 from reference import loop_predicted_depth
+from tasked import TaskedSim
 
 from marl_atc.sim import OUTCOME_CRASH, BatchedAirspace, SimConfig
-from marl_atc.sim.reward import goal_distance_steps
+from marl_atc.sim.goal import goal_distance_steps
+from marl_atc.task import RewardConfig
 
 
 def ac(x, y, heading, z=8000.0, speed=230.0, t=0.0, des=None, pair=None):
@@ -21,11 +23,12 @@ def ac(x, y, heading, z=8000.0, speed=230.0, t=0.0, des=None, pair=None):
     return d
 
 
-def scenario_sim(aircraft, **sim_kw):
+def scenario_sim(aircraft, reward=None, **sim_kw):
+    """One airspace of ``aircraft`` under the task of ``reward`` (default the paper's)."""
     cfg = SimConfig(**sim_kw)
     cfg.traffic.mode = "scenario"
     cfg.traffic.scenario = aircraft
-    sim = BatchedAirspace(cfg, n_airspaces=1)
+    sim = TaskedSim(BatchedAirspace(cfg, n_airspaces=1), reward)
     sim.reset(seed=0)
     return sim
 
@@ -218,8 +221,7 @@ def test_reward_c1_only_has_zero_potential():
 def test_reward_c1_goal_potential_option():
     """``c1_potential="goal"``: a C1-only neighbour leaves Φ = −k·(goal distance) in place, and
     the core's inlined Φ equals ``reward.potential``."""
-    from marl_atc.sim.config import RewardConfig
-    from marl_atc.sim.reward import potential
+    from marl_atc.task.reward import potential
 
     sim = scenario_sim([ac(0, 0, 0.0, des={"desired_heading_deg": 20.0}), ac(20_000, 0, 0.0)],
                        reward=RewardConfig(c1_potential="goal"))
@@ -227,7 +229,7 @@ def test_reward_c1_goal_potential_option():
     assert sim.phi[0, 0] == pytest.approx(-0.1 * 4)
     near = np.full((1, sim.n_slots), 2.0)
     ref = potential(np.array([[4.0, 0.0]]), near[:, :2], sim.any_c1[:, :2],
-                    sim.controllable[:, :2], sim.config.reward)
+                    sim.controllable[:, :2], sim.reward_config)
     np.testing.assert_allclose(sim.phi[:, :2], ref)
     res = sim.step(noop(sim))
     # one step flown at the commanded (current) heading: no progress, so F = (γ − 1)·Φ
@@ -238,7 +240,7 @@ def test_reward_c1_goal_potential_option():
 
 def test_reward_shaping_off():
     sim = scenario_sim([ac(0, 0, 0.0, des={"desired_alt_m": 8300.0})])
-    sim.config.reward.shaping = False
+    sim.reward_config.shaping = False
     res = sim.step(noop(sim))
     assert res.reward[0, 0] == 0.0
 
@@ -256,9 +258,9 @@ def _trajectory(sim, steps, seed):
 
 def test_batched_core_equals_single_airspaces():
     seeds = [10, 11, 12]
-    batch = BatchedAirspace(SimConfig(), n_airspaces=3)
+    batch = TaskedSim(BatchedAirspace(SimConfig(), n_airspaces=3))
     batch.reset(seeds=seeds)
-    singles = [BatchedAirspace(SimConfig(), n_airspaces=1) for _ in seeds]
+    singles = [TaskedSim(BatchedAirspace(SimConfig(), n_airspaces=1)) for _ in seeds]
     for s, sd in zip(singles, seeds, strict=True):
         s.reset(seeds=[sd])
     for _ in range(300):
@@ -275,7 +277,7 @@ def test_batched_core_equals_single_airspaces():
 
 def test_same_seed_same_trajectory_other_seed_differs():
     def run(seed):
-        sim = BatchedAirspace(SimConfig(), n_airspaces=2)
+        sim = TaskedSim(BatchedAirspace(SimConfig(), n_airspaces=2))
         sim.reset(seed=seed)
         return _trajectory(sim, 500, 0)
 
@@ -399,8 +401,6 @@ def test_adjacency_arrays_are_not_live_views():
 def test_predicted_separation_potential_against_loop_and_in_reward():
     """Φ's predicted-separation term equals a per-pair loop; a head-on pair 60 km apart at the
     same level has the full −c; turning away pays through the shaping at once."""
-    from marl_atc.sim.config import RewardConfig
-
     rew = RewardConfig(predicted_conflict_potential=2.0, predicted_margin=2.0)
     sim = scenario_sim([ac(0, 0, 90.0), ac(60_000, 0, 270.0), ac(0, 40_000, 180.0, z=9000.0)],
                        reward=rew)

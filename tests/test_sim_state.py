@@ -85,8 +85,7 @@ def test_take_copies_the_chosen_airspaces_and_starts_the_rest_afresh():
     for name in ("fbuf", "ibuf", "bbuf", "pbuf"):
         for k, b in enumerate(index):
             np.testing.assert_array_equal(getattr(out, name)[:, k], getattr(s, name)[:, b])
-    for name in ("phi", "controllable", "any_c1", "in_c1", "in_c2", "step_count", "n_spawned",
-                 "done"):
+    for name in ("controllable", "any_c1", "in_c1", "in_c2", "step_count", "n_spawned", "done"):
         for k, b in enumerate(index):
             np.testing.assert_array_equal(getattr(out, name)[k], getattr(s, name)[b])
     assert not out.freed.any() and not out.los_events.any() and not out.queue_remaining.any()
@@ -116,8 +115,8 @@ def test_the_simulator_shows_its_state_fields():
     assert sim.x_m.base is sim.state.fbuf
     assert sim.n_slots == sim.state.n_slots and sim.step_count is sim.state.step_count
     # a field is written through the state, never shadowed by an attribute of the simulator
-    with pytest.raises(AttributeError, match=r"sim\.state\.phi"):
-        sim.phi = np.zeros_like(sim.phi)
+    with pytest.raises(AttributeError, match=r"sim\.state\.freed"):
+        sim.freed = np.zeros_like(sim.freed)
     sim.state.present &= False
     assert not sim.present.any()
     with pytest.raises(AttributeError, match="no attribute 'x_mps'"):

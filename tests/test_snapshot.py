@@ -32,7 +32,7 @@ def _run(sim: BatchedAirspace, rng: np.random.Generator, steps: int) -> list[np.
         mask = sim.action_mask()
         actions = (rng.random(mask.shape) * mask).argmax(-1)
         res = sim.step(actions)
-        seen += [res.reward, res.terminated, sim.x_m.copy(), sim.present.copy()]
+        seen += [res.goal, res.terminated, sim.x_m.copy(), sim.present.copy()]
         if sim.done.any():
             seen.append(sim.reset(mask=sim.done))
     return seen

@@ -17,6 +17,7 @@ from marl_atc.sim.traffic import (
     poisson_queue,
     traffic_mode,
 )
+from marl_atc.task import Task
 
 COL = {name: k for k, name in enumerate(SPAWN_FIELDS)}
 HEAD_ON = [
@@ -173,15 +174,18 @@ def test_24h_soak_at_3x_density_keeps_invariants():
     cfg.traffic.density = 3.0
     sim = BatchedAirspace(cfg, n_airspaces=1)
     sim.reset(seed=7)
+    task = Task()
+    task.sync(sim)
     rng = np.random.default_rng(7)
     air = cfg.airspace
     while not sim.done.all():
+        task.begin_step(sim)
         res = sim.step(rng.integers(0, 7, size=(1, sim.n_slots)))
         assert sim.n_spawned[0] == sim.present.sum() + sim.n_exited[0] + sim.n_crashed[0]
         p = sim.present[0]
         for name in ("x_m", "y_m", "z_m", "heading_deg", "speed_mps"):
             assert np.isfinite(getattr(sim, name)[0, p]).all(), name
-        assert np.isfinite(res.reward).all()
+        assert np.isfinite(task.rewards(sim, res)).all()
         z, s, h = sim.z_m[0, p], sim.speed_mps[0, p], sim.heading_deg[0, p]
         assert (z >= air.alt_min_m - 1e-6).all() and (z <= air.alt_max_m + 1e-6).all()
         assert (s >= air.speed_min_mps).all() and (s <= air.speed_max_mps).all()

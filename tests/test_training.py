@@ -760,7 +760,7 @@ def test_shaping_and_learning_discounts_must_agree():
     """Potential-based shaping is policy-invariant only for the learner's own discount."""
     cfg = TrainConfig()
     cfg.training.gamma = 0.9
-    with pytest.raises(ValueError, match=r"sim.reward.gamma=0.99 must equal training.gamma=0.9"):
+    with pytest.raises(ValueError, match=r"reward.gamma=0.99 must equal training.gamma=0.9"):
         cfg.validate()
-    cfg.sim.reward.gamma = 0.9
+    cfg.reward.gamma = 0.9
     cfg.validate()

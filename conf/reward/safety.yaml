@@ -1,5 +1,5 @@
-# @package sim.reward
-# A conflict-averse reward (schema: marl_atc.sim.config.RewardConfig), tuned with the reward
+# @package reward
+# A conflict-averse reward (schema: marl_atc.task.config.RewardConfig), tuned with the reward
 # ranking check (eval/reward_ranking.py) so that MVP scores clearly above nominal, and nominal
 # above noop and above a conflict-free policy that never reaches its goal, at 1x and 1.5x.
 # The paper's goal terms (+1 per step at the goal, potential shaping k = 0.1, b = 1: the

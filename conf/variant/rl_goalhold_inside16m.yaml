@@ -10,12 +10,11 @@ training:
   max_updates: 240            # about 16 M aircraft-steps per training seed
   lr_actor: 1.0e-4
   anchor_kl_coef: 0.1         # KL anchor to the start policy
-sim:
-  reward:
-    maneuver_penalty: -2.0
-    exit_penalty: -20.0
 obs:
   n_intruders: 6
   intruder_features: cpa_goal_body
   summary: true
   exit_time: true
+reward:
+  maneuver_penalty: -2.0
+  exit_penalty: -20.0

@@ -7,10 +7,9 @@ training:
   max_updates: 3000
   critic_warmup_updates: 300
   lr_actor: 1.0e-4
-sim:
-  reward:
-    conflict_penalty: -10.0
-    c1_potential: goal
 obs:
   n_intruders: 4
   intruder_features: cpa
+reward:
+  conflict_penalty: -10.0
+  c1_potential: goal

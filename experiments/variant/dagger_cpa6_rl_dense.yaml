@@ -11,9 +11,9 @@ sim:
   traffic:
     max_concurrent: 20
     max_total: 60
-  reward:
-    conflict_penalty: -10.0
-    c1_potential: goal
 obs:
   n_intruders: 6
   intruder_features: cpa
+reward:
+  conflict_penalty: -10.0
+  c1_potential: goal

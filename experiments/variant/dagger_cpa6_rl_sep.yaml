@@ -6,6 +6,5 @@ defaults:
 variant: dagger_cpa6_rl_sep
 training:
   lr_actor: 3.0e-4
-sim:
-  reward:
-    predicted_conflict_potential: 2.0
+reward:
+  predicted_conflict_potential: 2.0

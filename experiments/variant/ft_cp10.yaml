@@ -6,7 +6,6 @@ variant: ft_cp10
 training:
   init_from: results/paper-grid/checkpoints/${model.layer}_seed${seed}.pt
   max_updates: 2500
-sim:
-  reward:
-    conflict_penalty: -10.0
-    c1_potential: goal
+reward:
+  conflict_penalty: -10.0
+  c1_potential: goal

@@ -13,7 +13,6 @@ training:
   # 100 updates = 6.7 M aircraft-steps (the seed-0 screen): fewer than round 5's 170, because the
   # student starts within about 3 points of its teacher
   max_updates: 100
-sim:
-  reward:
-    maneuver_penalty: -2.0
-    exit_penalty: -20.0
+reward:
+  maneuver_penalty: -2.0
+  exit_penalty: -20.0

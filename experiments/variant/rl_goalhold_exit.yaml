@@ -12,6 +12,5 @@ defaults:
 variant: rl_goalhold_exit
 obs:
   exit_time: true
-sim:
-  reward:
-    exit_penalty: -50.0
+reward:
+  exit_penalty: -50.0

@@ -11,7 +11,6 @@ variant: rl_goalhold_lean
 training:
   init_from: results/learned-control/checkpoints/gat-rl_goalhold_body_seed${seed}.pt
   max_updates: 40
-sim:
-  reward:
-    maneuver_penalty: -2.0
-    exit_penalty: -20.0
+reward:
+  maneuver_penalty: -2.0
+  exit_penalty: -20.0

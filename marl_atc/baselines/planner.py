@@ -46,7 +46,7 @@ import numpy as np
 from marl_atc.sim.config import SimConfig
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.dynamics import N_ACTIONS
-from marl_atc.sim.reward import at_goal, goal_distance_steps
+from marl_atc.sim.goal import at_goal, goal_distance_steps
 
 from .base import RngLike
 

@@ -23,8 +23,9 @@ En-route air traffic control in a free-route circular sector (radius 150 km, fli
 guaranteed collision course; every 5 s each aircraft (an agent) picks one of seven discrete
 commands.  The agents must keep the aircraft apart (C2: 10 km / ±600 m; a crash is a 3-D
 distance under 100 m) while steering each one to its desired altitude, speed and heading before
-it leaves.  The physics, traffic and reward live in :class:`marl_atc.sim.BatchedAirspace`; this
-class is a thin PettingZoo face over one airspace (B = 1).  The simulator itself is reachable as
+it leaves.  The physics and traffic live in :class:`marl_atc.sim.BatchedAirspace`, the reward and
+the observation in a :class:`marl_atc.task.Task` (``env.task``) over it; this class is a thin
+PettingZoo face over one airspace (B = 1).  The simulator itself is reachable as
 ``env.sim`` (e.g. ``env.sim.finished_records(0)`` for per-aircraft outcomes).
 
 ## Agents
@@ -190,10 +191,13 @@ Per aircraft per step (docs/model.md §5; paper eq. 6–9): ``r = R(s, a, s') + 
 
 ## Arguments
 
-``parallel_env(config=None, render_mode=None, obs=None, fixed_agents=False, **overrides)``.
-``config`` is a :class:`marl_atc.sim.SimConfig` (copied, never mutated); any field of it or of its
-sub-configs may be overridden by bare name (unknown names raise ``TypeError`` with close matches;
-invalid values raise ``ValueError``).  ``obs`` says what each aircraft observes;
+``parallel_env(config=None, render_mode=None, obs=None, task=None, fixed_agents=False,
+**overrides)``.  ``config`` is a :class:`marl_atc.sim.SimConfig` (copied, never mutated); any
+field of it, of its sub-configs or of the reward (:class:`marl_atc.task.RewardConfig`) may be
+overridden by bare name (unknown names raise ``TypeError`` with close matches; invalid values
+raise ``ValueError``).  ``obs`` says what each aircraft observes; ``task`` (a
+:class:`marl_atc.task.TaskConfig`: the reward and ``obs`` together) replaces both ``obs`` and the
+reward's keywords (giving it beside them raises ``TypeError``);
 ``fixed_agents=True`` builds the fixed-agent view (above; it also takes ``n_slots``).  The common
 ones, with defaults:
 
@@ -250,6 +254,10 @@ generator.  ``options`` is accepted and ignored.
 * v0, fixed-agent view (``fixed_agents=True``, ``n_slots``; "Fixed-agent view" above): an
   opt-in face with constant slot agents for fixed-agent libraries; the dynamic-agent env, its
   defaults and trajectories are unchanged, so the id stays v0.
+* v0, the task outside the simulator: the reward moved from ``SimConfig.reward`` to the env's
+  task (``env.task``, ``task=TaskConfig(...)``); the flat reward keywords are unchanged and set
+  the task's reward.  Rewards, observations and trajectories are bit for bit the same, so the
+  id stays v0; ``env.config.reward`` no longer exists (read ``env.task.reward``).
 """
 
 from __future__ import annotations
@@ -270,7 +278,8 @@ from ..sim.dynamics import N_ACTIONS
 from ..sim.obs_spec import ObsSpec
 from ..sim.observation import OWN_FEATURES, own_feature_bounds, own_features
 from ..sim.traffic import traffic_mode
-from .options import build_config
+from ..task import Task, TaskConfig
+from .options import build_config, task_config
 
 AGENT_PREFIX = "aircraft_"
 #: Per-aircraft columns of ``state()``.
@@ -340,12 +349,14 @@ class AirspaceParallelEnv(ParallelEnv):
                 "render_fps": 10, "is_parallelizable": True}
 
     def __init__(self, config: SimConfig | None = None, render_mode: str | None = None,
-                 obs: ObsSpec | Mapping[str, Any] | None = None, **overrides: Any):
+                 obs: ObsSpec | Mapping[str, Any] | None = None, task: TaskConfig | None = None,
+                 **overrides: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of "
                              f"{self.metadata['render_modes']}, got {render_mode!r}")
-        self.obs = ObsSpec.of(obs)
-        self.config = build_config(config, **overrides)
+        self.config, reward = build_config(config, **overrides)
+        self.task = Task(task_config(task, obs, reward))
+        self.obs = self.task.config.obs
         self.render_mode = render_mode
         self.sim = BatchedAirspace(self.config, n_airspaces=1)
         self.possible_agents = [agent_name(k) for k in range(max_agents(self.config))]
@@ -362,7 +373,6 @@ class AirspaceParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._slot: dict[str, int] = {}
         self._started = False
-        self._crash_marks: list[tuple[str, float, float, float]] = []
         self._renderer = None
 
     # ------------------------------------------------------------------ spaces
@@ -413,7 +423,7 @@ class AirspaceParallelEnv(ParallelEnv):
     def _observe(self, departed: np.ndarray | None = None) -> np.ndarray:
         """``[M, obs_dim]`` observations of airspace 0; ``departed`` ``[1, M]``: just-departed
         slots, observed in their final own state (``ObsSpec.compute``)."""
-        return self.obs.compute(self.sim, departed)[0]
+        return self.task.observe(self.sim, departed)[0]
 
     def _info(self, slot: int, mask_row: np.ndarray) -> dict[str, Any]:
         sim = self.sim
@@ -463,8 +473,8 @@ class AirspaceParallelEnv(ParallelEnv):
         self.sim.reset(seed=seed)
         self._check_cap()
         self._skip_empty()
+        self.task.sync(self.sim)
         self._started = True
-        self._crash_marks = []
         self._slot = self._live_slots()
         self.agents = list(self._slot)
         obs_all = self._observe()
@@ -494,7 +504,9 @@ class AirspaceParallelEnv(ParallelEnv):
             return {}, {}, {}, {}, {}
 
         before = self._slot
+        self.task.begin_step(sim)
         res: StepResult = sim.step(slot_actions)
+        reward = self.task.rewards(sim, res)
         spawned = {agent_name(sim.agent_id[0, s]): int(s)
                    for s in np.flatnonzero(res.spawned[0])}
         gone = res.terminated[0]
@@ -503,16 +515,14 @@ class AirspaceParallelEnv(ParallelEnv):
         obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
         for agent, s in before.items():
             obs[agent] = obs_all[s]
-            rewards[agent] = float(res.reward[0, s])
+            rewards[agent] = float(reward[0, s])
             terms[agent] = bool(gone[s])
             truncs[agent] = bool(res.truncated[0, s])
             infos[agent] = self._info(s, self._mask_row(s))
-            if res.crashed[0, s]:
-                self._crash_marks.append((agent, float(sim.x_m[0, s]), float(sim.y_m[0, s]),
-                                          float(sim.z_m[0, s])))
         # Final observations are taken before skipping, which may hand freed slots to newcomers.
         late = self._skip_empty()
         if late:
+            self.task.sync(sim)
             obs_all = self._observe()
             spawned.update(late)
         for agent, s in spawned.items():
@@ -546,23 +556,12 @@ class AirspaceParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ rendering
     def _frame(self):
-        from .render import RenderFrame
+        # From the simulator, not the live agents: the aircraft truncated at the step limit
+        # stay drawn, and the frame carries the core's LoS pairs, predicted conflicts and the
+        # actions given (render.frame_from_sim).
+        from .render import frame_from_sim
 
-        sim = self.sim
-        slots = np.array(list(self._slot.values()), np.int64)
-
-        def col(name):
-            return getattr(sim, name)[0, slots].astype(float)
-
-        return RenderFrame(
-            names=list(self._slot), x_m=col("x_m"), y_m=col("y_m"), z_m=col("z_m"),
-            heading_deg=col("heading_deg"), speed_mps=col("speed_mps"),
-            desired_alt_m=col("desired_alt_m"), desired_speed_mps=col("desired_speed_mps"),
-            desired_heading_deg=col("desired_heading_deg"),
-            controllable=sim.controllable[0, slots].astype(bool),
-            crashes=list(self._crash_marks), time_s=self.time_s, step=self.sim_step,
-            n_spawned=int(sim.n_spawned[0]), n_exited=int(sim.n_exited[0]),
-            n_crashed=int(sim.n_crashed[0]), n_conflicts=int(sim.los_events[0]))
+        return frame_from_sim(self.sim, 0)
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: an ``H×W×3`` uint8 frame; ``human``: draw the window, return None."""

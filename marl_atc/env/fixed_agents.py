@@ -81,6 +81,7 @@ from ..sim.dynamics import N_ACTIONS
 from ..sim.obs_spec import ObsSpec
 from ..sim.observation import OWN_FEATURES, own_feature_bounds
 from ..sim.traffic import traffic_mode
+from ..task import TaskConfig
 from .airspace import (
     AGENT_PREFIX,
     INFO_KEYS,
@@ -90,7 +91,7 @@ from .airspace import (
     not_live_error,
     parse_action,
 )
-from .options import build_config
+from .options import build_config, task_config
 
 __all__ = ["ACTIVE_INDEX", "SLOT_INFO_KEYS", "SLOT_PREFIX", "FixedAgentParallelEnv",
            "default_n_slots", "slot_name"]
@@ -136,18 +137,19 @@ class FixedAgentParallelEnv(ParallelEnv):
 
     def __init__(self, config: SimConfig | None = None, render_mode: str | None = None,
                  obs: ObsSpec | Mapping[str, Any] | None = None, n_slots: int | None = None,
-                 **overrides: Any):
+                 task: TaskConfig | None = None, **overrides: Any):
         for key in ("initial_slots", "grow_slots"):
             if key in overrides:
                 raise TypeError(f"the fixed-agent view sets {key} itself; give n_slots= instead")
-        cfg = build_config(config, **overrides)
+        cfg, reward = build_config(config, **overrides)
         if n_slots is None:
             n_slots = default_n_slots(cfg)
         if isinstance(n_slots, bool) or not isinstance(n_slots, (int, np.integer)) \
                 or n_slots < 2:
             raise ValueError(f"n_slots must be an integer >= 2, got {n_slots!r}")
         cfg.initial_slots, cfg.grow_slots = int(n_slots), False
-        self.env = AirspaceParallelEnv(config=cfg, render_mode=render_mode, obs=obs)
+        self.env = AirspaceParallelEnv(config=cfg, render_mode=render_mode,
+                                       task=task_config(task, obs, reward))
         self.n_slots = int(n_slots)
         self.render_mode = render_mode
         self.possible_agents = [slot_name(k) for k in range(self.n_slots)]

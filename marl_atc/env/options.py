@@ -1,8 +1,10 @@
-"""Flat keyword arguments of :func:`marl_atc.env.parallel_env`, mapped onto :class:`SimConfig`.
+"""Flat keyword arguments of :func:`marl_atc.env.parallel_env`, mapped onto :class:`SimConfig`
+and the task's :class:`~marl_atc.task.RewardConfig`.
 
-Every field of ``SimConfig`` and of its three sub-configs (``airspace``, ``reward``,
-``traffic``) may be given by its bare name (``density=1.5``, ``c2_radius_m=9000``); field names
-are unique across the sub-configs, so the mapping is unambiguous.  A few conveniences sit on top:
+Every field of ``SimConfig``, of its two sub-configs (``airspace``, ``traffic``) and of the
+reward (``reward``: the task's, not the simulator's) may be given by its bare name
+(``density=1.5``, ``c2_radius_m=9000``, ``goal_reward=2``); field names are unique across them,
+so the mapping is unambiguous.  A few conveniences sit on top:
 
 * ``traffic="poisson"`` sets ``traffic.mode`` (a ``TrafficConfig`` instance replaces the whole
   sub-config; the same holds for ``airspace=`` and ``reward=``);
@@ -21,11 +23,13 @@ import dataclasses
 import difflib
 import math
 import numbers
+from collections.abc import Mapping
 from typing import Any
 
-from ..sim.config import AirspaceConfig, RewardConfig, SimConfig, TrafficConfig
+from ..sim.config import AirspaceConfig, SimConfig, TrafficConfig
 from ..sim.obs_spec import ObsSpec
 from ..sim.traffic import ScenarioTraffic, traffic_mode
+from ..task.config import RewardConfig, TaskConfig
 
 _SUBCONFIGS: dict[str, type] = {"airspace": AirspaceConfig, "reward": RewardConfig,
                                 "traffic": TrafficConfig}
@@ -93,11 +97,13 @@ def _unknown(name: str) -> TypeError:
                      "(valid: config, render_mode, obs and any SimConfig / sub-config field name)")
 
 
-def build_config(config: SimConfig | None = None, **overrides: Any) -> SimConfig:
-    """Return a validated copy of ``config`` (default ``SimConfig()``) with flat overrides.
+def build_config(config: SimConfig | None = None, **overrides: Any
+                 ) -> tuple[SimConfig, RewardConfig]:
+    """Return validated copies of ``config`` (default ``SimConfig()``) and of the reward
+    (``reward=``, default ``RewardConfig()``: the paper's) with flat overrides.
 
     Raises ``TypeError`` for an unknown keyword (naming it, with close matches) and
-    ``ValueError`` for an invalid value.  The caller's ``config`` is never mutated.
+    ``ValueError`` for an invalid value.  The caller's configs are never mutated.
     """
     if config is None:
         cfg = SimConfig()
@@ -105,11 +111,13 @@ def build_config(config: SimConfig | None = None, **overrides: Any) -> SimConfig
         cfg = copy.deepcopy(config)
     else:
         raise TypeError(f"config must be a SimConfig or None, got {type(config).__name__}")
+    targets: dict[str | None, Any] = {None: cfg, "airspace": cfg.airspace,
+                                      "traffic": cfg.traffic, "reward": RewardConfig()}
 
     flat: dict[str, Any] = {}
     for key, value in overrides.items():
         if key in _SUBCONFIGS and isinstance(value, _SUBCONFIGS[key]):
-            setattr(cfg, key, copy.deepcopy(value))
+            targets[key] = copy.deepcopy(value)
         elif key == "traffic" and isinstance(value, str):
             flat["mode"] = value
         elif key in _SUBCONFIGS:
@@ -127,8 +135,8 @@ def build_config(config: SimConfig | None = None, **overrides: Any) -> SimConfig
     # Sub-config instances are applied first, so flat fields win regardless of keyword order.
     for name, value in flat.items():
         sub, field = _FIELDS[name]
-        target = cfg if sub is None else getattr(cfg, sub)
-        setattr(target, name, _coerce(name, field, value))
+        setattr(targets[sub], name, _coerce(name, field, value))
+    cfg.airspace, cfg.traffic = targets["airspace"], targets["traffic"]
 
     if "scenario" in flat and flat["scenario"] is not None:
         if "mode" not in flat:
@@ -143,4 +151,19 @@ def build_config(config: SimConfig | None = None, **overrides: Any) -> SimConfig
                              f"{mode.step_limit_from} / decision_dt_s ({cfg.step_limit} steps); "
                              f"set {mode.step_limit_from} instead of step_limit")
     cfg.validate()
-    return cfg
+    targets["reward"].validate()
+    return cfg, targets["reward"]
+
+
+def task_config(task: TaskConfig | None, obs: ObsSpec | Mapping[str, Any] | None,
+                reward: RewardConfig) -> TaskConfig:
+    """The face's task: ``task`` (a copy), or the one of ``obs=`` (``ObsSpec.of``) and the reward
+    of the flat keywords; raises ``TypeError`` when ``task`` is given beside either."""
+    if task is None:
+        return TaskConfig(reward=reward, obs=ObsSpec.of(obs))
+    if not isinstance(task, TaskConfig):
+        raise TypeError(f"task must be a TaskConfig or None, got {type(task).__name__}")
+    if obs is not None or reward != RewardConfig():
+        raise TypeError("task= holds the observation settings and the reward: give obs= and "
+                        "the reward's fields inside it, not beside it")
+    return copy.deepcopy(task)

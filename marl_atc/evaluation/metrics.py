@@ -25,7 +25,7 @@ import numpy as np
 from marl_atc.sim.config import AirspaceConfig
 from marl_atc.sim.core import OUTCOME_CRASH, OUTCOME_EXIT, OUTCOME_TRUNCATED, RECORD_DTYPE
 from marl_atc.sim.geometry import wrap_deg_180
-from marl_atc.sim.reward import goal_distance_steps
+from marl_atc.sim.goal import goal_distance_steps
 
 from .solvable import LOS_EVENT_DTYPE, unavoidable_events
 

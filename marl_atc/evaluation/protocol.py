@@ -31,6 +31,7 @@ from marl_atc.baselines.simple import NominalPolicy, NoopPolicy
 from marl_atc.sim.config import SimConfig
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.external import ExternalFlight
+from marl_atc.task import Task
 
 from .metrics import RunRecord
 from .nominal import nominal_times_for_records
@@ -90,7 +91,7 @@ class TrackLog:
 def fly(policy, config: SimConfig, seeds: Sequence[int], progress=None,
         track: TrackLog | None = None, compute_nominal: bool = True,
         nominal_cache: NominalCache | None = None, on_step=None,
-        flight: ExternalFlight | None = None) -> list[RunRecord]:
+        flight: ExternalFlight | None = None, task: Task | None = None) -> list[RunRecord]:
     """Fly ``len(seeds)`` airspaces of ``config`` together under ``policy`` until every one is
     done (step limit or empty); airspace b gets ``seeds[b]``.
 
@@ -101,13 +102,13 @@ def fly(policy, config: SimConfig, seeds: Sequence[int], progress=None,
     seeds = [int(s) for s in seeds]
     return fly_sim(policy, BatchedAirspace(config, len(seeds)), seeds, progress=progress,
                    track=track, compute_nominal=compute_nominal, nominal_cache=nominal_cache,
-                   on_step=on_step, flight=flight)
+                   on_step=on_step, flight=flight, task=task)
 
 
 def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
             track: TrackLog | None = None, compute_nominal: bool = True,
             nominal_cache: NominalCache | None = None, on_step=None,
-            flight: ExternalFlight | None = None) -> list[RunRecord]:
+            flight: ExternalFlight | None = None, task: Task | None = None) -> list[RunRecord]:
     """Fly the simulator ``sim`` (built by the caller, e.g. over a per-airspace scenario)
     under ``policy`` until every airspace is done (``sim.config.step_limit`` or empty): reset
     with ``seeds`` (airspace b gets ``seeds[b]``; ``len(seeds) == sim.n_airspaces``), then
@@ -118,8 +119,9 @@ def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
     records, counters and conflict log are then those of its positions.
 
     ``progress``: optional callable ``(n_steps)`` called after each step (a tqdm ``update``).
-    ``on_step``: optional callable ``(sim, StepResult)`` called after each step (e.g. to sum
-    the rewards, :mod:`.reward_ranking`).
+    ``on_step``: optional callable ``(sim, StepResult, reward)`` called after each step;
+    ``reward`` ``[B, M]`` is ``task``'s (:class:`~marl_atc.task.Task`, e.g. to sum the rewards,
+    :mod:`.reward_ranking`), None without a task: the protocol itself needs no reward.
     ``nominal_cache``: reuse nominal crossing times across calls flying the same seeds (keyed
     by ``sim.config``'s traffic settings and the seed).
     Returns one :class:`RunRecord` per airspace, in ``seeds`` order.
@@ -131,6 +133,8 @@ def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
                          f"{sim.n_airspaces} airspaces")
     config = sim.config
     sim.reset(seeds=seeds)
+    if task is not None:
+        task.sync(sim)
     policy.reset(sim, seeds)
     n_max = config.step_limit
     counts = np.zeros((n_max, b), np.int32)
@@ -140,10 +144,14 @@ def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
     if track is not None:
         track.sample(sim)
     while not sim.done.all() and n < n_max:
-        res = sim.step(policy.act(sim, None), flight=flight)
+        actions = policy.act(sim, None)
+        if task is not None:
+            task.begin_step(sim)
+        res = sim.step(actions, flight=flight)
+        reward = task.rewards(sim, res) if task is not None else None
         conflicts.update(sim)
         if on_step is not None:
-            on_step(sim, res)
+            on_step(sim, res, reward)
         counts[n] = sim.present.sum(axis=1)
         n += 1
         if track is not None:

@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from marl_atc.baselines.registry import make_policy
-from marl_atc.sim.config import RewardConfig, SimConfig
+from marl_atc.sim.config import SimConfig
+from marl_atc.task import RewardConfig, Task, TaskConfig
 
 from .protocol import day_config, fly
 
@@ -51,7 +52,7 @@ def reward_config(preset: str | Path | None = None, overrides: Sequence[str] = (
                   conf_dir: str | Path = REWARD_CONF_DIR) -> RewardConfig:
     """A validated ``RewardConfig``: the defaults (the paper's reward), then the preset
     ``preset`` (a name of ``conf_dir/<name>.yaml`` or a YAML path), then ``key=value``
-    overrides (bare field names; a ``sim.reward.`` prefix is accepted).  Unknown keys, wrong
+    overrides (bare field names; a ``reward.`` prefix is accepted).  Unknown keys, wrong
     types and invalid values raise ``ValueError``."""
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
@@ -71,7 +72,7 @@ def reward_config(preset: str | Path | None = None, overrides: Sequence[str] = (
         for item in overrides:
             if "=" not in item:
                 raise ValueError(f"reward override {item!r} is not key=value")
-            dots.append(item.removeprefix("sim.reward."))
+            dots.append(item.removeprefix("reward."))
         if dots:
             node = OmegaConf.merge(node, OmegaConf.from_dotlist(dots))
         cfg = OmegaConf.to_object(node)
@@ -115,17 +116,20 @@ class BaselineScore:
         return float(self.per_aircraft.std())
 
 
-def score_baseline(name: str, config: SimConfig, seeds: Sequence[int], mvp=None
-                   ) -> BaselineScore:
-    """Fly baseline ``name`` on ``config`` (one batch of ``len(seeds)`` airspaces) and sum the
-    reward paid to the aircraft present at each step's start."""
+def score_baseline(name: str, config: SimConfig, seeds: Sequence[int], mvp=None,
+                   reward: RewardConfig | None = None) -> BaselineScore:
+    """Fly baseline ``name`` on ``config`` (one batch of ``len(seeds)`` airspaces) and sum
+    ``reward`` (default: the paper's) paid to the aircraft present at each step's start."""
     seeds = [int(s) for s in seeds]
     total = np.zeros(len(seeds))
 
-    def add(sim, res) -> None:
-        total[:] += np.sum(res.reward, axis=1, where=res.was_present)
+    def add(sim, res, r) -> None:
+        total[:] += np.sum(r, axis=1, where=res.was_present)
 
-    runs = fly(make_policy(name, mvp=mvp), config, seeds, compute_nominal=False, on_step=add)
+    task = Task(TaskConfig(reward=dataclasses.replace(reward) if reward is not None
+                           else RewardConfig()))
+    runs = fly(make_policy(name, mvp=mvp), config, seeds, compute_nominal=False, on_step=add,
+               task=task)
     return BaselineScore(name, seeds, total,
                          np.array([r.n_spawned for r in runs]),
                          np.array([r.los_events for r in runs]),
@@ -190,11 +194,10 @@ def rank_baselines(reward: RewardConfig, hours: float = 6.0, density: float = 1.
         raise ValueError(f"hours must be positive, got {hours!r}")
     if not seeds:
         raise ValueError("seeds must not be empty")
-    sim_cfg = dataclasses.replace(base if base is not None else SimConfig(),
-                                  reward=dataclasses.replace(reward))
-    config = day_config(density, hours * 3600.0, base=sim_cfg)
+    config = day_config(density, hours * 3600.0,
+                        base=base if base is not None else SimConfig())
     ranking = Ranking(reward, float(hours), float(density), [int(s) for s in seeds],
                       margin_spreads=margin_spreads)
     for name in BASELINE_ORDER:
-        ranking.scores[name] = score_baseline(name, config, seeds, mvp=mvp)
+        ranking.scores[name] = score_baseline(name, config, seeds, mvp=mvp, reward=reward)
     return ranking

@@ -15,6 +15,7 @@ Seeding: ``set_seed(s)`` gives airspace ``b`` the generator ``SeedSequence([s, b
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Sequence
 
@@ -26,6 +27,7 @@ from torchrl.envs import EnvBase
 from marl_atc.sim import N_ACTIONS, BatchedAirspace, ObsSpec, SimConfig
 from marl_atc.sim import snapshot as sim_snapshot
 from marl_atc.sim.traffic import traffic_mode
+from marl_atc.task import Task, TaskConfig
 
 from .keys import CRASH_EVENTS_KEY, GROUP, N_AIRCRAFT_KEY
 from .specs import graph_specs
@@ -63,9 +65,11 @@ class AirspaceGraphEnv(EnvBase):
         max_slots: ``M``; default :func:`default_max_slots`.
         device: where the tensors are put (the core itself runs on the CPU in numpy).
         seed: an int (see :meth:`set_seed`) or ``B`` ints (see :meth:`set_seeds`).
-        obs: what each aircraft observes (default ``ObsSpec()``, the paper's 9 own features);
-            the ``("aircraft", "observation")`` width is ``obs.dim``, bounded by
-            ``obs.bounds(airspace)`` as the PettingZoo face's space.
+        task: the observation settings and the reward (:class:`~marl_atc.task.TaskConfig`,
+            default the paper's: 9 own features, eq. 6-9); the ``("aircraft", "observation")``
+            width is ``task.obs.dim``, bounded by ``task.obs.bounds(airspace)`` as the
+            PettingZoo face's space.
+        obs: shorthand for ``task=TaskConfig(obs=obs)`` (not with ``task``).
 
     Partial resets go through the root ``"_reset"`` ``[B, 1]`` entry (TorchRL's auto-reset
     writes it from the root ``"done"``); the nested per-slot ends never reset anything.
@@ -73,11 +77,17 @@ class AirspaceGraphEnv(EnvBase):
 
     def __init__(self, config: SimConfig | None = None, n_airspaces: int = 1,
                  max_slots: int | None = None, device="cpu",
-                 seed: int | Sequence[int] | None = None, obs: ObsSpec | None = None):
+                 seed: int | Sequence[int] | None = None, obs: ObsSpec | None = None,
+                 task: TaskConfig | None = None):
         config = config if config is not None else SimConfig()
-        obs = obs if obs is not None else ObsSpec()
-        if not isinstance(obs, ObsSpec):
+        if obs is not None and not isinstance(obs, ObsSpec):
             raise TypeError(f"obs must be an ObsSpec or None, got {type(obs).__name__}")
+        if task is not None and obs is not None:
+            raise TypeError("give the observation settings in task=TaskConfig(obs=...), not "
+                            "also as obs=")
+        self.task = Task(copy.deepcopy(task) if task is not None else TaskConfig(
+            obs=obs if obs is not None else ObsSpec()))
+        obs = self.task.config.obs
         if max_slots is None:
             max_slots = default_max_slots(config)
         if max_slots < 2:
@@ -124,7 +134,7 @@ class AirspaceGraphEnv(EnvBase):
         """This env's state mid-episode as plain data (numpy arrays, no tensors): the simulator
         (:func:`marl_atc.sim.snapshot.snapshot`) and the episode end flags.  With
         :meth:`restore`, an env of the same config continues exactly from here."""
-        return {"sim": sim_snapshot.snapshot(self.sim),
+        return {"sim": sim_snapshot.snapshot(self.sim), "task": self.task.state_dict(),
                 "episode_terminated": self._ep_terminated.copy(),
                 "episode_truncated": self._ep_truncated.copy()}
 
@@ -132,6 +142,7 @@ class AirspaceGraphEnv(EnvBase):
         """Continue from :meth:`snapshot` ``snap`` (taken from an env of the same config and
         ``B``); the next step is the one that followed the snapshot."""
         sim_snapshot.restore(self.sim, snap["sim"])
+        self.task.load_state_dict(snap["task"])
         self._ep_terminated[:] = snap["episode_terminated"]
         self._ep_truncated[:] = snap["episode_truncated"]
 
@@ -142,7 +153,7 @@ class AirspaceGraphEnv(EnvBase):
         b, m = self.n_airspaces, self.n_slots
         a_all, a_c1, a_c2 = sim.adjacency()
         group = {
-            "observation": _t(self.obs.compute(sim)),
+            "observation": _t(self.task.observe(sim)),
             "mask": _t(sim.present.copy()),
             "action_mask": _t(sim.action_mask()),
             "adj_all": _t(a_all), "adj_c1": _t(a_c1), "adj_c2": _t(a_c2.copy()),
@@ -170,6 +181,7 @@ class AirspaceGraphEnv(EnvBase):
             mask = np.ones(self.n_airspaces, bool)
         if mask.any():
             self.sim.reset(mask=mask)
+            self.task.sync(self.sim)
             self._ep_terminated[mask] = False
             self._ep_truncated[mask] = False
         no_end = np.zeros((self.n_airspaces, self.n_slots), bool)
@@ -177,11 +189,13 @@ class AirspaceGraphEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = tensordict.get((GROUP, "action")).detach().cpu().numpy()
+        self.task.begin_step(self.sim)
         res = self.sim.step(actions.astype(np.int64, copy=False))
+        reward = self.task.rewards(self.sim, res)
         self._ep_terminated |= res.episode_terminated
         self._ep_truncated |= res.episode_truncated
         term, trunc = res.terminated, res.truncated
         td = self._state({"done": term | trunc, "terminated": term, "truncated": trunc})
-        reward = _t(res.reward, torch.float32).view(self.n_airspaces, self.n_slots, 1)
+        reward = _t(reward, torch.float32).view(self.n_airspaces, self.n_slots, 1)
         td.set((GROUP, "reward"), reward.to(self.device))
         return td

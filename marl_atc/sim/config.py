@@ -18,7 +18,6 @@ def _require(cond: bool, message: str) -> None:
         raise ValueError(message)
 
 
-C1_POTENTIALS = ("zero", "goal")
 #: ``ObsSpec.intruder_features`` choices (see ``marl_atc.sim.observation``).
 INTRUDER_KINDS = ("basic", "cpa", "cpa_goal", "cpa_goal_body")
 #: Default straight-line CPA horizon, seconds: the core's (``SimConfig.cpa_lookahead_s``) and
@@ -77,87 +76,6 @@ class AirspaceConfig:
 
 
 @dataclass
-class RewardConfig:
-    """Reward of eq. 7 plus potential-based shaping (eq. 6, 8, 9), docs/model.md §5."""
-
-    goal_reward: float = 1.0
-    conflict_penalty: float = -1.0
-    crash_penalty: float = -100.0
-    gamma: float = 0.99
-    shaping: bool = True
-    # Φ = -k·(|z_diff|/alt_step + |s_diff|/speed_step + |h_diff|/heading_step) when alone.
-    goal_potential_k: float = 0.1
-    # eq. 9 offset b; c1 = b/(2·R_C2), c2 = b/(2·H_C2).
-    conflict_potential_b: float = 1.0
-    # Φ while a neighbour is in C1 but none in C2.  "zero" is model.md §5 (eq. 8).  "goal" keeps the
-    # goal term there: under "zero", entering a neighbour's C1 lifts Φ from -k·(goal distance) to
-    # 0, a shaping bonus for approaching traffic (and a penalty for leaving it).
-    c1_potential: str = "zero"
-    # Predicted-separation potential ("beat it" variant; 0 = docs/model.md): Φ gains
-    # −c·max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2)/margin, 0, 1) over the neighbours j
-    # still approaching (straight-line CPA within SimConfig.cpa_lookahead_s).  A maneuver that
-    # widens a predicted miss is rewarded at once instead of only when C2 is (not) entered later.
-    predicted_conflict_potential: float = 0.0
-    predicted_margin: float = 2.0
-    # Safety terms (``conf/reward/safety.yaml``; each <= 0, 0 = off, the paper's reward).  They
-    # add to R of every aircraft present at the step's start, *including* one that was
-    # uncontrollable (whose paper reward is 0), so both aircraft of a pair pay them; a crash's
-    # reward replaces them.  All are read at s' (the step's end).
-    # Once per entry into another aircraft's C2: los_penalty × the number of pairs of this
-    # aircraft that entered C2 during the step (the core's n_conflicts increment).
-    los_penalty: float = 0.0
-    # Each step inside C2: intrusion_penalty·(1 − nearest_c2_norm), the depth of the deepest
-    # intrusion (0 on the C2 boundary, 1 when the two coincide).
-    intrusion_penalty: float = 0.0
-    # Each step: predicted_penalty·max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2), 0, 1), the depth
-    # of the deepest predicted intrusion: straight-line CPA (horizontal t_cpa within
-    # SimConfig.cpa_lookahead_s, computed as the "cpa" observation features are) of the
-    # neighbours j still approaching (t_cpa > 0); nonzero exactly when that CPA lies inside C2.
-    predicted_penalty: float = 0.0
-    # Efficiency terms of R (each <= 0, 0 = off), added like the safety terms (a crash replaces
-    # them).  Each step a controllable aircraft flies an action other than "no action":
-    # maneuver_penalty (the extra-maneuvers metric counts exactly these actions).
-    maneuver_penalty: float = 0.0
-    # Once, the step an aircraft exits away from its desired altitude, speed or heading (the
-    # model.md §2 tolerances at s'): exit_penalty (the correct-exits metric counts the others).
-    exit_penalty: float = 0.0
-
-    def validate(self) -> None:
-        """Raise ``ValueError`` naming the first invalid field."""
-        _require(self.c1_potential in C1_POTENTIALS,
-                 f"reward.c1_potential must be one of {C1_POTENTIALS}, got {self.c1_potential!r}")
-        _require(0.0 < self.gamma <= 1.0, f"reward.gamma must be in (0, 1], got {self.gamma!r}")
-        _require(self.predicted_conflict_potential >= 0 and self.predicted_margin > 0,
-                 "reward.predicted_conflict_potential must be >= 0 and reward.predicted_margin "
-                 "> 0")
-        for name in ("goal_reward", "conflict_penalty", "crash_penalty", "goal_potential_k",
-                     "conflict_potential_b", "predicted_conflict_potential", "predicted_margin",
-                     *COST_TERMS):
-            _require(math.isfinite(getattr(self, name)), f"reward.{name} must be finite")
-        for name in COST_TERMS:
-            _require(getattr(self, name) <= 0,
-                     f"reward.{name} is a cost and must be <= 0, got {getattr(self, name)!r}")
-
-    @property
-    def safety(self) -> bool:
-        """Whether any safety term is on."""
-        return any(getattr(self, name) != 0 for name in SAFETY_TERMS)
-
-    @property
-    def costs(self) -> bool:
-        """Whether any safety or efficiency term is on."""
-        return any(getattr(self, name) != 0 for name in COST_TERMS)
-
-
-#: The safety terms of ``RewardConfig`` (0 = off).
-SAFETY_TERMS = ("los_penalty", "intrusion_penalty", "predicted_penalty")
-#: The efficiency terms of ``RewardConfig`` (0 = off).
-EFFICIENCY_TERMS = ("maneuver_penalty", "exit_penalty")
-#: Every cost term of R: each must be <= 0.
-COST_TERMS = SAFETY_TERMS + EFFICIENCY_TERMS
-
-
-@dataclass
 class TrafficConfig:
     """Where aircraft come from (docs/model.md §4).
 
@@ -213,7 +131,6 @@ class SimConfig:
     """Everything the batched simulation core needs."""
 
     airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
-    reward: RewardConfig = field(default_factory=RewardConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     # Slots per airspace at start; the core grows them when traffic needs more (``grow_slots``).
     initial_slots: int = 16
@@ -228,7 +145,6 @@ class SimConfig:
     def validate(self) -> None:
         """Validate every sub-config; raise ``ValueError`` naming the problem."""
         self.airspace.validate()
-        self.reward.validate()
         self.traffic.validate()
         _require(self.initial_slots >= 2, "initial_slots must be >= 2")
         _require(self.cpa_lookahead_s > 0, "cpa_lookahead_s must be positive")

@@ -13,7 +13,6 @@ import numpy as np
 from .config import SimConfig
 from .dynamics import N_ACTIONS
 from .layout import CMD_SLOTS, GOAL_SLOTS
-from .reward import RewardConstants
 
 #: Extra horizontal margin of the neighbour list (:mod:`marl_atc.sim.pairs`) beyond the largest
 #: distance a step looks at (C1 or the crash reach).  Aircraft move at most ``speed_max·dt`` per
@@ -27,7 +26,7 @@ class StepConstants:
     were built from, see :func:`step_constants`)."""
 
     def __init__(self, cfg: SimConfig, b: int, m: int, key: tuple):
-        air, rew = cfg.airspace, cfg.reward
+        air = cfg.airspace
         self.key = key
         a = np.array
         self.zero, self.one, self.inf, self.c360 = a(0.0), a(1.0), a(np.inf), a(360.0)
@@ -69,23 +68,18 @@ class StepConstants:
         # rows of the goal diff stack (GOAL_SLOTS: altitude, heading, speed), [3, B, M]
         tol = {"z_m": air.goal_alt_tol_m, "heading_deg": air.goal_heading_tol_deg,
                "speed_mps": air.goal_speed_tol_mps}
-        grid = {"z_m": air.alt_step_m, "heading_deg": air.heading_step_deg,
-                "speed_mps": air.speed_step_mps}
         self.goal_tol = rows([tol[have] for _, have in GOAL_SLOTS])
-        self.goal_step = rows([grid[have] for _, have in GOAL_SLOTS])
         self.step_limit = cfg.step_limit
-        self.rew = RewardConstants(rew)
         self.inf_bm = np.full(b * m, np.inf)
 
 
 def step_constants(cfg: SimConfig, b: int, m: int,
                    cached: StepConstants | None) -> StepConstants:
     """``cached`` if it was built from the current values of ``cfg`` for ``m`` slots, else
-    fresh :class:`StepConstants` (the key: every airspace and reward field, the traffic mode,
+    fresh :class:`StepConstants` (the key: every airspace field, the traffic mode,
     its step limit and duration, and ``m``)."""
     t = cfg.traffic
-    key = (tuple(cfg.airspace.__dict__.values()), tuple(cfg.reward.__dict__.values()),
-           t.mode, t.step_limit, t.duration_s, m)
+    key = (tuple(cfg.airspace.__dict__.values()), t.mode, t.step_limit, t.duration_s, m)
     if cached is None or cached.key != key:
         cached = StepConstants(cfg, b, m, key)
     return cached

@@ -22,8 +22,10 @@ Order of one :meth:`BatchedAirspace.step`, one stage each:
 5. spawn: new aircraft (pairs) into other free slots (:mod:`~marl_atc.sim.spawn`);
 6. pair geometry at the step's end: C1/C2, adjacency, new conflicts, the uncontrollable rule
    (:func:`~marl_atc.sim.pairs.update_pairs`);
-7. rewards of the aircraft present at the step's start, with Φ(s') from step 6
-   (:mod:`~marl_atc.sim.reward_step`).
+
+The step computes no reward: what an aircraft is rewarded (and observes) is a task's
+(:class:`marl_atc.task.Task`), computed from the state the step leaves and its
+:class:`StepResult`.
 
 Performance (``docs/performance.md``): pair quantities are evaluated on a neighbour list (the
 pairs within C1 or crash reach plus a 20 km skin, maintained across steps) with the same per-pair
@@ -42,7 +44,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import reward_step
 from .command import fly, fly_external
 from .config import SimConfig
 from .constants import NEIGHBOUR_SKIN_M, StepConstants, step_constants
@@ -73,7 +74,6 @@ class StepResult:
     A slot is never both (a freed slot is not reused in the same step).
     """
 
-    reward: np.ndarray
     terminated: np.ndarray
     truncated: np.ndarray
     crashed: np.ndarray
@@ -83,6 +83,8 @@ class StepResult:
     spawned: np.ndarray
     episode_terminated: np.ndarray  # [B]: no aircraft left and none to come
     episode_truncated: np.ndarray   # [B]: step limit reached
+    goal: np.ndarray                # at the desired state at the step's end (model.md §2)
+    actions: np.ndarray             # int64: the actions that applied (0 where ignored)
 
 
 @dataclass
@@ -95,8 +97,7 @@ class _Flown:
     crashed: np.ndarray
     exited: np.ndarray
     goal: np.ndarray
-    maneuvered: np.ndarray | float   # the efficiency terms' flags (0 when their term is off)
-    bad_exit: np.ndarray | float
+    live: np.ndarray                 # the actions that applied
 
     def pad(self, m: int) -> None:
         """Pad every per-slot entry to ``m`` slots (the new slots empty)."""
@@ -113,7 +114,7 @@ class BatchedAirspace:
     ``[B, M, M]`` (per ordered pair, ``[b, i, j]`` = aircraft i with respect to j).  ``M``
     (``n_slots``) grows when traffic needs more slots and ``config.grow_slots`` is on.  The step
     updates the arrays in place, except ``in_c1``, ``in_c2``, ``controllable``, ``any_c1``,
-    ``phi`` and ``freed``, which are fresh arrays after every step.  ``traffic_mode`` is the
+    and ``freed``, which are fresh arrays after every step.  ``traffic_mode`` is the
     :class:`~marl_atc.sim.traffic.TrafficMode` of ``config.traffic``, built once.
     """
 
@@ -193,7 +194,6 @@ class BatchedAirspace:
         spawned = self._spawn(mask)
         s = self.state                    # spawning may have grown the slots: a new state
         update_pairs(s, self.config, self._c, spawned)
-        s.phi[:] = reward_step.phi(s, self.config, self._c)
         return spawned if spawned is not None else np.zeros(s.present.shape, bool)
 
     # ------------------------------------------------------------------ fork
@@ -284,7 +284,6 @@ class BatchedAirspace:
         s = self.state
         actions = self._integer_actions(actions)
         c = self._c = self._consts()
-        n_conf0 = s.n_conflicts.copy() if c.rew.los_cost else None
         done_any = np.count_nonzero(s.done) > 0
         active = ~s.done
         # the aircraft this step flies (present in a running airspace), i.e. ``was_present``
@@ -292,8 +291,7 @@ class BatchedAirspace:
         live, was_controllable = self._live_actions(actions, acting, c)
         crashed, any_crash = self._fly(live, acting, c, flight)
         s.step_count += active if done_any else 1
-        flown, abs_d, gone_any = self._leave(live, (acting, was_controllable), crashed,
-                                             any_crash, c)
+        flown, gone_any = self._leave(live, (acting, was_controllable), crashed, any_crash, c)
         limit = s.step_count >= c.step_limit
         if done_any:
             limit &= active
@@ -307,18 +305,13 @@ class BatchedAirspace:
             if spawned.shape[1] != acting.shape[1]:     # slots grew during spawning
                 flown.pad(spawned.shape[1])
             update_pairs(s, self.config, self._c, spawned, gone_any)
-            abs_d = np.abs(s.goal_diffs())   # the newcomers' own; everybody else unchanged
-        # 7. rewards of the aircraft present at the step's start, with Φ(s') from step 6
-        reward = reward_step.rewards(s, self.config, self._c, abs_d, flown.goal,
-                                     (flown.was_present, flown.was_controllable),
-                                     flown.crashed if any_crash else None, n_conf0, done_any,
-                                     (flown.maneuvered, flown.bad_exit))
         truncated, ep_term = end_episodes(s, self.traffic_mode, active, limit, flown.was_present,
                                           (flown.crashed, flown.exited, flown.goal),
                                           self.config.airspace.decision_dt_s)
         terminated = flown.crashed | flown.exited if any_crash else flown.exited
-        return StepResult(reward, terminated, truncated, flown.crashed, flown.exited,
-                          flown.was_present, flown.was_controllable, spawned, ep_term, limit)
+        return StepResult(terminated, truncated, flown.crashed, flown.exited,
+                          flown.was_present, flown.was_controllable, spawned, ep_term, limit,
+                          flown.goal, flown.live)
 
     def _integer_actions(self, actions: np.ndarray) -> np.ndarray:
         """``actions`` as an integer ``[B, M]`` array; raises ``ValueError`` on a wrong shape or
@@ -376,11 +369,10 @@ class BatchedAirspace:
 
     def _leave(self, live: np.ndarray, flew: tuple[np.ndarray, np.ndarray],
                crashed: np.ndarray, any_crash: bool, c: StepConstants
-               ) -> tuple[_Flown, np.ndarray, bool]:
-        """Stage 4: exits (recorded, their slots freed with the crashed ones'), the goal flags
-        and the efficiency flags of the aircraft that flew (``flew``: ``(acting,
-        was_controllable)``); returns them with ``|goal differences|`` ``[3, B, M]`` and
-        whether anybody left."""
+               ) -> tuple[_Flown, bool]:
+        """Stage 4: exits (recorded, their slots freed with the crashed ones') and the goal
+        flags of the aircraft that flew (``flew``: ``(acting, was_controllable)``); returns
+        them and whether anybody left."""
         s = self.state
         acting = flew[0]
         exited = np.hypot(s.x_m, s.y_m) > c.radius
@@ -396,10 +388,7 @@ class BatchedAirspace:
         if gone_any:
             remove(s, gone, crashed, exited, goal, any_crash, self.config.airspace.decision_dt_s)
         s.freed = gone
-        flown = _Flown(*flew, crashed, exited, goal,
-                       live != 0 if c.rew.maneuver_cost else c.zero,
-                       exited & ~goal if c.rew.exit_cost and gone_any else c.zero)
-        return flown, abs_d, gone_any
+        return _Flown(*flew, crashed, exited, goal, live), gone_any
 
     def _spawn(self, active: np.ndarray | None) -> np.ndarray | None:
         """Stage 5 (:func:`~marl_atc.sim.spawn.spawn`) with this simulator's traffic mode; the

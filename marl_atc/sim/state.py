@@ -81,7 +81,6 @@ class SimState:
         ibuf: int64 ``[len(INT_SLOTS), B, M]``: identities and per-aircraft counters.
         bbuf: bool ``[len(BOOL_SLOTS), B, M]``: presence and conflict history.
         pbuf: bool ``[len(PAIR_SLOTS), B, M, M]``: pair state kept across steps.
-        phi: ``[B, M]`` the potential Φ of the last update (reward shaping).
         controllable: ``[B, M]`` present and not locked by the uncontrollable rule.
         any_c1: ``[B, M]`` some other aircraft within C1.
         freed: ``[B, M]`` slots emptied this step (not reused before the next one).
@@ -105,7 +104,6 @@ class SimState:
     ibuf: np.ndarray
     bbuf: np.ndarray
     pbuf: np.ndarray
-    phi: np.ndarray
     controllable: np.ndarray
     any_c1: np.ndarray
     freed: np.ndarray
@@ -265,8 +263,8 @@ class SimState:
 
 
 #: The per-slot and per-pair array fields, in the order :func:`_slot_arrays` makes them.
-_SLOT_FIELDS = ("fbuf", "ibuf", "bbuf", "pbuf", "phi", "controllable", "any_c1", "freed",
-                "in_c1", "in_c2")
+_SLOT_FIELDS = ("fbuf", "ibuf", "bbuf", "pbuf", "controllable", "any_c1", "freed", "in_c1",
+                "in_c2")
 #: The ``[B]`` counters that a reset zeroes.
 _COUNTERS = ("step_count", "n_spawned", "n_exited", "n_crashed", "crash_events", "los_events",
              "los_pairs", "predicted_pairs")
@@ -277,9 +275,9 @@ def _slot_arrays(b: int, m: int) -> tuple[np.ndarray, ...]:
     ibuf = np.empty((len(INT_SLOTS), b, m), np.int64)
     ibuf[:] = INT_INIT
     return (np.zeros((len(FLOAT_SLOTS), b, m)), ibuf, np.zeros((len(BOOL_SLOTS), b, m), bool),
-            np.zeros((len(PAIR_SLOTS), b, m, m), bool), np.zeros((b, m)),
-            np.zeros((b, m), bool), np.zeros((b, m), bool), np.zeros((b, m), bool),
-            np.zeros((b, m, m), bool), np.zeros((b, m, m), bool))
+            np.zeros((len(PAIR_SLOTS), b, m, m), bool), np.zeros((b, m), bool),
+            np.zeros((b, m), bool), np.zeros((b, m), bool), np.zeros((b, m, m), bool),
+            np.zeros((b, m, m), bool))
 
 
 def _episode_fields(b: int, m: int, rngs: list[np.random.Generator]) -> dict:

@@ -3,17 +3,24 @@ opt-in cost terms of R: safety (``RewardConfig.los_penalty``, ``intrusion_penalt
 ``predicted_penalty``) and efficiency (``maneuver_penalty``, ``exit_penalty``), all in
 :func:`safety_cost`.
 
-The core (:meth:`marl_atc.sim.core.BatchedAirspace.step`) gets every reward from here: Φ from
-:func:`potential` (its goal distance is :func:`goal_distance_steps` on the core's stacked diffs)
-and r from :func:`compute`, with the numbers of one ``RewardConfig`` held as
-:class:`RewardConstants`; the core supplies the arrays (goal flags, C2 norms, the CPA blocks).
+The task (:class:`marl_atc.task.Task`) gets every reward from here: Φ from :func:`potential`
+(its goal distance is :func:`~marl_atc.sim.goal.goal_distance_steps` on the stacked goal
+differences) and r from :func:`compute`, with the numbers of one ``RewardConfig`` held as
+:class:`RewardConstants`; :mod:`~marl_atc.task.terms` supplies the arrays (goal flags, C2 norms,
+the CPA blocks) from the simulator's state after the step.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .config import AirspaceConfig, RewardConfig
+from marl_atc.sim.config import AirspaceConfig
+from marl_atc.sim.goal import at_goal, goal_distance_steps
+
+from .config import RewardConfig
+
+__all__ = ["RewardConstants", "at_goal", "compute", "goal_distance_steps", "potential",
+           "predicted_threat", "safety_cost", "separation_potential"]
 
 
 class RewardConstants:
@@ -43,21 +50,6 @@ class RewardConstants:
 
 def _constants(rew: RewardConfig | RewardConstants) -> RewardConstants:
     return rew if isinstance(rew, RewardConstants) else RewardConstants(rew)
-
-
-def at_goal(z_diff_m: np.ndarray, s_diff_mps: np.ndarray, h_diff_deg: np.ndarray,
-            air: AirspaceConfig) -> np.ndarray:
-    """True where altitude, speed and heading sit on their desired grid values (model.md §2)."""
-    return ((np.abs(z_diff_m) < air.goal_alt_tol_m) & (np.abs(s_diff_mps) < air.goal_speed_tol_mps)
-            & (np.abs(h_diff_deg) < air.goal_heading_tol_deg))
-
-
-def goal_distance_steps(z_diff_m: np.ndarray, s_diff_mps: np.ndarray, h_diff_deg: np.ndarray,
-                        air: AirspaceConfig) -> np.ndarray:
-    """‖s − goal‖₁ in action steps: |Δz|/100 m + |Δs|/5 m/s + |Δh|/5° (also the nominal
-    minimum number of maneuvers)."""
-    return (np.abs(z_diff_m) / air.alt_step_m + np.abs(s_diff_mps) / air.speed_step_mps
-            + np.abs(h_diff_deg) / air.heading_step_deg)
 
 
 def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray | None, any_c1: np.ndarray,

@@ -1,11 +1,8 @@
-"""Step 7 of :meth:`~marl_atc.sim.core.BatchedAirspace.step`: the reward of every aircraft that
-flew the step, from the state after it.
-
-The formulas are :mod:`~marl_atc.sim.reward`'s; this module evaluates them on a
-:class:`~.state.SimState`: the potential Φ on the stacked goal differences in one division
-pass, the predicted-separation and predicted-intrusion terms on the present pairs
-(:func:`~.pairs.present_pair_term`), and the safety costs of the step's new losses of
-separation.
+"""The reward terms of one step evaluated on the simulator's state after it
+(:class:`~marl_atc.sim.state.SimState`): the potential Φ on the stacked goal differences in one
+division pass, the predicted-separation and predicted-intrusion terms on the present pairs
+(:func:`~marl_atc.sim.pairs.present_pair_term`), the safety costs of the step's new losses of
+separation, and r.  The formulas are :mod:`~marl_atc.task.reward`'s.
 """
 
 from __future__ import annotations
@@ -14,22 +11,44 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .layout import D_ALT, D_HDG, D_SPD
-from .pairs import present_pair_term
-from .reward import compute, potential, predicted_threat, safety_cost, separation_potential
+from marl_atc.sim.layout import D_ALT, D_HDG, D_SPD, GOAL_SLOTS
+from marl_atc.sim.pairs import present_pair_term
+
+from .reward import (
+    RewardConstants,
+    compute,
+    potential,
+    predicted_threat,
+    safety_cost,
+    separation_potential,
+)
 
 if TYPE_CHECKING:
-    from .config import SimConfig
-    from .constants import StepConstants
-    from .state import SimState
+    from marl_atc.sim.config import AirspaceConfig, SimConfig
+    from marl_atc.sim.state import SimState
 
-__all__ = ["phi", "rewards", "safety", "separation_term"]
+    from .config import RewardConfig
+
+__all__ = ["TermConstants", "phi", "rewards", "safety", "separation_term"]
 
 
-def phi(s: SimState, config: SimConfig, c: StepConstants,
+class TermConstants:
+    """The reward's numbers as arrays for ``m`` slots: the :class:`~.reward.RewardConstants` of
+    ``rew`` and the goal grid ``[3, 1, M]`` (rows ``layout.GOAL_SLOTS``: altitude, heading,
+    speed steps), so that Φ divides the stacked goal differences in one pass."""
+
+    def __init__(self, rew: RewardConfig, air: AirspaceConfig):
+        self.rew = RewardConstants(rew)
+        self.zero, self.one = np.array(0.0), np.array(1.0)
+        grid = {"z_m": air.alt_step_m, "heading_deg": air.heading_step_deg,
+                "speed_mps": air.speed_step_mps}
+        self.goal_step = np.array([grid[have] for _, have in GOAL_SLOTS])[:, None, None]
+
+
+def phi(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
         abs_diff: np.ndarray | None = None) -> np.ndarray:
     """Φ of every slot, ``[B, M]``: ``reward.potential`` (with the predicted-separation term
-    when it is on) of the goal distance ``reward.goal_distance_steps``, computed on the stacked
+    when it is on) of the goal distance ``goal_distance_steps``, computed on the stacked
     ``abs_diff`` = |goal differences| ``[3, B, M]`` in one division pass (same operations).
     0 in empty slots, since ``controllable`` implies ``present``."""
     if abs_diff is None:
@@ -39,20 +58,21 @@ def phi(s: SimState, config: SimConfig, c: StepConstants,
     steps += q[D_HDG]
     ps = s.pair_state
     return potential(steps, ps.near if ps.any_c2 else None, s.any_c1, s.controllable, c.rew,
-                     separation_term(s, config) if c.rew.separation else None)
+                     separation_term(s, sim_cfg, rew) if c.rew.separation else None)
 
 
-def separation_term(s: SimState, config: SimConfig) -> np.ndarray:
+def separation_term(s: SimState, sim_cfg: SimConfig, rew: RewardConfig) -> np.ndarray:
     """``reward.separation_potential`` ``[B, M]`` over the present pairs (0 in empty slots,
     where Φ is 0 anyway)."""
     def term(t, miss_h, miss_z, valid):
-        return separation_potential(t, miss_h, miss_z, valid, config.airspace, config.reward)
+        return separation_potential(t, miss_h, miss_z, valid, sim_cfg.airspace, rew)
 
-    return present_pair_term(s, config, term)
+    return present_pair_term(s, sim_cfg, term)
 
 
-def safety(s: SimState, config: SimConfig, c: StepConstants, n_conf0: np.ndarray | None,
-           maneuvered: np.ndarray | float, bad_exit: np.ndarray | float) -> np.ndarray:
+def safety(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
+           n_conf0: np.ndarray | None, maneuvered: np.ndarray | float,
+           bad_exit: np.ndarray | float) -> np.ndarray:
     """``reward.safety_cost`` of every slot at the current state; ``n_conf0``: the
     ``n_conflicts`` at the step's start (None when ``los_penalty`` is off); ``maneuvered``,
     ``bad_exit``: the step's efficiency flags ``[B, M]`` (0 when their term is off)."""
@@ -64,32 +84,30 @@ def safety(s: SimState, config: SimConfig, c: StepConstants, n_conf0: np.ndarray
         new_los = s.n_conflicts - n_conf0
     if c.rew.predicted_cost:
         def term(t, miss_h, miss_z, valid):
-            return predicted_threat(t, miss_h, miss_z, valid, config.airspace)
+            return predicted_threat(t, miss_h, miss_z, valid, sim_cfg.airspace)
 
-        depth = present_pair_term(s, config, term)   # an empty slot has no pair: depth 0
+        depth = present_pair_term(s, sim_cfg, term)   # an empty slot has no pair: depth 0
     else:
         depth = c.zero
-    return safety_cost(new_los, s.pair_state.near, depth, config.reward, maneuvered, bad_exit)
+    return safety_cost(new_los, s.pair_state.near, depth, rew, maneuvered, bad_exit)
 
 
-def rewards(s: SimState, config: SimConfig, c: StepConstants, abs_d: np.ndarray,
-            goal: np.ndarray, flew: tuple[np.ndarray, np.ndarray], crashed: np.ndarray | None,
-            n_conf0: np.ndarray | None, done_any: bool,
-            efficiency: tuple[np.ndarray | float, np.ndarray | float]) -> np.ndarray:
-    """``reward.compute`` ``[B, M]`` of the aircraft that flew the step (``flew``:
-    ``(was_present, was_controllable)``), with Φ(s') of the new state (0 after an exit or a
-    crash: the slot is no longer controllable) and Φ(s) from the last update, which it then
-    replaces in ``s.phi``.  ``crashed``: None when nobody crashed; ``efficiency``:
-    ``(maneuvered, bad_exit)``, see :func:`safety`."""
-    was_present, was_controllable = flew
-    phi_after = phi(s, config, c, abs_d)
-    # Φ(s) is 0 in slots that were empty (phi is refreshed with Φ at every update)
-    phi_before = np.where(was_present, s.phi, c.zero) if done_any else s.phi
+def rewards(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
+            phi_before: np.ndarray, flew: tuple[np.ndarray, np.ndarray, np.ndarray],
+            crashed: np.ndarray | None, n_conf0: np.ndarray | None,
+            efficiency: tuple[np.ndarray | float, np.ndarray | float]
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """``(r, Φ(s'))``, each ``[B, M]``: ``reward.compute`` of the aircraft that flew the step
+    (``flew``: ``(was_present, was_controllable, goal)``, the last their goal flags at s'), with
+    Φ(s') of the new state (0 after an exit or a crash: the slot is no longer controllable) and
+    ``phi_before`` = Φ(s) (0 where the slot was empty).  ``crashed``: None when nobody crashed;
+    ``efficiency``: ``(maneuvered, bad_exit)``, see :func:`safety`."""
+    was_present, was_controllable, goal = flew
+    phi_after = phi(s, sim_cfg, rew, c)
     # the safety terms are paid by controllable and uncontrollable aircraft alike
-    cost = safety(s, config, c, n_conf0, *efficiency) if c.rew.costs else None
+    cost = safety(s, sim_cfg, rew, c, n_conf0, *efficiency) if c.rew.costs else None
     ps = s.pair_state
     reward = compute(goal, ps.near < c.one if ps.any_c2 else None, was_controllable,
                      phi_before, phi_after, c.rew, crashed=crashed, safety=cost,
                      was_present=was_present)
-    s.phi = phi_after
-    return reward
+    return reward, phi_after

@@ -84,7 +84,7 @@ def build_env(cfg: TrainConfig, seed: int):
 
     return AirspaceGraphEnv(cfg.sim, n_airspaces=cfg.training.n_airspaces,
                             max_slots=cfg.training.max_slots, device=cfg.device, seed=seed,
-                            obs=cfg.obs)
+                            task=cfg.task)
 
 
 def wrap_policy(actor_net: torch.nn.Module) -> ProbabilisticActor:

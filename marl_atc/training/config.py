@@ -30,6 +30,7 @@ from marl_atc.models.config import ModelConfig
 from marl_atc.sim.config import SimConfig
 from marl_atc.sim.obs_spec import ObsSpec
 from marl_atc.sim.traffic import TRAFFIC_MODES
+from marl_atc.task.config import RewardConfig, TaskConfig
 
 __all__ = [
     "ALGORITHMS",
@@ -312,9 +313,16 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     # What the actor and critic observe (validated on construction: ObsSpec is frozen).
     obs: ObsSpec = field(default_factory=ObsSpec)
+    # What the aircraft are rewarded (the task's, with ``obs``; Hydra group ``reward=``).
+    reward: RewardConfig = field(default_factory=RewardConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+    @property
+    def task(self) -> TaskConfig:
+        """The task this job learns: its observation settings and reward."""
+        return TaskConfig(reward=self.reward, obs=self.obs)
 
     def validate(self) -> None:
         """Validate every part; raise ``ValueError`` naming the problem."""
@@ -337,12 +345,13 @@ class TrainConfig:
                  f"paper's training scenario, or Poisson episodes of sim.traffic.duration_s); "
                  f"got {self.sim.traffic.mode!r}")
         # Potential-based shaping preserves the optimal policy only when the shaping discount
-        # (sim.reward.gamma) is the one the learner discounts with (training.gamma).
-        _require(math.isclose(self.sim.reward.gamma, self.training.gamma),
-                 f"sim.reward.gamma={self.sim.reward.gamma!r} must equal training.gamma="
+        # (reward.gamma) is the one the learner discounts with (training.gamma).
+        _require(math.isclose(self.reward.gamma, self.training.gamma),
+                 f"reward.gamma={self.reward.gamma!r} must equal training.gamma="
                  f"{self.training.gamma!r} (the shaping F = γΦ(s') − Φ(s) is policy-invariant "
                  f"only for the learner's own discount); set both")
         self.model.validate()
+        self.reward.validate()
         self.sim.validate()
         self.training.validate()
         self.logger.validate()

@@ -133,7 +133,7 @@ class Trainer:
         self.anchor: torch.nn.Module | None = None      # training.anchor_kl_coef > 0
         t = cfg.training
         n_envs = t.n_airspaces * (t.num_collectors if t.collector_backend == "ray" else 1)
-        self.tracker = EpisodeTracker(n_envs, cfg.sim.reward.crash_penalty)
+        self.tracker = EpisodeTracker(n_envs, cfg.reward.crash_penalty)
         self.episode_means: dict[str, float] = {}
         self.metrics: dict[str, float] = {}
         self.notes: list[str] = []                        # phase summaries for the last line
