@@ -76,6 +76,47 @@ class AirspaceConfig:
 
 
 @dataclass
+class WorldConfig:
+    """What the world does that the paper's ideal one does not (docs/design.md, "World
+    options").  Every default is the ideal world, so a default config flies bit for bit as
+    before; each option is off at 0.  What changes the flight belongs here; what changes what a
+    controller sees (surveillance noise, dropped intruders) belongs to the observation
+    (``ObsSpec``), and the metrics always read the truth."""
+
+    # Command latency: a command takes effect this many decision steps after it is given.
+    command_delay_steps: int = 0
+    # Non-compliance: each aircraft is drawn at entry (from its airspace's generator, only when
+    # this is > 0) to ignore every command with this probability (a pilot who does not respond).
+    noncompliant_fraction: float = 0.0
+    # Wind: a uniform field (m/s toward east / north) plus a random variation per airspace, a
+    # first-order Gauss-Markov process of this standard deviation and correlation time, that
+    # displaces every aircraft (ground track = air track + wind).
+    wind_east_mps: float = 0.0
+    wind_north_mps: float = 0.0
+    wind_gust_std_mps: float = 0.0
+    wind_gust_tau_s: float = 600.0
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first invalid field."""
+        _require(isinstance(self.command_delay_steps, int) and self.command_delay_steps >= 0,
+                 f"world.command_delay_steps must be an integer >= 0, got "
+                 f"{self.command_delay_steps!r}")
+        _require(0.0 <= self.noncompliant_fraction <= 1.0,
+                 f"world.noncompliant_fraction must be in [0, 1], got "
+                 f"{self.noncompliant_fraction!r}")
+        for name in ("wind_east_mps", "wind_north_mps", "wind_gust_std_mps"):
+            _require(math.isfinite(getattr(self, name)), f"world.{name} must be finite")
+        _require(self.wind_gust_std_mps >= 0, "world.wind_gust_std_mps must be >= 0")
+        _require(math.isfinite(self.wind_gust_tau_s) and self.wind_gust_tau_s > 0,
+                 "world.wind_gust_tau_s must be positive")
+
+    @property
+    def ideal(self) -> bool:
+        """Whether every option is off (the paper's world)."""
+        return self == WorldConfig()
+
+
+@dataclass
 class TrafficConfig:
     """Where aircraft come from (docs/model.md §4).
 
@@ -132,6 +173,8 @@ class SimConfig:
 
     airspace: AirspaceConfig = field(default_factory=AirspaceConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
+    # The world's departures from the ideal one (all off by default).
+    world: WorldConfig = field(default_factory=WorldConfig)
     # Slots per airspace at start; the core grows them when traffic needs more (``grow_slots``).
     initial_slots: int = 16
     grow_slots: bool = True
@@ -146,6 +189,7 @@ class SimConfig:
         """Validate every sub-config; raise ``ValueError`` naming the problem."""
         self.airspace.validate()
         self.traffic.validate()
+        self.world.validate()
         _require(self.initial_slots >= 2, "initial_slots must be >= 2")
         _require(self.cpa_lookahead_s > 0, "cpa_lookahead_s must be positive")
 
