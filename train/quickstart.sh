@@ -9,11 +9,11 @@
 #   GAT-dagger_k0      trained here: DAgger imitation of the MVP resolver, the paper's observation
 #                      (~2 min). Expect MVP-like navigation (few extra maneuvers, ~95 % correct
 #                      exits) but nominal-like safety: imitation alone does not learn avoidance.
-#   GAT-rl_goalhold_inside16m shipped (results/learned-control/, 5 training seeds there; seed 0
-#                      here): distilled from the memoryless MVP that resolves only conflicts inside
-#                      the sector (mvp_goalhold_inside), then PPO under the safety reward with a
-#                      cost per maneuver and per wrong exit. The full 24-hour, 25-run figures are
-#                      in README "Results".
+#   GAT-rl_planner     shipped (results/beyond-teacher/, 5 training seeds there; seed 0 here):
+#                      distilled from the memoryless MVP that resolves only conflicts inside the
+#                      sector (mvp_goalhold_inside), then PPO under the safety reward, then
+#                      distilled from the look-ahead planner and PPO again. The full 24-hour,
+#                      25-run figures are in README "Results".
 #   noop, nominal, mvp, mvp_goalhold_inside  the rule-based baselines (no action / greedy to the
 #                      goal / MVP resolver / the memoryless MVP the shipped policy was distilled
 #                      from).
@@ -26,7 +26,7 @@ if [ ! -x .venv/bin/python ]; then
   .venv/bin/pip install -q -e '.[test]'
 fi
 run_dir=runs/quickstart
-shipped=results/learned-control/checkpoints/gat-rl_goalhold_inside16m_seed0.pt
+shipped=results/beyond-teacher/checkpoints/gat-rl_planner_seed0.pt
 rm -rf "$run_dir"
 .venv/bin/python train/train.py variant=dagger_k0 training=grid hydra.run.dir="$run_dir"
 .venv/bin/python eval/evaluate.py checkpoints="[$run_dir/final.pt,$shipped]" learned_density=all \
@@ -40,22 +40,22 @@ cat >> results/quickstart/summary.md <<'EOF'
   resolver with the paper's observation. It learns MVP's navigation (few extra maneuvers, high
   correct-exit rate) but not its avoidance: about the nominal controller's share of conflicts
   solved. That is the known limit of imitation with this observation (docs/variants.md).
-- **GAT-rl_goalhold_inside16m** is the shipped learned policy (training seed 0 of 5; recipe
-  `variant=distil_goalhold_inside8 training=grid`, then `variant=rl_goalhold_inside16m
+- **GAT-rl_planner** is the shipped learned policy (training seed 0 of 5; the recipe's four
+  stages are `variant=distil_goalhold_inside8 training=grid`, `variant=rl_goalhold_inside16m
+  training=avoid_fast`, `variant=distil_planner training=grid` and `variant=rl_planner
   training=avoid_fast`: DAgger from the memoryless MVP that resolves only the conflicts inside
-  the sector, on 2x traffic, with own summaries, exit times and heading-frame intruder
-  features, then 15.9 M aircraft-steps of PPO under the safety reward with a cost per maneuver
-  and per wrong exit): the best pure learned row of `results/learned-control/` (91.5 % of
-  potential conflicts solved, 1.5 losses of separation per hour, 95.3 % correct exits, 9.8 s
-  delay and 3.2 extra maneuvers at 1x on 24-hour days, 25 runs; MVP 83.8 %, 3.0, 95.6 %, 8.5 s
-  and 2.7; README "Results").
+  the sector, PPO under the safety reward with a cost per maneuver and per wrong exit, DAgger
+  from the look-ahead planner on the student's own states, PPO again): the best pure learned
+  row of `results/beyond-teacher/` (92.3 % of potential conflicts solved, 1.29 losses of
+  separation per hour, 95.9 % correct exits, 11.4 s delay and 2.5 extra maneuvers at 1x on
+  24-hour days, 25 runs; MVP 83.8 %, 2.96, 95.6 %, 8.5 s and 2.7; README "Results").
 - **noop / nominal / mvp / mvp_goalhold_inside** are the rule-based baselines
   (`mvp_goalhold_inside`: MVP whose hold is decided from the present geometry and that leaves
   alone the conflicts beyond the sector's edge, the teacher the shipped policy was distilled
   from). Two 2-hour days are a demonstration,
   not the protocol: the first hour starts from an empty sky and each day holds only a few
   dozen potential conflicts, so a row here can differ from its 24-hour figure by several
-  points either way (on these days the shipped policy and MVP solve about as many, 89.0 and
-  88.4 %; on the protocol's 25 runs the shipped policy solves 7.7 points more).
+  points either way (on these days the shipped policy solves 93.5 % and MVP 88.4 %; on the
+  protocol's 25 runs the shipped policy solves 8.5 points more).
 EOF
 echo "results: results/quickstart/summary.csv, summary.md, plots/"
