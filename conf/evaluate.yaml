@@ -2,6 +2,7 @@
 #   python eval/evaluate.py                                            # noop, nominal, mvp; 1x, 1.5x
 #   python eval/evaluate.py sweep_dir=multirun/paper-grid out_dir=results/grid
 #   python eval/evaluate.py duration_s=1800 seeds=[0,1] out_dir=/tmp/quick overwrite=true
+#   python eval/evaluate.py world.command_delay_steps=2 out_dir=results/latency2   # a world option
 # Every key is typed by the schema: a misspelt key or a wrong type fails at compose time.
 defaults:
   - evaluate_schema
@@ -56,6 +57,9 @@ hydra:
                          inside_only (mvp_inside)
         planner.*        the planner baseline: horizon_s, base, macro_steps, max_aircraft, rounds,
                          check_every, w_los, w_crash, w_goal, w_bad_exit, w_maneuver, seed
+        world.*          the world the day flies in (default: ideal): command_delay_steps
+                         (command latency, steps), noncompliant_fraction (aircraft ignoring
+                         every command), wind_* (docs/design.md, "World options")
 
       == Config (the defaults, with any overrides given) ==
       $CONFIG

@@ -3,6 +3,7 @@
 #   python train/train.py model=gcn density=1.5 seed=3
 #   python train/train.py -m model=gat,gcn density=1.0,1.5 seed=0,1,2,3,4 hydra/launcher=parallel
 #   python train/train.py variant=distil_goalhold_inside8 training=grid   # a named variant
+#   python train/train.py world=latency2 sim.world.noncompliant_fraction=0.05   # world options
 # Every key is typed by the schema: a misspelt key or a wrong type fails at compose time.
 defaults:
   - train_schema
@@ -10,6 +11,7 @@ defaults:
   - training: default
   - reward: paper
   - traffic: training   # or traffic=poisson_mixed (one-hour Poisson episodes, 0.5-2x density)
+  - world: ideal        # or world=latency2 (command latency), world=noncompliant10
   - variant: paper      # after training: a variant may change training keys too
   - logger: csv
   - _self_

@@ -287,3 +287,22 @@ def test_avoid_fast_batches_the_avoidance_recipe_differently_and_nothing_else():
                        "max_updates", "safety_eval"}
     assert (fast.sim, fast.obs, fast.model, fast.variant) == (committed.sim, committed.obs,
                                                               committed.model, "avoid_gat_free")
+
+
+def test_world_group_ideal_is_the_default_and_presets_compose():
+    """``world=ideal`` (the default) is WorldConfig(); ``world=latency2`` and
+    ``world=noncompliant10`` set their option; a misspelt world key fails at compose time."""
+    from marl_atc.sim.config import WorldConfig
+
+    assert compose_train().sim.world == WorldConfig()
+    assert compose_train("world=ideal") == compose_train()
+    assert compose_train("world=latency2").sim.world == WorldConfig(command_delay_steps=2)
+    assert compose_train("world=noncompliant10").sim.world == WorldConfig(
+        noncompliant_fraction=0.1)
+    cfg = compose_train("world=latency2", "sim.world.noncompliant_fraction=0.05")
+    assert (cfg.sim.world.command_delay_steps, cfg.sim.world.noncompliant_fraction) == (2, 0.05)
+    with pytest.raises(ConfigCompositionException) as err:
+        compose_train("sim.world.comand_delay_steps=2")
+    assert "comand_delay_steps" in str(err.value) + str(err.value.__cause__)
+    with pytest.raises(ValueError, match="world.command_delay_steps"):
+        compose_train("sim.world.command_delay_steps=-1")

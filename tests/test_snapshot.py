@@ -97,7 +97,7 @@ def test_restore_refuses_another_batch_format_fields_and_foreign_classes():
         restore(BatchedAirspace(SimConfig(), n_airspaces=3), snap)
     # format 1: the raw attribute dict of the simulator before SimState
     old = {"n_airspaces": 2, "state": {"kind": "dict", "id": 0, "items": []}}
-    with pytest.raises(ValueError, match="format 1.*reads format 2"):
+    with pytest.raises(ValueError, match=f"format 1.*reads format {FORMAT_VERSION}"):
         restore(sim, old)
     with pytest.raises(ValueError, match="format 7"):
         restore(sim, {**snap, "format": 7})

@@ -12,6 +12,14 @@ puts the 5 checkpoints × 5 seeds of a (method, density) cell into one ``Batched
 airspaces, rows ``[c·S, (c+1)·S)`` belonging to checkpoint c.  Observations and adjacency are
 computed once per step (per distinct ``ObsSpec``) for the whole batch; each net then runs on its
 own rows.
+
+A spec with surveillance noise (``ObsSpec.noisy``) observes through a generator that the
+evaluation passes (``LearnedPolicy(..., obs_rng=...)``, ``policy_inputs(..., rng=...)``: one
+``np.random.Generator`` per airspace, or one for all), so the same generator seeds give the same
+observations; without one, ``reset`` gives each run its own from the run's seed
+(``SeedSequence([seed, POLICY_STREAM, 3])``, the same for every policy flying that seed).  A
+noiseless spec never constructs or draws from one.  Members of a :class:`GroupedPolicy` with
+equal specs share one observation, drawn from the first's generator(s).
 """
 
 from __future__ import annotations
@@ -24,14 +32,15 @@ import torch
 from marl_atc.sim.compact import PresentSlots, present_slots
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.obs_spec import ObsSpec
+from marl_atc.sim.observation import RngArg
 
 from .base import POLICY_STREAM, RngLike
 
 __all__ = ["GroupedPolicy", "LearnedPolicy", "policy_inputs"]
 
 
-def policy_inputs(sim: BatchedAirspace, obs: ObsSpec, device: str | torch.device = "cpu"
-                  ) -> dict[str, torch.Tensor]:
+def policy_inputs(sim: BatchedAirspace, obs: ObsSpec, device: str | torch.device = "cpu",
+                  rng: RngArg | None = None) -> dict[str, torch.Tensor]:
     """Network inputs of every airspace under the observation settings ``obs``, compacted to
     the present aircraft.
 
@@ -40,13 +49,20 @@ def policy_inputs(sim: BatchedAirspace, obs: ObsSpec, device: str | torch.device
     (``tests/test_models.py``), so they run on the present aircraft moved to the front, padded to
     the batch's largest count ``P``: ``obs [B, P, F]``, ``mask [B, P]``, ``adj_all``,
     ``adj_c1``, ``adj_c2`` ``[B, P, P]``, ``action_mask [B, P, 7]`` and ``slots [B, P]`` (the
-    core slot of each entry, for scattering actions back)."""
+    core slot of each entry, for scattering actions back).  ``rng``: the observation noise's
+    generator(s) of a noisy ``obs`` (:meth:`ObsSpec.compute`)."""
     layout = present_slots(sim.present)
     a_all, a_c1, a_c2 = (layout.gather_pairs(a) for a in sim.adjacency())
     as_t = lambda a: torch.from_numpy(np.ascontiguousarray(a)).to(device)  # noqa: E731
-    return {"obs": as_t(layout.gather(obs.compute(sim))), "mask": as_t(layout.valid),
+    return {"obs": as_t(layout.gather(obs.compute(sim, rng=rng))), "mask": as_t(layout.valid),
             "adj_all": as_t(a_all), "adj_c1": as_t(a_c1), "adj_c2": as_t(a_c2),
             "action_mask": as_t(layout.gather(sim.action_mask())), "slots": as_t(layout.slots)}
+
+
+def _obs_noise_rngs(seeds: Sequence[int]) -> list[np.random.Generator]:
+    """One observation-noise generator per run of ``seeds`` (module docstring)."""
+    return [np.random.default_rng(np.random.SeedSequence([int(s), POLICY_STREAM, 3]))
+            for s in seeds]
 
 
 def _generator(seed: int, tag: int) -> torch.Generator:
@@ -67,10 +83,15 @@ class LearnedPolicy:
         sample: sample from the masked softmax instead of taking the argmax.
         name: label in result tables.
         tag: mixed into the per-run sampling seeds (distinct per checkpoint of a cell).
+        obs_rng: the observation noise's generator(s) when ``obs`` is noisy (one
+            ``np.random.Generator`` per airspace of the simulator it flies, or one for all);
+            the evaluation's own, never the simulator's.  None: :meth:`reset` derives one per
+            run from its seed.
     """
 
     def __init__(self, actor_net: torch.nn.Module, obs: ObsSpec, sample: bool = False,
-                 name: str = "learned", device: str | torch.device = "cpu", tag: int = 0):
+                 name: str = "learned", device: str | torch.device = "cpu", tag: int = 0,
+                 obs_rng: RngArg | None = None):
         if not isinstance(obs, ObsSpec):
             raise TypeError(f"obs must be an ObsSpec (the net's observation settings), got "
                             f"{type(obs).__name__}")
@@ -80,10 +101,14 @@ class LearnedPolicy:
         self.name = name
         self.device = device
         self.tag = tag
+        self.obs_rng = obs_rng
+        self._own_obs_rng = obs_rng is None
         self._gens: list[torch.Generator] | None = None
 
     def reset(self, sim: BatchedAirspace, seeds: Sequence[int]) -> None:
         self._gens = [_generator(s, self.tag) for s in seeds]
+        if self._own_obs_rng and self.obs.noisy:
+            self.obs_rng = _obs_noise_rngs(seeds)
 
     def act_inputs(self, inputs: dict[str, torch.Tensor], rows: np.ndarray,
                    gens: Sequence[torch.Generator] | None, n_slots: int) -> np.ndarray:
@@ -120,7 +145,7 @@ class LearnedPolicy:
 
     def inputs(self, sim: BatchedAirspace) -> dict[str, torch.Tensor]:
         """:func:`policy_inputs` with this net's observation settings."""
-        return policy_inputs(sim, self.obs, self.device)
+        return policy_inputs(sim, self.obs, self.device, self.obs_rng)
 
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
         return self.act_inputs(self.inputs(sim), np.arange(sim.n_airspaces), self._gens,
@@ -148,6 +173,8 @@ class GroupedPolicy:
         for k, (p, rows) in enumerate(zip(self.policies, self.groups, strict=True)):
             if isinstance(p, LearnedPolicy):
                 self._gens[k] = [_generator(seeds[r], p.tag) for r in rows]
+                if p._own_obs_rng and p.obs.noisy:      # it observes the whole batch
+                    p.obs_rng = _obs_noise_rngs(seeds)
             else:
                 p.reset(sim, seeds)
 

@@ -12,12 +12,11 @@ from .airspace import (
     INFO_KEYS,
     STATE_FEATURES,
     AirspaceParallelEnv,
-    aec_env,
     agent_name,
     max_agents,
-    parallel_env,
     parse_action,
 )
+from .factory import aec_env, parallel_env
 from .fixed_agents import FixedAgentParallelEnv
 from .options import FLAT_KWARGS, build_config
 from .registry import ENV_ID, make, register

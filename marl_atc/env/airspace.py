@@ -205,7 +205,12 @@ ones, with defaults:
   form (a mapping, for plain-data channels such as ``pettingzoo.make(..., obs={...})`` or
   RLlib's ``env_config``): ``n_intruders=0`` (K nearest intruders in each observation),
   ``intruder_features="basic"`` (``"cpa"``, ``"cpa_goal"``) and ``cpa_lookahead_s=300`` (the
-  CPA features' horizon).  ``env.obs`` holds it.
+  CPA features' horizon).  ``env.obs`` holds it.  Surveillance noise (opt-in, off by default):
+  ``noise_pos_m``, ``noise_alt_m``, ``noise_vel_mps`` (σ of each observed intruder's position per
+  axis, altitude and velocity per component; one ADS-B error per intruder per step, seen by every
+  receiver) and ``dropout`` (probability that an intruder is missing from an aircraft's
+  observation); the own state and the simulator (rewards, records, metrics) stay exact, and the
+  noise comes from the task's generator, seeded by ``reset(seed=)``.
 * ``render_mode=None``: ``"rgb_array"`` (``render()`` returns an ``H×W×3`` uint8 frame) or
   ``"human"`` (a matplotlib window, redrawn every step).
 * ``traffic="training"``: ``"training"`` (≤ ``max_concurrent=10`` at once, ``max_total=30``
@@ -226,10 +231,18 @@ ones, with defaults:
   ``exit_penalty=0``: reward.
 * ``cpa_lookahead_s=300``: the simulator's CPA horizon (the predicted-separation reward terms and
   the IPR metric's predicted conflicts); the observation's is ``obs.cpa_lookahead_s``.
+* ``command_delay_steps=0`` (world): command latency, an action takes effect that many steps after
+  it is given (the aircraft flies its previous commands meanwhile; ``sim.pending_actions``).
+* ``noncompliant_fraction=0`` (world): each aircraft is drawn at entry to ignore every command
+  with this probability; it stays controllable in the mask (``sim.noncompliant`` is the truth).
+* ``wind_east_mps=0``, ``wind_north_mps=0``, ``wind_gust_std_mps=0``, ``wind_gust_tau_s=600``
+  (world): a uniform wind plus a Gauss-Markov gust per airspace (``sim.wind_gust_mps``); ground
+  track = air track + wind; the observed heading and speed stay air-relative.
 
-Seeding: ``reset(seed=s)`` re-seeds the simulator (traffic draws and the uncontrollable pick);
-the same seed and actions give the same trajectory.  ``reset(seed=None)`` continues the current
-generator.  ``options`` is accepted and ignored.
+Seeding: ``reset(seed=s)`` re-seeds the simulator (traffic draws and the uncontrollable pick)
+and the task's observation noise (``SeedSequence([s, OBS_NOISE_STREAM, 0])``, only with a noisy
+``obs``); the same seed and actions give the same trajectory and observations.
+``reset(seed=None)`` continues the current generators.  ``options`` is accepted and ignored.
 
 ## Version History
 
@@ -258,6 +271,17 @@ generator.  ``options`` is accepted and ignored.
   task (``env.task``, ``task=TaskConfig(...)``); the flat reward keywords are unchanged and set
   the task's reward.  Rewards, observations and trajectories are bit for bit the same, so the
   id stays v0; ``env.config.reward`` no longer exists (read ``env.task.reward``).
+* v0, world options ``command_delay_steps`` and ``noncompliant_fraction`` (``SimConfig.world``;
+  opt-in, off by default: trajectories and random draws are bit for bit unchanged, so the id
+  stays v0).  Rewards and ``last_action`` keep reporting the actions given.
+* v0, surveillance noise (``obs.noise_pos_m``, ``noise_alt_m``, ``noise_vel_mps``,
+  ``dropout``; opt-in): the other aircraft observed with ADS-B-like errors and dropouts from a
+  generator seeded by ``reset(seed=)``; the default observation, spaces and trajectories are
+  unchanged, so the id stays v0.
+* v0, wind (``wind_east_mps``, ``wind_north_mps``, ``wind_gust_std_mps``, ``wind_gust_tau_s``;
+  ``SimConfig.world``, opt-in, off by default: trajectories and random draws are bit for bit
+  unchanged, so the id stays v0).  Under wind the final observation after an exit may lie up
+  to ``|w|·dt / R`` beyond the ``x / R``, ``y / R`` bounds.
 """
 
 from __future__ import annotations
@@ -469,8 +493,11 @@ class AirspaceParallelEnv(ParallelEnv):
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        """Start an episode; ``seed`` re-seeds the simulator, ``options`` is ignored."""
+        """Start an episode; ``seed`` re-seeds the simulator (and the task's observation noise),
+        ``options`` is ignored."""
         self.sim.reset(seed=seed)
+        if seed is not None:
+            self.task.seed(1, seed=seed)
         self._check_cap()
         self._skip_empty()
         self.task.sync(self.sim)
@@ -583,32 +610,3 @@ class AirspaceParallelEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-
-
-def parallel_env(config: SimConfig | None = None, render_mode: str | None = None,
-                 obs: ObsSpec | Mapping[str, Any] | None = None, fixed_agents: bool = False,
-                 **overrides: Any) -> ParallelEnv:
-    """Build the airspace ``ParallelEnv``; arguments as in the module docstring.
-
-    ``fixed_agents=True`` builds the fixed-agent view instead
-    (:class:`marl_atc.env.fixed_agents.FixedAgentParallelEnv`, which also takes ``n_slots=``);
-    the default is the dynamic-agent :class:`AirspaceParallelEnv`.
-    """
-    if not isinstance(fixed_agents, bool):
-        raise TypeError(f"fixed_agents must be True or False, got {fixed_agents!r}")
-    if fixed_agents:
-        from .fixed_agents import FixedAgentParallelEnv  # it imports this module
-
-        return FixedAgentParallelEnv(config=config, render_mode=render_mode, obs=obs,
-                                     **overrides)
-    return AirspaceParallelEnv(config=config, render_mode=render_mode, obs=obs, **overrides)
-
-
-def aec_env(config: SimConfig | None = None, render_mode: str | None = None,
-            obs: ObsSpec | Mapping[str, Any] | None = None, fixed_agents: bool = False,
-            **overrides: Any):
-    """The same environment through PettingZoo's ``parallel_to_aec`` (turn-based AEC API)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
-
-    return parallel_to_aec(parallel_env(config=config, render_mode=render_mode, obs=obs,
-                                        fixed_agents=fixed_agents, **overrides))

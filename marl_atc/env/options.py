@@ -1,13 +1,13 @@
 """Flat keyword arguments of :func:`marl_atc.env.parallel_env`, mapped onto :class:`SimConfig`
 and the task's :class:`~marl_atc.task.RewardConfig`.
 
-Every field of ``SimConfig``, of its two sub-configs (``airspace``, ``traffic``) and of the
-reward (``reward``: the task's, not the simulator's) may be given by its bare name
-(``density=1.5``, ``c2_radius_m=9000``, ``goal_reward=2``); field names are unique across them,
-so the mapping is unambiguous.  A few conveniences sit on top:
+Every field of ``SimConfig``, of its sub-configs (``airspace``, ``traffic``, ``world``) and of
+the reward (``reward``: the task's, not the simulator's) may be given by its bare name
+(``density=1.5``, ``c2_radius_m=9000``, ``command_delay_steps=2``, ``goal_reward=2``); field
+names are unique across them, so the mapping is unambiguous.  A few conveniences sit on top:
 
 * ``traffic="poisson"`` sets ``traffic.mode`` (a ``TrafficConfig`` instance replaces the whole
-  sub-config; the same holds for ``airspace=`` and ``reward=``);
+  sub-config; the same holds for ``airspace=``, ``world=`` and ``reward=``);
 * ``scenario=<list | path>`` alone implies ``traffic.mode="scenario"``;
 * ``max_cycles`` is an alias of ``step_limit`` (PettingZoo's ``make`` passes that name).
 
@@ -26,13 +26,13 @@ import numbers
 from collections.abc import Mapping
 from typing import Any
 
-from ..sim.config import AirspaceConfig, SimConfig, TrafficConfig
+from ..sim.config import AirspaceConfig, SimConfig, TrafficConfig, WorldConfig
 from ..sim.obs_spec import ObsSpec
 from ..sim.traffic import ScenarioTraffic, traffic_mode
 from ..task.config import RewardConfig, TaskConfig
 
 _SUBCONFIGS: dict[str, type] = {"airspace": AirspaceConfig, "reward": RewardConfig,
-                                "traffic": TrafficConfig}
+                                "traffic": TrafficConfig, "world": WorldConfig}
 _ALIASES = {"max_cycles": "step_limit"}
 
 
@@ -112,7 +112,8 @@ def build_config(config: SimConfig | None = None, **overrides: Any
     else:
         raise TypeError(f"config must be a SimConfig or None, got {type(config).__name__}")
     targets: dict[str | None, Any] = {None: cfg, "airspace": cfg.airspace,
-                                      "traffic": cfg.traffic, "reward": RewardConfig()}
+                                      "traffic": cfg.traffic, "world": cfg.world,
+                                      "reward": RewardConfig()}
 
     flat: dict[str, Any] = {}
     for key, value in overrides.items():
@@ -136,7 +137,8 @@ def build_config(config: SimConfig | None = None, **overrides: Any
     for name, value in flat.items():
         sub, field = _FIELDS[name]
         setattr(targets[sub], name, _coerce(name, field, value))
-    cfg.airspace, cfg.traffic = targets["airspace"], targets["traffic"]
+    cfg.airspace, cfg.traffic, cfg.world = (targets["airspace"], targets["traffic"],
+                                            targets["world"])
 
     if "scenario" in flat and flat["scenario"] is not None:
         if "mode" not in flat:

@@ -19,8 +19,8 @@ import pettingzoo
 #: Versioned id, ``namespace/Name-vN`` as PettingZoo and Gymnasium spell it.
 ENV_ID = "marl_atc/Airspace-v0"
 
-_ENTRY_POINTS = {"parallel": "marl_atc.env.airspace:parallel_env",
-                 "aec": "marl_atc.env.airspace:aec_env"}
+_ENTRY_POINTS = {"parallel": "marl_atc.env.factory:parallel_env",
+                 "aec": "marl_atc.env.factory:aec_env"}
 
 
 def register() -> None:

@@ -30,7 +30,8 @@ from typing import Any
 import gymnasium as gym
 from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
-from .airspace import AirspaceParallelEnv, parallel_env
+from .airspace import AirspaceParallelEnv
+from .factory import parallel_env
 
 __all__ = ["RLlibAirspaceEnv", "make_rllib_env"]
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from marl_atc.baselines.mvp import MVPConfig
 from marl_atc.baselines.planner import PlannerConfig
 from marl_atc.baselines.registry import BASELINES
+from marl_atc.sim.config import WorldConfig
 
 __all__ = ["LEARNED_DENSITY_MODES", "TRAFFIC_PRESETS", "EvalConfig", "register_configs"]
 
@@ -32,7 +33,9 @@ class EvalConfig:
     ``densities``); ``"all"`` evaluates every method's checkpoints at every density.  Baselines
     fly every density with B = len(seeds).  ``hybrid=True`` also flies every learned cell with
     the MVP resolver as a safety filter (``marl_atc.baselines.hybrid``), as a method of its own
-    named ``"<method>+MVP filter (hybrid)"`` (``mvp.*`` configures the filter).
+    named ``"<method>+MVP filter (hybrid)"`` (``mvp.*`` configures the filter).  ``world.*``
+    (:class:`~marl_atc.sim.config.WorldConfig`: command latency, non-compliance, wind) is the
+    world every method's day flies in, the DEP twin's included (default: the ideal one).
     """
 
     sweep_dir: str | None = None
@@ -61,6 +64,8 @@ class EvalConfig:
     mvp: MVPConfig = field(default_factory=MVPConfig)
     # The look-ahead planner baseline (``baselines=[planner]``, marl_atc/baselines/planner.py).
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    # The world the evaluation day flies in (SimConfig.world; all options off by default).
+    world: WorldConfig = field(default_factory=WorldConfig)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -101,6 +106,7 @@ class EvalConfig:
             raise ValueError("nothing to evaluate: give baselines, checkpoints or sweep_dir")
         self.mvp.validate()
         self.planner.validate()
+        self.world.validate()
 
 
 def register_configs() -> None:

@@ -2,7 +2,7 @@
 
 * The day: ``traffic.mode = "poisson"`` over ``duration_s`` (86 400 s = 17 280 decision steps)
   at the given density, ``track_predicted_conflicts = True`` (for IPR/DEP), slots growing with
-  traffic.  :func:`day_config` builds it.
+  traffic, in the ideal world unless a ``WorldConfig`` is given.  :func:`day_config` builds it.
 * Identical traffic: airspace b is seeded with its evaluation seed only
   (``reset(seeds=[...])`` → ``SeedSequence([seed, 0])``), so every method flies the same
   aircraft at a given seed, whatever else shares the batch.
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from marl_atc.baselines.simple import NominalPolicy, NoopPolicy
-from marl_atc.sim.config import SimConfig
+from marl_atc.sim.config import SimConfig, WorldConfig
 from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.external import ExternalFlight
 from marl_atc.task import Task
@@ -44,9 +44,13 @@ DAY_S = 86_400.0
 
 
 def day_config(density: float, duration_s: float = DAY_S, base: SimConfig | None = None,
-               pairs_per_day_at_1x: float | None = None) -> SimConfig:
-    """The evaluation day's ``SimConfig`` at ``density`` (a copy of ``base``, default: model.md)."""
+               pairs_per_day_at_1x: float | None = None,
+               world: WorldConfig | None = None) -> SimConfig:
+    """The evaluation day's ``SimConfig`` at ``density`` (a copy of ``base``, default: model.md),
+    flown in ``world`` (a copy; default: ``base``'s world, the ideal one)."""
     cfg = copy.deepcopy(base) if base is not None else SimConfig()
+    if world is not None:
+        cfg.world = copy.deepcopy(world)
     cfg.traffic.mode = "poisson"
     cfg.traffic.density = float(density)
     cfg.traffic.duration_s = float(duration_s)

@@ -28,7 +28,7 @@ import numpy as np
 from marl_atc.baselines.hybrid import HybridPolicy, hybrid_method_name
 from marl_atc.baselines.learned import GroupedPolicy, LearnedPolicy
 from marl_atc.baselines.registry import BASELINES, load_learned_policy
-from marl_atc.sim.config import AirspaceConfig
+from marl_atc.sim.config import AirspaceConfig, WorldConfig
 from marl_atc.sim.core import OUTCOME_CRASH
 
 from . import report
@@ -202,7 +202,8 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
     pairs_1x = TRAFFIC_PRESETS[cfg.traffic_preset]
     total_start = time.perf_counter()
     for cell in cells:
-        sim_cfg = day_config(cell.density, cfg.duration_s, pairs_per_day_at_1x=pairs_1x)
+        sim_cfg = day_config(cell.density, cfg.duration_s, pairs_per_day_at_1x=pairs_1x,
+                             world=cfg.world)
         n_steps = sim_cfg.step_limit
         if cell.baseline is not None:
             policy = BASELINES[cell.baseline](mvp=cfg.mvp, planner=cfg.planner)
@@ -246,6 +247,9 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
             "methods": list(dict.fromkeys(c.method for c in cells)),
             "learned policies": "sampled" if cfg.sample else "greedy (argmax)",
             "DEP reference (no-resolution twin)": cfg.dep_twin}
+    if not cfg.world.ideal:
+        meta["world"] = ", ".join(f"{k}={v}" for k, v in vars(cfg.world).items()
+                                  if v != getattr(WorldConfig(), k))
     out.mkdir(parents=True, exist_ok=True)
     report.atomic_write_text(out / "runs.csv", report.runs_csv(rows))
     report.atomic_write_text(out / "summary.csv", report.summary_csv(summary))

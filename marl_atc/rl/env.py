@@ -11,6 +11,8 @@ Seeding: ``set_seed(s)`` gives airspace ``b`` the generator ``SeedSequence([s, b
 ``set_seeds([s_0, …, s_{B-1}])`` (or ``seed=[…]`` in the constructor) gives airspace ``b``
 ``SeedSequence([s_b, 0])``, i.e. exactly the traffic of a single-airspace env seeded with
 ``s_b``.  Seeds take effect at the next reset; later episodes continue each airspace's stream.
+Both seed the task's observation noise alike (:meth:`marl_atc.task.Task.seed`; only a noisy
+``obs`` builds generators).
 """
 
 from __future__ import annotations
@@ -118,8 +120,10 @@ class AirspaceGraphEnv(EnvBase):
 
     # ------------------------------------------------------------------ seeding
     def _set_seed(self, seed: int | None) -> None:
-        """Airspace ``b`` draws from ``SeedSequence([seed, b])`` from its next reset on."""
+        """Airspace ``b`` draws from ``SeedSequence([seed, b])`` from its next reset on (its
+        observation noise from ``SeedSequence([seed, OBS_NOISE_STREAM, b])``)."""
         self.sim.seed(seed=seed)
+        self.task.seed(self.n_airspaces, seed=seed)
 
     def set_seeds(self, seeds: Sequence[int]) -> None:
         """Airspace ``b`` draws from ``SeedSequence([seeds[b], 0])``: the same traffic as a
@@ -128,6 +132,7 @@ class AirspaceGraphEnv(EnvBase):
         if len(seeds) != self.n_airspaces:
             raise ValueError(f"need {self.n_airspaces} seeds, got {len(seeds)}")
         self.sim.seed(seeds=seeds)
+        self.task.seed(self.n_airspaces, seeds=seeds)
 
     # ------------------------------------------------------------------ resume
     def snapshot(self) -> dict:

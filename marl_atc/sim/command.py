@@ -14,7 +14,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .dynamics import StepMotion, fly_step, mod360_inplace
+from .dynamics import (
+    StepMotion,
+    advance_gusts,
+    blow,
+    fly_step,
+    mod360_inplace,
+    wind_mps,
+    wind_on,
+)
 from .layout import (
     CMD,
     CMD_Z_HDG,
@@ -30,13 +38,42 @@ from .layout import (
 )
 
 if TYPE_CHECKING:
-    from .config import AirspaceConfig
+    from .config import AirspaceConfig, WorldConfig
     from .constants import StepConstants
     from .crashes import Crashes
     from .external import ExternalFlight
     from .state import SimState
 
-__all__ = ["command", "fly", "fly_external"]
+__all__ = ["applied_actions", "command", "fly", "fly_external"]
+
+
+def applied_actions(s: SimState, given: np.ndarray, acting: np.ndarray,
+                    c: StepConstants) -> np.ndarray:
+    """Step 1's first half: the actions that take effect this step, int64 ``[B, M]``, from the
+    actions ``given`` now (0 where ignored).  Under command latency (``c.delay`` = d > 0) they
+    are the ones given d steps ago, from ``s.pending_actions`` (which then takes ``given``:
+    a command accepted while the aircraft was controllable is carried out even if it has lost
+    control since); a ``noncompliant`` aircraft's are 0.  In the ideal world (d = 0, nobody
+    non-compliant) this is ``given`` itself.  If the delay was changed since the last step, every
+    queued action keeps its given step and takes effect d steps after it (those already overdue
+    are dropped)."""
+    d = c.delay
+    queue = s.pending_actions
+    if queue.shape[0] != d:
+        requeued = np.zeros((d, *given.shape), np.int64)
+        keep = min(d, queue.shape[0])
+        if keep:
+            requeued[d - keep:] = queue[queue.shape[0] - keep:]
+        s.pending_actions = queue = requeued
+    if d:
+        applied = np.where(acting, queue[0], 0)
+        queue[:-1] = queue[1:]
+        queue[-1] = given
+    else:
+        applied = given
+    if np.count_nonzero(s.noncompliant):
+        applied = np.where(s.noncompliant, 0, applied)
+    return applied
 
 
 def command(s: SimState, nxt: np.ndarray, live: np.ndarray, c: StepConstants) -> np.ndarray:
@@ -54,11 +91,16 @@ def command(s: SimState, nxt: np.ndarray, live: np.ndarray, c: StepConstants) ->
 
 
 def fly(s: SimState, nxt: np.ndarray, live: np.ndarray, acting: np.ndarray,
-        c: StepConstants, air: AirspaceConfig
+        c: StepConstants, air: AirspaceConfig, world: WorldConfig | None = None
         ) -> tuple[StepMotion, np.ndarray, np.ndarray, np.ndarray]:
     """Steps 1–2: :func:`command`, then the closed-form flight of the aircraft ``acting``
-    ``[B, M]`` into ``nxt``.  Returns the step's motion and the end positions ``x1, y1, z1``
-    ``[B, M]``."""
+    ``[B, M]`` into ``nxt``.  Returns the step's motion (the *air* track) and the end
+    positions ``x1, y1, z1`` ``[B, M]`` (the ground track).
+
+    Under the wind of ``world`` (none: ``None`` or all wind fields 0, and then no wind code
+    runs) every aircraft's end position adds its airspace's wind displacement ``w·dt``, ``w``
+    = the uniform field + the airspace's gust ``s.wind_gust_mps`` at the step's start; then
+    the gusts of the running airspaces advance one step (:func:`~.dynamics.advance_gusts`)."""
     command(s, nxt, live, c)
     alt_cmd, hdg_cmd = nxt[ROW_ALT_CMD], nxt[ROW_HDG_CMD]
     motion, x1, y1, z1, h1, vz1 = fly_step(s.x_m, s.y_m, s.z_m, s.heading_deg, alt_cmd,
@@ -70,16 +112,28 @@ def fly(s: SimState, nxt: np.ndarray, live: np.ndarray, acting: np.ndarray,
         np.copyto(nxt[ROW_Z], z1)
         np.copyto(nxt[ROW_HDG], h1)
     np.copyto(nxt[ROW_VZ], vz1)
+    if world is not None and wind_on(world):
+        # x1, y1 are views of nxt[XY]: they move with it
+        blow(nxt[XY], wind_mps(world, s.wind_gust_mps), air.decision_dt_s)
+        advance_gusts(world, s.wind_gust_mps, s.rngs, ~s.done, air.decision_dt_s)
     return motion, x1, y1, nxt[ROW_Z]
 
 
 def fly_external(s: SimState, nxt: np.ndarray, live: np.ndarray, acting: np.ndarray,
-                 c: StepConstants, flight: ExternalFlight, face) -> Crashes | None:
+                 c: StepConstants, flight: ExternalFlight, face,
+                 world: WorldConfig | None = None) -> Crashes | None:
     """Steps 1–3 flown elsewhere: :func:`command`, then the end state of ``flight.fly(face,
     live, acting)`` (``face``: the simulator the flight reads) into ``nxt`` (its speed replaces
-    the speed command, see :mod:`~marl_atc.sim.external`); returns its crashes."""
+    the speed command, see :mod:`~marl_atc.sim.external`); returns its crashes.
+
+    The flight's end positions are its world's: no wind is added to them (a flight that models
+    the wind of ``world`` reads it, and the gust ``face.wind_gust_mps`` of the step, from the
+    simulator it is handed).  The gusts still advance after the flight, as in :func:`fly`, so
+    the gust process runs the same whichever flight flies the step."""
     command(s, nxt, live, c)
     flown = flight.fly(face, live, acting)
+    if world is not None and world.wind_gust_std_mps > 0:
+        advance_gusts(world, s.wind_gust_mps, s.rngs, ~s.done, c.dt)
     for row, value in ((FLOAT_ROW["x_m"], flown.x_m), (FLOAT_ROW["y_m"], flown.y_m),
                        (ROW_Z, flown.z_m), (ROW_HDG, flown.heading_deg),
                        (ROW_SPD, flown.speed_mps), (ROW_VZ, flown.vz_mps)):

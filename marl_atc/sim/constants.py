@@ -18,6 +18,12 @@ from .layout import CMD_SLOTS, GOAL_SLOTS
 #: distance a step looks at (C1 or the crash reach).  Aircraft move at most ``speed_max·dt`` per
 #: step, so a list stays complete for ``(skin/2)/(speed_max·dt)`` steps (7 at 250 m/s); an
 #: airspace's list is also rebuilt when aircraft spawn there or it is reset.
+#: Wind (``WorldConfig``) needs no wider skin: a ground speed may exceed ``speed_max``, but the
+#: list holds pairs by their *relative* distance, and the wind is uniform over an airspace (the
+#: uniform field plus the airspace's one gust vector), so it displaces both aircraft of a pair
+#: by the same ``w·dt`` each step: a pair's distance changes per step by at most
+#: ``2·speed_max·dt``, with or without wind (exits, the only absolute test, are computed for
+#: every aircraft).  A wind that varied in space would need the skin widened by its spread.
 NEIGHBOUR_SKIN_M = 20_000.0
 
 
@@ -70,16 +76,19 @@ class StepConstants:
                "speed_mps": air.goal_speed_tol_mps}
         self.goal_tol = rows([tol[have] for _, have in GOAL_SLOTS])
         self.step_limit = cfg.step_limit
+        # command latency (WorldConfig.command_delay_steps): rows of SimState.pending_actions
+        self.delay = int(cfg.world.command_delay_steps)
         self.inf_bm = np.full(b * m, np.inf)
 
 
 def step_constants(cfg: SimConfig, b: int, m: int,
                    cached: StepConstants | None) -> StepConstants:
     """``cached`` if it was built from the current values of ``cfg`` for ``m`` slots, else
-    fresh :class:`StepConstants` (the key: every airspace field, the traffic mode,
+    fresh :class:`StepConstants` (the key: every airspace and world field, the traffic mode,
     its step limit and duration, and ``m``)."""
     t = cfg.traffic
-    key = (tuple(cfg.airspace.__dict__.values()), t.mode, t.step_limit, t.duration_s, m)
+    key = (tuple(cfg.airspace.__dict__.values()), tuple(cfg.world.__dict__.values()), t.mode,
+           t.step_limit, t.duration_s, m)
     if cached is None or cached.key != key:
         cached = StepConstants(cfg, b, m, key)
     return cached

@@ -12,7 +12,9 @@ pipeline of stage functions over the state, and shows the state's fields as its 
 Order of one :meth:`BatchedAirspace.step`, one stage each:
 
 1. command: the actions of controllable aircraft change their commands
-   (:func:`~marl_atc.sim.command.command`; uncontrollable ones: ignored);
+   (:func:`~marl_atc.sim.command.command`; uncontrollable ones: ignored); under command latency
+   (``world.command_delay_steps`` = d) the actions given d steps earlier, and a non-compliant
+   aircraft's none (:func:`~marl_atc.sim.command.applied_actions`);
 2. fly: the step in closed form (:func:`~marl_atc.sim.command.fly`), or elsewhere
    (:mod:`~marl_atc.sim.external`);
 3. crash: 3-D distance < 100 m at the closest approach of each 0.1 s interval (segment CPA,
@@ -44,11 +46,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .command import fly, fly_external
+from .command import applied_actions, fly, fly_external
 from .config import SimConfig
 from .constants import NEIGHBOUR_SKIN_M, StepConstants, step_constants
 from .crashes import crashes, note_crashes
-from .dynamics import N_ACTIONS
+from .dynamics import N_ACTIONS, gust_stationary
 from .exits import end_episodes, remove
 from .external import ExternalFlight
 from .layout import D_ALT, D_HDG, D_SPD, DYN, DYN_SLOTS
@@ -84,7 +86,13 @@ class StepResult:
     episode_terminated: np.ndarray  # [B]: no aircraft left and none to come
     episode_truncated: np.ndarray   # [B]: step limit reached
     goal: np.ndarray                # at the desired state at the step's end (model.md §2)
-    actions: np.ndarray             # int64: the actions that applied (0 where ignored)
+    # int64: the actions given at this step, the controller's choice (0 where ignored: empty
+    # slots, uncontrollable aircraft); counted in ``n_actions``, kept in ``last_action``.
+    actions: np.ndarray
+    # int64: the actions that took effect at this step: ``actions`` in the ideal world; under
+    # command latency those given ``world.command_delay_steps`` earlier; 0 for a non-compliant
+    # aircraft (``sim.noncompliant``).
+    applied: np.ndarray | None = None
 
 
 @dataclass
@@ -97,7 +105,8 @@ class _Flown:
     crashed: np.ndarray
     exited: np.ndarray
     goal: np.ndarray
-    live: np.ndarray                 # the actions that applied
+    live: np.ndarray                 # the actions given (not ignored)
+    applied: np.ndarray              # the actions that took effect
 
     def pad(self, m: int) -> None:
         """Pad every per-slot entry to ``m`` slots (the new slots empty)."""
@@ -123,7 +132,8 @@ class BatchedAirspace:
         self.config.validate()
         if n_airspaces < 1:
             raise ValueError(f"n_airspaces must be >= 1, got {n_airspaces}")
-        self.state = SimState.empty(n_airspaces, self.config.initial_slots)
+        self.state = SimState.empty(n_airspaces, self.config.initial_slots,
+                                    delay=self.config.world.command_delay_steps)
         self._consts_cache: StepConstants | None = None
         self._next = np.empty(0)               # the next dynamic state, per step (scratch)
         self._spawn_dt = self.config.airspace.decision_dt_s
@@ -186,11 +196,15 @@ class BatchedAirspace:
         s.clear(mask)
         s.done[mask] = False
         air = self.config.airspace
+        world = self.config.world
+        gusty = world.wind_gust_std_mps > 0
         for b in np.flatnonzero(mask):
             s.log.clear(b)
             s.queues[b] = self.traffic_mode.airspace_queue(s.rngs[b], air, int(b),
                                                            self.n_airspaces)
             sync_queue(s, b, air.decision_dt_s)
+            if gusty:     # the episode's gust starts stationary (drawn after the traffic)
+                s.wind_gust_mps[b] = gust_stationary(world, s.rngs[b])
         spawned = self._spawn(mask)
         s = self.state                    # spawning may have grown the slots: a new state
         update_pairs(s, self.config, self._c, spawned)
@@ -289,9 +303,11 @@ class BatchedAirspace:
         # the aircraft this step flies (present in a running airspace), i.e. ``was_present``
         acting = s.present & active[:, None] if done_any else s.present.copy()
         live, was_controllable = self._live_actions(actions, acting, c)
-        crashed, any_crash = self._fly(live, acting, c, flight)
+        applied = applied_actions(s, live, acting, c)
+        crashed, any_crash = self._fly(applied, acting, c, flight)
         s.step_count += active if done_any else 1
-        flown, gone_any = self._leave(live, (acting, was_controllable), crashed, any_crash, c)
+        flown, gone_any = self._leave((live, applied), (acting, was_controllable), crashed,
+                                      any_crash, c)
         limit = s.step_count >= c.step_limit
         if done_any:
             limit &= active
@@ -311,7 +327,7 @@ class BatchedAirspace:
         terminated = flown.crashed | flown.exited if any_crash else flown.exited
         return StepResult(terminated, truncated, flown.crashed, flown.exited,
                           flown.was_present, flown.was_controllable, spawned, ep_term, limit,
-                          flown.goal, flown.live)
+                          flown.goal, flown.live, flown.applied)
 
     def _integer_actions(self, actions: np.ndarray) -> np.ndarray:
         """``actions`` as an integer ``[B, M]`` array; raises ``ValueError`` on a wrong shape or
@@ -330,9 +346,12 @@ class BatchedAirspace:
 
     def _live_actions(self, actions: np.ndarray, acting: np.ndarray,
                       c: StepConstants) -> tuple[np.ndarray, np.ndarray]:
-        """``(live, was_controllable)``: the actions that apply, int64 ``[B, M]`` (0 for empty
+        """``(live, was_controllable)``: the actions given, int64 ``[B, M]`` (0 for empty
         slots, frozen airspaces and uncontrollable aircraft), checked to lie in 0–6, counted in
         ``n_actions`` and kept in ``last_action``; and the controllable aircraft of ``acting``.
+        The counts are of what the controller commanded (the metrics' extra maneuvers, the
+        maneuver cost), also when latency delays the command or a non-compliant aircraft
+        ignores it (:func:`~marl_atc.sim.command.applied_actions` gives what took effect).
         """
         s = self.state
         was_controllable = acting & s.controllable
@@ -354,11 +373,12 @@ class BatchedAirspace:
         if self._next.shape[1:] != s.present.shape:
             self._next = np.empty((len(DYN_SLOTS), *s.present.shape))
         if flight is None:
-            motion, x1, y1, z1 = fly(s, self._next, live, acting, c, self.config.airspace)
+            motion, x1, y1, z1 = fly(s, self._next, live, acting, c, self.config.airspace,
+                                     self.config.world)
             hits = crashes(s, self.config.airspace, c, s.pair_state.neighbours, motion, acting,
                            x1, y1, z1)
         else:
-            hits = fly_external(s, self._next, live, acting, c, flight, self)
+            hits = fly_external(s, self._next, live, acting, c, flight, self, self.config.world)
         if hits is not None:
             note_crashes(s, hits)
             crashed = hits.crashed
@@ -367,12 +387,12 @@ class BatchedAirspace:
         np.copyto(s.fbuf[DYN], self._next, where=acting)
         return crashed, hits is not None
 
-    def _leave(self, live: np.ndarray, flew: tuple[np.ndarray, np.ndarray],
-               crashed: np.ndarray, any_crash: bool, c: StepConstants
-               ) -> tuple[_Flown, bool]:
+    def _leave(self, actions: tuple[np.ndarray, np.ndarray],
+               flew: tuple[np.ndarray, np.ndarray], crashed: np.ndarray, any_crash: bool,
+               c: StepConstants) -> tuple[_Flown, bool]:
         """Stage 4: exits (recorded, their slots freed with the crashed ones') and the goal
-        flags of the aircraft that flew (``flew``: ``(acting, was_controllable)``); returns
-        them and whether anybody left."""
+        flags of the aircraft that flew (``flew``: ``(acting, was_controllable)``; ``actions``:
+        the step's ``(given, applied)``); returns them and whether anybody left."""
         s = self.state
         acting = flew[0]
         exited = np.hypot(s.x_m, s.y_m) > c.radius
@@ -388,7 +408,7 @@ class BatchedAirspace:
         if gone_any:
             remove(s, gone, crashed, exited, goal, any_crash, self.config.airspace.decision_dt_s)
         s.freed = gone
-        return _Flown(*flew, crashed, exited, goal, live), gone_any
+        return _Flown(*flew, crashed, exited, goal, *actions), gone_any
 
     def _spawn(self, active: np.ndarray | None) -> np.ndarray | None:
         """Stage 5 (:func:`~marl_atc.sim.spawn.spawn`) with this simulator's traffic mode; the
@@ -400,7 +420,7 @@ class BatchedAirspace:
                 sync_queue(self.state, b, dt)
         m = self.n_slots
         self.state, spawned = spawn(self.state, self.traffic_mode, dt, self.config.grow_slots,
-                                    active)
+                                    active, self.config.world.noncompliant_fraction)
         if self.n_slots != m:
             self._c = self._consts()
         return spawned

@@ -6,6 +6,15 @@ of some ``tick_s`` interval of the flown step.  Only pairs close enough at the s
 meet within it are candidates (taken from the neighbour list of :mod:`marl_atc.sim.pairs`);
 of those, pairs whose start and end distances prove that the sampled track cannot come within
 ``crash_distance_m`` are skipped before the track is sampled.
+
+Wind (``WorldConfig``): the motion is the *air* track (:func:`~.dynamics.position_at`) and the
+end positions ``x1, y1`` the ground track (air track + ``w·dt``).  The wind is uniform over an
+airspace (its uniform field plus the airspace's one gust) and pairs never span airspaces, so both
+aircraft of a pair drift by the same ``w·t`` at every instant of the step: their relative
+position, the only thing the test reads, is the same on the air and on the ground track.  So
+the sampled relative track is taken from the air track as it is (adding ``w·t`` to both ends
+would cancel, up to rounding), and the skip test's ``r1`` from the ground end positions equals
+the air-relative one; the bound ``(v_i + v_j)·dt`` on the relative travel holds unchanged.
 """
 
 from __future__ import annotations
@@ -113,6 +122,7 @@ def _may_touch(air: AirspaceConfig, motion: StepMotion, x1: np.ndarray, y1: np.n
     r1 = np.sqrt((x1f[fj] - x1f[fi]) ** 2 + (y1f[fj] - y1f[fi]) ** 2
                  + (z1f[fj] - z1f[fi]) ** 2)
     vf = motion.speed_mps.reshape(-1)
+    # airspeeds bound the *relative* travel under wind too (both drift by the same w·dt)
     travel = (vf[fi] + vf[fj]) * dt
     # a metre of slack: the bound only decides what to skip, so erring low is always safe
     bound = 0.5 * (r0 + r1 - travel) - 0.5 * travel / n_sub - 1.0
@@ -132,6 +142,8 @@ def _sampled_hits(air: AirspaceConfig, motion: StepMotion, fi: np.ndarray, fj: n
                         for k in motion.__dataclass_fields__})
     x, y, z, _ = position_at(sub, t[None, :], air)
     track = np.stack([x, y, z], axis=-1)       # [2·n_pairs, n_sub + 1, 3] (m)
+    # the relative track: the same on the ground as in the air (a uniform wind displaces both
+    # aircraft of a pair by the same w·t; module docstring)
     rel = track[n_pairs:] - track[:n_pairs]
     d_min = segment_min_distance(rel[:, :-1], rel[:, 1:]).min(axis=1)
     return d_min < air.crash_distance_m

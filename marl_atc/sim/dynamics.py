@@ -7,16 +7,26 @@ velocity.  Within a step the heading rate and vertical rate are piecewise consta
 one switch each, so the horizontal path is at most three circular arcs/straights whose
 displacements have a closed form.  This replaces 50 ticks by a handful of array operations and
 matches the literal 0.1 s integrator to well under a metre per step (``tests/test_dynamics.py``).
+
+That is the *air* track.  Under the world's wind (``WorldConfig``: a uniform field plus a
+Gauss-Markov gust per airspace, constant within a step) the ground track adds ``w·t``
+(:func:`blow`, applied by :func:`~marl_atc.sim.command.fly`; the gust process:
+:func:`gust_stationary`, :func:`advance_gusts`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .config import AirspaceConfig
 from .geometry import wrap_deg_180, wrap_deg_360
+
+if TYPE_CHECKING:
+    from .config import WorldConfig
 
 #: The discrete actions of docs/model.md §2, by index.
 ACTION_NAMES = ("no_action", "climb", "descend", "speed_up", "slow_down", "turn_left",
@@ -120,7 +130,8 @@ def _arc(v_mps, duration_s, heading_deg, rate_dps):
 
 def position_at(m: StepMotion, t_s: np.ndarray | float, cfg: AirspaceConfig
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Position and heading at time ``t_s`` into the step.
+    """Position and heading at time ``t_s`` into the step, along the *air* track (under wind
+    the ground position adds the airspace's ``wind·t_s``, :func:`blow`).
 
     ``t_s`` broadcasts against the motion arrays (e.g. ``[..., 1]`` against ``[..., S]`` motions
     expanded).  Returns ``(x_m, y_m, z_m, heading_deg)``.
@@ -468,3 +479,62 @@ def _place_results(values: tuple[np.ndarray, ...], out: tuple[np.ndarray | None,
             np.copyto(target, value)
         results.append(target)
     return results
+
+
+# ------------------------------------------------------------------ wind (WorldConfig)
+# The closed form above is the *air* track.  The ground track adds the wind's displacement:
+# a wind uniform over the sector (the world's ``wind_east_mps``, ``wind_north_mps`` plus the
+# airspace's gust, constant within a step), so over a step every aircraft of an airspace is
+# displaced by the same ``w·dt`` (at time t into the step by ``w·t``).  Headings and speeds
+# stay air-relative (what the aircraft flies and reports).
+
+
+def wind_on(world: WorldConfig) -> bool:
+    """Whether ``world`` blows at all (a uniform component or gusts); without wind the step
+    runs no wind code, so it flies bit for bit as the ideal world."""
+    return bool(world.wind_east_mps or world.wind_north_mps or world.wind_gust_std_mps > 0)
+
+
+def wind_mps(world: WorldConfig, gust_mps: np.ndarray) -> np.ndarray:
+    """``[B, 2]`` the wind (east, north, m/s) of each airspace: the uniform field plus the
+    airspace's gust ``gust_mps`` ``[B, 2]`` (ignored when the world has no gusts)."""
+    uniform = np.array([world.wind_east_mps, world.wind_north_mps])
+    if world.wind_gust_std_mps > 0:
+        return gust_mps + uniform
+    return np.broadcast_to(uniform, gust_mps.shape)
+
+
+def blow(xy_m: np.ndarray, wind: np.ndarray, t_s: float) -> np.ndarray:
+    """Add the displacement ``wind·t_s`` of each airspace's wind ``wind`` ``[B, 2]`` to the
+    positions ``xy_m`` ``[2, B, M]`` (rows ``EAST``, ``NORTH``), in place; returns ``xy_m``."""
+    xy_m += (wind.T * t_s)[:, :, None]
+    return xy_m
+
+
+def gust_stationary(world: WorldConfig, rng: np.random.Generator) -> np.ndarray:
+    """``[2]``: a gust drawn from the process's stationary distribution N(0, σ²·I) (two
+    standard normals of ``rng``), what an airspace starts its episode with; zeros, and no
+    draw, when σ = ``wind_gust_std_mps`` is 0."""
+    sigma = world.wind_gust_std_mps
+    if not sigma > 0:
+        return np.zeros(2)
+    return sigma * rng.standard_normal(2)
+
+
+def advance_gusts(world: WorldConfig, gust_mps: np.ndarray, rngs: list[np.random.Generator],
+                  running: np.ndarray, dt_s: float) -> np.ndarray:
+    """One decision step of each running airspace's gust (``running`` ``[B]`` bool; a frozen
+    airspace's gust stays) in place in ``gust_mps`` ``[B, 2]``: the exact discretisation of
+    the first-order Gauss-Markov process of stationary std σ and correlation time τ,
+    ``w ← a·w + sqrt(1 − a²)·σ·ξ``, ``a = exp(−dt/τ)``, ``ξ`` two standard normals from the
+    airspace's own generator (airspaces in order; nothing is drawn when σ = 0).  Returns
+    ``gust_mps``."""
+    sigma = world.wind_gust_std_mps
+    if not sigma > 0:
+        return gust_mps
+    ratio = dt_s / world.wind_gust_tau_s
+    a = math.exp(-ratio)
+    q = sigma * math.sqrt(-math.expm1(-2.0 * ratio))     # σ·sqrt(1 − a²), accurate for τ ≫ dt
+    for b in np.flatnonzero(running):
+        gust_mps[b] = a * gust_mps[b] + q * rngs[b].standard_normal(2)
+    return gust_mps

@@ -7,8 +7,8 @@ returns where every aircraft is at the step's end (a :class:`FlownStep`), e.g. r
 another simulator that flew the step (``marl_atc.evaluation.bluesky_loop``).  Everything else
 stays the core's: the commands (step 1: ``alt_cmd_m`` and ``heading_cmd_deg`` move by one grid
 step per action, as always), exits, the step limit, spawning from the same traffic queue, the
-pair geometry with its conflict counting and uncontrollable rule, the records and the rewards,
-now of the externally flown positions.  The core's ``speed_mps`` row holds the speed it is
+pair geometry with its conflict counting and uncontrollable rule, the records (and a task's
+rewards), now of the externally flown positions.  The core's ``speed_mps`` row holds the speed it is
 given, so a flight whose aircraft do not take their commanded speed at once keeps the speed
 command itself (``dynamics.apply_valid_actions`` gives the same numbers as the core).
 """
@@ -16,14 +16,11 @@ command itself (``dynamics.apply_valid_actions`` gives the same numbers as the c
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from .crashes import Crashes
-
-if TYPE_CHECKING:
-    from .core import BatchedAirspace
 
 __all__ = ["ExternalFlight", "FlownStep"]
 
@@ -45,7 +42,9 @@ class FlownStep:
 class ExternalFlight(Protocol):
     """Flies one decision step of the aircraft of an airspace batch somewhere else."""
 
-    def fly(self, sim: BatchedAirspace, actions: np.ndarray, acting: np.ndarray) -> FlownStep:
-        """Fly the step from the current state of ``sim``: ``actions`` int ``[B, M]`` are the
+    def fly(self, sim: Any, actions: np.ndarray, acting: np.ndarray) -> FlownStep:
+        """Fly the step from the current state of ``sim`` (the
+        :class:`~marl_atc.sim.core.BatchedAirspace` being stepped, which imports this module;
+        hence ``Any`` here): ``actions`` int ``[B, M]`` are the
         actions that apply (0 where ignored: empty slots, uncontrollable aircraft), ``acting``
         bool ``[B, M]`` the aircraft that fly it (present in a running airspace)."""

@@ -25,8 +25,10 @@ FLOAT_SLOTS = DYN_SLOTS + ("desired_alt_m", "desired_heading_deg", "desired_spee
                            "entry_heading_deg", "entry_speed_mps")
 #: float-buffer row of each name
 FLOAT_ROW = {name: k for k, name in enumerate(FLOAT_SLOTS)}
-# ``last_action``: the action the aircraft flew at the previous decision step (0 for a newcomer
-# and while uncontrollable), which an observer may show a policy as memory (ObsSpec.prev_action).
+# ``last_action``: the action given to the aircraft at the previous decision step (0 for a
+# newcomer and while uncontrollable), which an observer may show a policy as memory
+# (ObsSpec.prev_action).  It is the controller's choice: under command latency or
+# non-compliance (``WorldConfig``) the aircraft may not (yet) fly it.
 INT_SLOTS = ("agent_id", "pair_id", "entry_step", "n_actions", "n_conflicts", "crash_with",
              "last_action")
 INT_START = {"agent_id": -1, "pair_id": -1, "entry_step": 0, "n_actions": 0, "n_conflicts": 0,
@@ -34,7 +36,9 @@ INT_START = {"agent_id": -1, "pair_id": -1, "entry_step": 0, "n_actions": 0, "n_
 #: ``[len(INT_SLOTS), 1, 1]``: the int buffer of empty slots, broadcastable over ``[B, M]``
 INT_INIT = np.array([INT_START[name] for name in INT_SLOTS], np.int64)[:, None, None]
 INT_ROW = {name: k for k, name in enumerate(INT_SLOTS)}
-BOOL_SLOTS = ("present", "ever_in_c2", "ever_in_partner_c2")
+# ``noncompliant``: drawn at entry (``WorldConfig.noncompliant_fraction``), the aircraft ignores
+# every command; last, so that the record rows ``records.B_REC`` stay where they are.
+BOOL_SLOTS = ("present", "ever_in_c2", "ever_in_partner_c2", "noncompliant")
 BOOL_ROW = {name: k for k, name in enumerate(BOOL_SLOTS)}
 #: Pair state kept from step to step (cleared for leavers); in_c1/in_c2 are recomputed each step.
 PAIR_SLOTS = ("lock", "los_ever", "predicted_ever")

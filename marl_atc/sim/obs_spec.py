@@ -15,6 +15,16 @@ layout).
 the core's own (the IPR metric's predicted conflicts and the predicted-separation reward terms);
 both default to :data:`~marl_atc.sim.config.CPA_LOOKAHEAD_S` (300 s).
 
+Surveillance noise (``noise_pos_m``, ``noise_alt_m``, ``noise_vel_mps``, ``dropout``; all 0 by
+default) is part of what a controller sees, so it lives here and not in the simulator: the
+intruders' positions and velocities as broadcast with an error (one per intruder per step, seen
+alike by every receiver), an intruder missing from an aircraft's observation with probability
+``dropout`` (per observer and intruder), and the K intruders chosen on that noisy picture; the
+own state stays exact (:mod:`marl_atc.sim.observation`, "Surveillance noise").  A noisy spec
+needs a generator to observe (``compute(sim, rng=...)``): a :class:`~marl_atc.task.Task` holds
+one per airspace, seeded with the environment (``Task.seed``); a noiseless one never
+constructs or draws from one, so the default observation is the truth, bit for bit.
+
 No torch, PettingZoo or Hydra import: everything here is numpy (:mod:`.observation`).
 """
 
@@ -31,6 +41,9 @@ import numpy as np
 from .config import CPA_LOOKAHEAD_S, INTRUDER_KINDS, AirspaceConfig
 from .observation import (
     OWN_FEATURES,
+    RngArg,
+    SurveillanceNoise,
+    draw_surveillance,
     extra_feature_names,
     intruder_feature_names,
     obs_dim,
@@ -59,6 +72,13 @@ class ObsSpec:
         prev_action: append the one-hot of the action flown at the previous step (memory).
         exit_time: append the 2 times to the sector's boundary flying straight on with the
             current and with the desired velocity (/ ``cpa_lookahead_s``, clipped to [0, 1]).
+        noise_pos_m: σ of each horizontal position component (east, north) of every observed
+            intruder, m (0 = exact; module docstring).
+        noise_alt_m: σ of every observed intruder's altitude, m.
+        noise_vel_mps: σ of each velocity component (east, north, up) of every observed
+            intruder, m/s.
+        dropout: probability that an intruder is missing from an aircraft's observation this
+            step, independently per (observer, intruder) pair, in [0, 1].
 
     Frozen and hashable: equal specs compute equal observations, so a spec is the key under
     which several policies share one computation.  Invalid values raise ``ValueError`` naming
@@ -71,6 +91,10 @@ class ObsSpec:
     summary: bool = False
     prev_action: bool = False
     exit_time: bool = False
+    noise_pos_m: float = 0.0
+    noise_alt_m: float = 0.0
+    noise_vel_mps: float = 0.0
+    dropout: float = 0.0
 
     def __post_init__(self) -> None:
         for name in _OPT_IN:
@@ -94,6 +118,14 @@ class ObsSpec:
         # scalars, 300 vs 300.0) and a stored checkpoint config holds no numpy objects.
         object.__setattr__(self, "n_intruders", int(k))
         object.__setattr__(self, "cpa_lookahead_s", float(t))
+        for name in _NOISE:
+            v = getattr(self, name)
+            top, what = (1.0, "a probability in [0, 1]") if name == "dropout" else \
+                (math.inf, "a finite standard deviation >= 0")
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or \
+                    not (math.isfinite(v) and 0.0 <= v <= top):
+                raise ValueError(f"obs.{name} must be {what}, got {v!r}")
+            object.__setattr__(self, name, float(v))
 
     # ------------------------------------------------------------------ shape
     @property
@@ -121,23 +153,51 @@ class ObsSpec:
         return observation_bounds(airspace, self.n_intruders, self.intruder_features,
                                   *self._flags)
 
+    @property
+    def noise(self) -> SurveillanceNoise:
+        """The surveillance-noise settings (``noise_pos_m``, ``noise_alt_m``, ``noise_vel_mps``,
+        ``dropout``) as one value."""
+        return SurveillanceNoise(self.noise_pos_m, self.noise_alt_m, self.noise_vel_mps,
+                                 self.dropout)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the intruders are observed with noise or dropout (any of them > 0) and there
+        are intruder features or summaries to carry it, so that observing draws from a
+        generator."""
+        return any(self.noise) and (self.n_intruders > 0 or self.summary)
+
     # ------------------------------------------------------------------ values
-    def compute(self, sim, departed: np.ndarray | None = None) -> np.ndarray:
+    def compute(self, sim, departed: np.ndarray | None = None, rng: RngArg | None = None
+                ) -> np.ndarray:
         """``[B, M, dim]`` float32 observations of every slot of ``sim`` (a
         :class:`~marl_atc.sim.core.BatchedAirspace`, or an object with the same state
         attributes), zeros in empty slots; geometry from ``sim.config.airspace``.
         ``departed`` (``[B, M]`` bool, optional): just-departed aircraft observed in their
-        final state too (:func:`~marl_atc.sim.observation.observations`)."""
+        final state too (:func:`~marl_atc.sim.observation.observations`).
+
+        ``rng``: the observation noise's generator(s) when :attr:`noisy` (required then; one
+        ``np.random.Generator`` per airspace, or one for all:
+        :func:`~marl_atc.sim.observation.draw_surveillance`); a noiseless spec ignores it and
+        draws nothing."""
+        picture = None
+        if self.noisy:
+            if rng is None:
+                raise ValueError(f"obs has surveillance noise ({self.noise}): observing it needs "
+                                 "a generator, compute(sim, rng=...) (a Task holds one per "
+                                 "airspace)")
+            picture = draw_surveillance(sim.present, self.noise, rng)
         return observations(sim, sim.config.airspace, self.n_intruders, self.intruder_features,
-                            self.cpa_lookahead_s, departed, *self._flags)
+                            self.cpa_lookahead_s, departed, *self._flags, picture=picture)
 
     # ------------------------------------------------------------------ plain data
     def to_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (what a checkpoint stores as ``config["obs"]``).  The
-        opt-in flags (``summary``, ``prev_action``, ``exit_time``) appear only when set, so a spec
-        without them writes the same dict as before they existed."""
+        opt-in flags (``summary``, ``prev_action``, ``exit_time``) and noise settings
+        (``noise_pos_m``, ``noise_alt_m``, ``noise_vel_mps``, ``dropout``) appear only when set,
+        so a spec without them writes the same dict as before they existed."""
         return {f.name: getattr(self, f.name) for f in fields(self)
-                if f.name not in _OPT_IN or getattr(self, f.name)}
+                if f.name not in _OPT_IN + _NOISE or getattr(self, f.name)}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ObsSpec:
@@ -169,3 +229,4 @@ class ObsSpec:
 
 _FIELD_NAMES = tuple(f.name for f in fields(ObsSpec))
 _OPT_IN = ("summary", "prev_action", "exit_time")
+_NOISE = ("noise_pos_m", "noise_alt_m", "noise_vel_mps", "dropout")

@@ -65,11 +65,33 @@ speed_max, dt = decision step.
   value carries no conflict information.  Nothing else is clipped; values are exactly the
   computed ones.
 * empty slots and missing intruders are 0, inside every interval.
+
+Surveillance noise (``ObsSpec.noise_pos_m``, ``noise_alt_m``, ``noise_vel_mps``, ``dropout``;
+off by default, and then nothing below is computed or drawn): what an aircraft sees of the
+*others* is an ADS-B-like picture, its own state stays exact.  Each observation draws one
+:class:`SurveillancePicture` (:func:`draw_surveillance`): every present aircraft broadcasts one
+erroneous state, its true east/north position + N(0, noise_pos_m²) per axis, altitude +
+N(0, noise_alt_m²) and east/north/up velocity + N(0, noise_vel_mps²) per component, and *every*
+receiver sees that same error (per intruder per step, not per pair: the error is the
+transmitter's); each (observer, intruder) pair independently misses the broadcast with
+probability ``dropout`` (a reception failure), and a missed intruder is absent from that
+aircraft's observation exactly as an aircraft that is not there (not chosen, not counted by the
+summaries, zeros if fewer than K remain).  Every intruder feature and summary is then computed
+from the own exact state and the intruders' broadcast states (:class:`ObservedPairs`), and the
+K intruders are chosen on that noisy picture (nearest, or most threatening, *as observed*, as a
+real controller would).  The intruder features are clipped to their bounds
+(:func:`intruder_feature_bounds`: a noisy intruder at the sector's edge may appear beyond the
+geometric limit), so every observation stays in the observation space.  The simulator, its
+records and metrics never see the noise: it is drawn from the observer's own generators, never
+the simulator's.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -506,10 +528,14 @@ def _heading_frame(ex: np.ndarray, ey: np.ndarray, ux: np.ndarray, uy: np.ndarra
 
 def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
                  lookahead_s: float = CPA_LOOKAHEAD_S, departed: np.ndarray | None = None,
-                 summary: bool = False, prev_action: bool = False, exit_time: bool = False
-                 ) -> np.ndarray:
+                 summary: bool = False, prev_action: bool = False, exit_time: bool = False,
+                 picture: SurveillancePicture | None = None) -> np.ndarray:
     """``[B, M, obs_dim(k, kind, summary, prev_action, exit_time)]`` float32 observations of
     every slot (zeros in empty slots).
+
+    ``picture`` (optional): the surveillance noise drawn for this state
+    (:func:`draw_surveillance`); the intruder features and summaries are then those of the
+    observed picture (:func:`observed_features`), the rest is unchanged.  None: the truth.
 
     ``departed`` (optional ``[B, M]`` bool): slots whose aircraft just left (the PettingZoo
     face's final observations), observed too: their own features from their final state, no
@@ -523,10 +549,14 @@ def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
     obs[..., :n_own] = own_features(sim, air, None if departed is None
                                     else sim.present | departed)
     end = n_own + k * len(intruder_feature_names(kind))
-    if k > 0:
+    if picture is not None:         # surveillance noise: the intruders as observed
+        observed_features(sim, air, k, kind, lookahead_s, picture, obs[..., n_own:end],
+                          obs[..., end:end + len(SUMMARY_FEATURES)] if summary else None)
+    elif k > 0:
         intruder_features(sim, air, k, kind, lookahead_s, out=obs[..., n_own:end])
     if summary:
-        obs[..., end:end + len(SUMMARY_FEATURES)] = summary_features(sim, air, lookahead_s)
+        if picture is None:
+            obs[..., end:end + len(SUMMARY_FEATURES)] = summary_features(sim, air, lookahead_s)
         end += len(SUMMARY_FEATURES)
     if prev_action:
         obs[..., end:end + len(PREV_ACTION_FEATURES)] = prev_action_features(sim)
@@ -534,3 +564,212 @@ def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
     if exit_time:
         obs[..., end:] = exit_time_features(sim, air, lookahead_s)
     return obs
+
+
+# ---------------------------------------------------------------------------- surveillance noise
+#: The components of an aircraft's broadcast error (:class:`SurveillancePicture`), in order.
+NOISE_COMPONENTS = ("x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps")
+
+
+class SurveillanceNoise(NamedTuple):
+    """What an observed intruder's state carries (``ObsSpec.noise``, module docstring): σ of
+    each horizontal position component (m), of the altitude (m) and of each velocity component
+    (east, north, up; m/s), and the probability that an intruder is missing from an aircraft's
+    observation."""
+
+    pos_m: float = 0.0
+    alt_m: float = 0.0
+    vel_mps: float = 0.0
+    dropout: float = 0.0
+
+    @property
+    def sigmas(self) -> tuple[float, ...]:
+        """σ of each of the ``NOISE_COMPONENTS``."""
+        return (self.pos_m, self.pos_m, self.alt_m, self.vel_mps, self.vel_mps, self.vel_mps)
+
+
+@dataclass(frozen=True)
+class SurveillancePicture:
+    """One draw of :class:`SurveillanceNoise` for one state of a ``[B, M]`` simulator.
+
+    Attributes:
+        error: ``[B, M, 6]`` float, each present aircraft's broadcast error
+            (``NOISE_COMPONENTS``: east, north, up position, m; east, north, up velocity, m/s),
+            seen alike by every receiver; 0 in empty slots and in the components of σ = 0.
+        dropped: ``[B, M, M]`` bool, ``dropped[b, i, j]``: aircraft i misses intruder j this
+            step (False off the present pairs); None without dropout.
+    """
+
+    error: np.ndarray
+    dropped: np.ndarray | None
+
+
+RngArg = np.random.Generator | Sequence[np.random.Generator]
+
+
+def draw_surveillance(present: np.ndarray, noise: SurveillanceNoise, rng: RngArg
+                      ) -> SurveillancePicture:
+    """The :class:`SurveillancePicture` of the present aircraft ``present`` ``[B, M]``.
+
+    ``rng``: one ``np.random.Generator`` per airspace (a sequence of B; airspace b draws from
+    ``rng[b]`` only, so its picture depends neither on B nor on the other airspaces), or one
+    generator for all (the airspaces draw from it in turn).  Airspace b with ``n`` present
+    aircraft draws, in this order and nothing when ``n = 0``: ``standard_normal((n, c))`` for
+    its aircraft in slot order and the ``c`` components with σ > 0 (in ``NOISE_COMPONENTS``
+    order), scaled by σ; then, with ``dropout > 0``, ``random((n, n))`` (observer × intruder),
+    a pair missed where it is below ``dropout``."""
+    b, m = present.shape
+    gens = _per_airspace(rng, b)
+    sig = np.array(noise.sigmas)
+    on = np.flatnonzero(sig > 0.0)
+    error = np.zeros((b, m, len(NOISE_COMPONENTS)))
+    dropped = np.zeros((b, m, m), bool) if noise.dropout > 0.0 else None
+    for a in range(b):
+        idx = np.flatnonzero(present[a])
+        if idx.size == 0:
+            continue
+        if on.size:
+            error[a, idx[:, None], on] = gens[a].standard_normal((idx.size, on.size)) * sig[on]
+        if dropped is not None:
+            dropped[a, idx[:, None], idx] = gens[a].random((idx.size, idx.size)) < noise.dropout
+    return SurveillancePicture(error, dropped)
+
+
+def _per_airspace(rng: RngArg, n_airspaces: int) -> list[np.random.Generator]:
+    if isinstance(rng, np.random.Generator):
+        return [rng] * n_airspaces
+    gens = list(rng) if isinstance(rng, Sequence) else None
+    if gens is None or not all(isinstance(g, np.random.Generator) for g in gens):
+        raise TypeError(f"the observation noise needs a numpy Generator or a sequence of one per "
+                        f"airspace, got {type(rng).__name__}")
+    if len(gens) != n_airspaces:
+        raise ValueError(f"the observation noise needs one generator per airspace: "
+                         f"{n_airspaces}, got {len(gens)}")
+    return gens
+
+
+class ObservedPairs:
+    """The pair geometry of the observed picture of ``sim`` (the simulator or a
+    :class:`PresentView`), each ``[B, M, M]`` (row i = observer, exact; column j = intruder, as
+    broadcast with its ``error`` ``[B, M, 6]``): ``delta`` (dx, dy, dz, dvx, dvy, dvz: the
+    intruder's observed minus the own true state), ``seen`` (a present pair, not a self-pair,
+    not ``dropped``) and ``hdist_m`` (+inf where not seen).  ``cpa`` and ``goal`` are the
+    :class:`PairBlocks` of the picture, with the unseen pairs' misses +inf (invisible to the
+    summaries) and no predicted intrusion."""
+
+    def __init__(self, sim, air: AirspaceConfig, lookahead_s: float, error: np.ndarray,
+                 dropped: np.ndarray | None) -> None:
+        self.sim, self.air, self.lookahead_s = sim, air, lookahead_s
+        vx, vy = horizontal_velocity(sim.speed_mps, sim.heading_deg)
+        true = (sim.x_m, sim.y_m, sim.z_m, vx, vy, sim.vz_mps)
+        self.broadcast = tuple(t + error[..., c] for c, t in enumerate(true))
+        self.delta = tuple(pairwise_delta(o, t) for o, t in zip(self.broadcast, true,
+                                                                  strict=True))
+        seen = sim.present[:, :, None] & sim.present[:, None, :]
+        np.einsum("bii->bi", seen)[...] = False
+        self.seen = seen if dropped is None else seen & ~dropped
+        dx, dy = self.delta[0], self.delta[1]
+        self.hdist_m = np.where(self.seen, np.sqrt(dx * dx + dy * dy), np.inf)
+        self._cpa = self._goal = None
+
+    @property
+    def cpa(self):
+        """``(t_cpa_s, miss_h_m, miss_z_m, predicted_c2)`` of the picture (as
+        :func:`cpa_blocks`)."""
+        if self._cpa is None:
+            dx, dy, dz, dvx, dvy, dvz = self.delta
+            t, miss_h = horizontal_cpa(dx, dy, dvx, dvy, self.lookahead_s)
+            miss_z = extrapolate(dz, dvz, t)
+            pred = self.seen & (miss_h < self.air.c2_radius_m) & \
+                (np.abs(miss_z) < self.air.c2_half_height_m)
+            self._cpa = (t, self._unseen_inf(miss_h), self._unseen_inf(miss_z), pred)
+        return self._cpa
+
+    @property
+    def goal(self):
+        """``(t_cpa_s, miss_h_m, miss_z_m)`` of the picture with the own aircraft on its goal
+        (as :func:`goal_cpa_blocks`)."""
+        if self._goal is None:
+            sim = self.sim
+            own_vx, own_vy = horizontal_velocity(sim.desired_speed_mps, sim.desired_heading_deg)
+            _, _, z_j, vx_j, vy_j, vz_j = self.broadcast
+            t, miss_h = horizontal_cpa(self.delta[0], self.delta[1], pairwise_delta(vx_j, own_vx),
+                                       pairwise_delta(vy_j, own_vy), self.lookahead_s)
+            miss_z = (extrapolate(z_j[:, None, :], vz_j[:, None, :], t)
+                      - sim.desired_alt_m[:, :, None])
+            self._goal = (t, self._unseen_inf(miss_h), self._unseen_inf(miss_z))
+        return self._goal
+
+    def _unseen_inf(self, block: np.ndarray) -> np.ndarray:
+        return np.where(self.seen, block, np.inf)
+
+
+def observed_features(sim, air: AirspaceConfig, k: int, kind: str, lookahead_s: float,
+                      picture: SurveillancePicture, intruders_out: np.ndarray,
+                      summary_out: np.ndarray | None = None) -> None:
+    """Write the intruder features ``[B, M, K·F]`` of the observed ``picture`` into
+    ``intruders_out`` and, when given, the own summaries ``[B, M, 3]`` of it into
+    ``summary_out`` (both zero arrays; module docstring), on the present aircraft only (as
+    :func:`intruder_features`)."""
+    for group in present_groups(sim.present):
+        view = PresentView(sim, group)
+        pairs = ObservedPairs(view, air, lookahead_s, group.gather(picture.error),
+                              None if picture.dropped is None
+                              else group.gather_pairs(picture.dropped))
+        if k > 0:
+            group.scatter_into(intruders_out, dense_observed_intruder_features(
+                view, air, k, kind, pairs))
+        if summary_out is not None:
+            group.scatter_into(summary_out, dense_summary_features(view, air, pairs))
+
+
+def dense_observed_intruder_features(sim, air: AirspaceConfig, k: int, kind: str,
+                                     pairs: ObservedPairs) -> np.ndarray:
+    """:func:`dense_intruder_features` of the observed picture ``pairs`` of ``sim``
+    (``[B, M, K·F]``): the K seen intruders nearest (or most threatening) as observed, each
+    feature clipped to its bound (:func:`intruder_feature_bounds`)."""
+    names = intruder_feature_names(kind)
+    b, m = sim.present.shape
+    kk = min(k, m - 1) if m > 1 else 0
+    out = np.zeros((b, m, k, len(names)))
+    if kk > 0:
+        hd = pairs.hdist_m
+        key = hd if kind == "basic" else _threat_key(air, pairs.cpa, hd, pairs.lookahead_s)
+        chosen = _Chosen(np.argsort(key, axis=-1, kind="stable")[..., :kk])
+        dist = chosen.pick(hd)
+        valid = np.isfinite(dist)
+        low, high = intruder_feature_bounds(air, kind)
+        block = np.clip(np.stack(_observed_columns(sim, air, pairs, kind, chosen, dist, valid),
+                                 axis=-1), low, high)
+        out[:, :, :kk] = np.where(valid[..., None], block, 0.0)
+    return out.reshape(b, m, k * len(names))
+
+
+def _observed_columns(sim, air: AirspaceConfig, pairs: ObservedPairs, kind: str,
+                      chosen: _Chosen, dist: np.ndarray, valid: np.ndarray) -> list[np.ndarray]:
+    """:func:`_intruder_columns` of the observed picture ``pairs`` (the same features, from its
+    pair blocks instead of the true state)."""
+    pick, c = chosen.pick, CPA_MISS_CLIP
+    dx, dy, dz, dvx, dvy = (pick(d) for d in pairs.delta[:5])
+    vmax2 = 2.0 * air.speed_max_mps
+    cols = [dx / air.c1_radius_m, dy / air.c1_radius_m, dz / air.c1_half_height_m,
+            dvx / vmax2, dvy / vmax2, np.where(valid, dist, 0.0) / air.c1_radius_m,
+            valid.astype(float)]
+    if kind == "basic":
+        return cols
+    t_cpa, miss_h, miss_z, _ = pairs.cpa
+    t = pick(t_cpa)
+    cols += [t / pairs.lookahead_s, np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
+             np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
+    if kind in ("cpa_goal", "cpa_goal_body"):
+        _, g_h, g_z = pairs.goal
+        cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, c),
+                 np.clip(pick(g_z) / air.c2_half_height_m, -c, c)]
+    if kind == "cpa_goal_body":
+        h = np.deg2rad(sim.heading_deg)[..., None]
+        ux, uy = np.sin(h), np.cos(h)
+        mx, my = extrapolate(dx, dvx, t), extrapolate(dy, dvy, t)
+        cols += (_heading_frame(dx, dy, ux, uy, air.c1_radius_m)
+                 + _heading_frame(dvx, dvy, ux, uy, vmax2)
+                 + _heading_frame(mx, my, ux, uy, air.c2_radius_m, c))
+    return cols

@@ -21,8 +21,9 @@ is a dict with the key ``"kind"``:
 * ``ref``: the ``id``-th object already encoded (shared references stay shared, as in pickle:
   the record log's blocks are shared by the airspaces of one note).
 
-A snapshot of another format version — format 1 was the simulator's raw attribute dict, before
-``SimState`` — is refused with a :class:`ValueError` that says so.
+A snapshot of another format version is refused with a :class:`ValueError` that says so: format
+1 was the simulator's raw attribute dict, before ``SimState``; format 2 the ``SimState`` of the
+ideal world (without the world options' pending actions, non-compliance row and gusts).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from .core import BatchedAirspace
-from .pairs import Neighbours, PairState
+from .pair_state import Neighbours, PairState
 from .records import RecordLog
 from .state import FORMAT_VERSION, SimState
 from .traffic import SpawnQueue
@@ -68,7 +69,8 @@ def restore(sim: BatchedAirspace, snap: dict[str, Any]) -> None:
     if version != FORMAT_VERSION:
         raise ValueError(f"the simulator snapshot is of format {version!r}; this version reads "
                          f"format {FORMAT_VERSION} (format 1 was saved before the simulator kept "
-                         "its state as SimState): a checkpoint that holds it cannot resume "
+                         "its state as SimState, format 2 before the world options): a "
+                         "checkpoint that holds it cannot resume "
                          "mid-episode here; start the run again, or initialise from its weights")
     if snap.get("n_airspaces") != sim.n_airspaces:
         raise ValueError(f"the snapshot holds {snap.get('n_airspaces')!r} airspaces, the "

@@ -56,11 +56,13 @@ def sync_queue(s: SimState, b: int, dt_s: float) -> SimState:
 
 
 def spawn(s: SimState, mode: TrafficMode, dt_s: float, grow_slots: bool,
-          active: np.ndarray | None) -> tuple[SimState, np.ndarray | None]:
+          active: np.ndarray | None, noncompliant_fraction: float = 0.0
+          ) -> tuple[SimState, np.ndarray | None]:
     """Move the due aircraft of the airspaces ``active`` ``[B]`` (None: all) into free slots,
     with more slots (:meth:`~.state.SimState.grown`) when ``grow_slots`` and an airspace lacks
-    room (else what does not fit waits).  Returns the state (``s``, or its grown copy) and the
-    ``spawned`` mask ``[B, M]`` of its slots, or None when nobody spawned."""
+    room (else what does not fit waits); each newcomer is non-compliant with probability
+    ``noncompliant_fraction`` (:func:`place`).  Returns the state (``s``, or its grown copy)
+    and the ``spawned`` mask ``[B, M]`` of its slots, or None when nobody spawned."""
     due = mode.due(s.present, s.queue_remaining, s.spawn_step, s.step_count)
     if active is not None:
         due &= active
@@ -89,17 +91,21 @@ def spawn(s: SimState, mode: TrafficMode, dt_s: float, grow_slots: bool,
     if not placed:
         return s, None
     bs, slots, rows, ids = (np.concatenate(part) for part in zip(*placed, strict=True))
-    place(s, bs, slots, rows, ids, dt_s)
+    place(s, bs, slots, rows, ids, dt_s, noncompliant_fraction)
     spawned = np.zeros((s.n_airspaces, s.n_slots), bool)
     spawned[bs, slots] = True
     return s, spawned
 
 
 def place(s: SimState, bs: np.ndarray, slots: np.ndarray, rows: np.ndarray,
-          agent_ids: np.ndarray, dt_s: float) -> SimState:
+          agent_ids: np.ndarray, dt_s: float, noncompliant_fraction: float = 0.0) -> SimState:
     """Write new aircraft (queue ``rows`` ``[K, len(SPAWN_FIELDS)]``, ids ``agent_ids`` ``[K]``)
-    into the slots ``(bs[k], slots[k])``, entering at the airspace's current step; returns
-    ``s``."""
+    into the slots ``(bs[k], slots[k])``, entering at the airspace's current step, with no
+    pending action; returns ``s``.
+
+    Non-compliance: only when ``noncompliant_fraction`` > 0, each newcomer's ``noncompliant``
+    flag is drawn from its airspace's generator (``s.rngs[b].random(n) < fraction``, the
+    newcomers of airspace b in slot order), so the ideal world draws nothing."""
     f = bs * s.n_slots + slots
     fl = s.fbuf.reshape(len(FLOAT_SLOTS), -1)
     fl[SPAWN_DST[:, None], f] = rows[:, SPAWN_SRC].T
@@ -113,5 +119,13 @@ def place(s: SimState, bs: np.ndarray, slots: np.ndarray, rows: np.ndarray,
     bl = s.bbuf.reshape(len(BOOL_SLOTS), -1)
     bl[:, f] = False
     bl[BOOL_ROW["present"], f] = True
+    if noncompliant_fraction > 0:
+        flags = np.empty(f.size, bool)
+        for b in np.unique(bs):                     # events: airspaces with newcomers
+            mine = bs == b
+            flags[mine] = s.rngs[b].random(np.count_nonzero(mine)) < noncompliant_fraction
+        bl[BOOL_ROW["noncompliant"], f] = flags
+    if s.delay:
+        s.pending_actions[:, bs, slots] = 0
     s.controllable.reshape(-1)[f] = True
     return s

@@ -37,14 +37,14 @@ from .layout import (
     PAIR_SLOTS,
     XYZ,
 )
-from .pairs import PairState
+from .pair_state import PairState
 from .records import RecordLog
 from .traffic import SpawnQueue, empty_queue
 
 __all__ = ["BUFFER_SLOTS", "FORMAT_VERSION", "Row", "SimState", "state_names"]
 
 #: Version of the field list; :mod:`~marl_atc.sim.snapshot` refuses snapshots of another one.
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 #: The slot names of each stacked buffer field, in row order.
 BUFFER_SLOTS = {"fbuf": FLOAT_SLOTS, "ibuf": INT_SLOTS, "bbuf": BOOL_SLOTS, "pbuf": PAIR_SLOTS}
 
@@ -79,18 +79,26 @@ class SimState:
         fbuf: float ``[len(FLOAT_SLOTS), B, M]``: position, motion, commands, desired state and
             entry state (rows ``x_m`` ... ``entry_speed_mps`` below).
         ibuf: int64 ``[len(INT_SLOTS), B, M]``: identities and per-aircraft counters.
-        bbuf: bool ``[len(BOOL_SLOTS), B, M]``: presence and conflict history.
+        bbuf: bool ``[len(BOOL_SLOTS), B, M]``: presence, conflict history and
+            non-compliance.
         pbuf: bool ``[len(PAIR_SLOTS), B, M, M]``: pair state kept across steps.
         controllable: ``[B, M]`` present and not locked by the uncontrollable rule.
         any_c1: ``[B, M]`` some other aircraft within C1.
         freed: ``[B, M]`` slots emptied this step (not reused before the next one).
         in_c1, in_c2: ``[B, M, M]`` pairs inside C1 / C2 at the last update.
+        pending_actions: int64 ``[d, B, M]``, ``d`` = ``WorldConfig.command_delay_steps``: the
+            actions given but not yet carried out, oldest first (row ``r`` takes effect ``r + 1``
+            steps from now; ``d = 0``: none, an empty array).  0 = no change: empty slots,
+            newcomers and ignored actions.
         step_count: ``[B]`` decision steps flown in the current episode.
         n_spawned, n_exited, n_crashed: ``[B]`` aircraft that entered / exited / crashed.
         crash_events, los_events: ``[B]`` crashed pairs, losses of separation (C2 entries).
         los_pairs, predicted_pairs: ``[B]`` distinct pairs that lost separation / were
             predicted to.
         done: ``[B]`` bool, the episode is over (frozen until reset).
+        wind_gust_mps: float ``[B, 2]``: each airspace's current wind gust (east, north; m/s),
+            the random part of the world's wind (``WorldConfig.wind_gust_std_mps``; zeros
+            without gusts), the gust of the next step flown.
         queue_remaining: ``[B]`` aircraft still queued; queue_next_time_s: ``[B]`` entry time of
             the next (+inf: none); spawn_step: ``[B]`` the step count at which it is due.
         queues: the traffic still to come, one :class:`~.traffic.SpawnQueue` per airspace.
@@ -109,6 +117,7 @@ class SimState:
     freed: np.ndarray
     in_c1: np.ndarray
     in_c2: np.ndarray
+    pending_actions: np.ndarray
     step_count: np.ndarray
     n_spawned: np.ndarray
     n_exited: np.ndarray
@@ -118,6 +127,7 @@ class SimState:
     los_pairs: np.ndarray
     predicted_pairs: np.ndarray
     done: np.ndarray
+    wind_gust_mps: np.ndarray
     queue_remaining: np.ndarray
     queue_next_time_s: np.ndarray
     spawn_step: np.ndarray
@@ -156,18 +166,21 @@ class SimState:
     present = Row("bbuf")
     ever_in_c2 = Row("bbuf")
     ever_in_partner_c2 = Row("bbuf")
+    noncompliant = Row("bbuf")
     # rows of pbuf, bool [B, M, M]
     lock = Row("pbuf")
     los_ever = Row("pbuf")
     predicted_ever = Row("pbuf")
 
     @classmethod
-    def empty(cls, b: int, m: int, rngs: list[np.random.Generator] | None = None) -> SimState:
-        """``b`` airspaces of ``m`` empty slots, nothing queued, every episode over (``done``);
-        ``rngs`` default to fresh unseeded generators."""
+    def empty(cls, b: int, m: int, rngs: list[np.random.Generator] | None = None,
+              delay: int = 0) -> SimState:
+        """``b`` airspaces of ``m`` empty slots, nothing queued, every episode over (``done``),
+        room for ``delay`` steps of pending actions; ``rngs`` default to fresh unseeded
+        generators."""
         if rngs is None:
             rngs = [np.random.default_rng(np.random.SeedSequence()) for _ in range(b)]
-        return cls(**dict(zip(_SLOT_FIELDS, _slot_arrays(b, m), strict=True)),
+        return cls(**dict(zip(_SLOT_FIELDS, _slot_arrays(b, m, delay), strict=True)),
                    **_episode_fields(b, m, rngs))
 
     @property
@@ -179,6 +192,11 @@ class SimState:
     def n_slots(self) -> int:
         """``M``."""
         return self.fbuf.shape[2]
+
+    @property
+    def delay(self) -> int:
+        """``d``: the rows of ``pending_actions`` (the command delay it was made for)."""
+        return self.pending_actions.shape[0]
 
     @property
     def positions_m(self) -> np.ndarray:
@@ -216,10 +234,10 @@ class SimState:
         ones empty (the other fields shared); the pair module's state is made anew but keeps
         the nearest-C2 norm of the old slots."""
         b, m_old = self.n_airspaces, self.n_slots
-        padded = dict(zip(_SLOT_FIELDS, _slot_arrays(b, m_new), strict=True))
+        padded = dict(zip(_SLOT_FIELDS, _slot_arrays(b, m_new, self.delay), strict=True))
         for name, new in padded.items():
             old = getattr(self, name)
-            new[(...,) + (slice(0, m_old),) * (old.ndim - 1 - (name in BUFFER_SLOTS))] = old
+            new[(...,) + (slice(0, m_old),) * (old.ndim - 1 - (name in _STACKED))] = old
         pair_state = PairState.empty(b, m_new)
         pair_state.near[:, :m_old] = self.pair_state.near
         return dataclasses.replace(self, **padded, pair_state=pair_state)
@@ -231,12 +249,13 @@ class SimState:
             arr = getattr(self, name)
             if name == "ibuf":
                 arr[:, mask] = INT_INIT
-            elif name in BUFFER_SLOTS:
+            elif name in _STACKED:
                 arr[:, mask] = 0
             else:
                 arr[mask] = 0
         for name in _COUNTERS:
             getattr(self, name)[mask] = 0
+        self.wind_gust_mps[mask] = 0.0
         self.pair_state.dirty |= mask
 
     def take(self, index: np.ndarray, rngs: list[np.random.Generator],
@@ -244,48 +263,57 @@ class SimState:
         """The airspaces ``index`` ``[K]`` (repeats allowed) as a new state of ``K`` airspaces
         with the generators ``rngs``: the slot and pair arrays, ``step_count``, ``n_spawned``
         and ``done`` copied, ``freed`` and every other counter zero, nothing queued, no records,
-        a new pair state.  ``out``: a state of the same shape made earlier, whose slot arrays
-        are overwritten (saves their allocation)."""
+        a new pair state.  The pending actions are copied (a controller knows what it has
+        commanded) but not the ``noncompliant`` flags: the copy, a controller's look-ahead
+        (``BatchedAirspace.fork``), assumes that every aircraft complies, as the controller does
+        not know who will not.  ``out``: a state of the same shape made earlier, whose slot
+        arrays are overwritten (saves their allocation).  The wind gust (``wind_gust_mps``) is
+        copied: the copy's gusts go on from the source's, with its own generators."""
         k, m = len(index), self.n_slots
-        if out is None or out.n_airspaces != k or out.n_slots != m:
-            out = SimState.empty(k, m, rngs)
+        if out is None or out.n_airspaces != k or out.n_slots != m or out.delay != self.delay:
+            out = SimState.empty(k, m, rngs, self.delay)
         else:
             for name, value in _episode_fields(k, m, rngs).items():
                 setattr(out, name, value)
         for name in _SLOT_FIELDS:
             if name != "freed":
-                np.take(getattr(self, name), index, axis=1 if name in BUFFER_SLOTS else 0,
+                np.take(getattr(self, name), index, axis=1 if name in _STACKED else 0,
                         out=getattr(out, name))
         out.freed[:] = False
+        out.noncompliant[:] = False
         out.step_count, out.done = self.step_count[index], self.done[index]
         out.n_spawned = self.n_spawned[index]
+        out.wind_gust_mps = self.wind_gust_mps[index]
         return out
 
 
 #: The per-slot and per-pair array fields, in the order :func:`_slot_arrays` makes them.
 _SLOT_FIELDS = ("fbuf", "ibuf", "bbuf", "pbuf", "controllable", "any_c1", "freed", "in_c1",
-                "in_c2")
+                "in_c2", "pending_actions")
+#: The fields of :data:`_SLOT_FIELDS` with a leading row axis before ``[B, ...]``.
+_STACKED = frozenset(BUFFER_SLOTS) | {"pending_actions"}
 #: The ``[B]`` counters that a reset zeroes.
 _COUNTERS = ("step_count", "n_spawned", "n_exited", "n_crashed", "crash_events", "los_events",
              "los_pairs", "predicted_pairs")
 
 
-def _slot_arrays(b: int, m: int) -> tuple[np.ndarray, ...]:
-    """Empty arrays of :data:`_SLOT_FIELDS` for ``b`` airspaces of ``m`` slots."""
+def _slot_arrays(b: int, m: int, delay: int = 0) -> tuple[np.ndarray, ...]:
+    """Empty arrays of :data:`_SLOT_FIELDS` for ``b`` airspaces of ``m`` slots (``delay`` rows
+    of pending actions)."""
     ibuf = np.empty((len(INT_SLOTS), b, m), np.int64)
     ibuf[:] = INT_INIT
     return (np.zeros((len(FLOAT_SLOTS), b, m)), ibuf, np.zeros((len(BOOL_SLOTS), b, m), bool),
             np.zeros((len(PAIR_SLOTS), b, m, m), bool), np.zeros((b, m), bool),
             np.zeros((b, m), bool), np.zeros((b, m), bool), np.zeros((b, m, m), bool),
-            np.zeros((b, m, m), bool))
+            np.zeros((b, m, m), bool), np.zeros((delay, b, m), np.int64))
 
 
 def _episode_fields(b: int, m: int, rngs: list[np.random.Generator]) -> dict:
     """The fields other than :data:`_SLOT_FIELDS` of ``b`` airspaces before their first
     episode: counters zero, ``done``, nothing queued, no records, a new pair state."""
     out = {name: np.zeros(b, np.int64) for name in _COUNTERS}
-    out.update(done=np.ones(b, bool), queue_remaining=np.zeros(b, np.int64),
-               queue_next_time_s=np.full(b, np.inf),
+    out.update(done=np.ones(b, bool), wind_gust_mps=np.zeros((b, 2)),
+               queue_remaining=np.zeros(b, np.int64), queue_next_time_s=np.full(b, np.inf),
                spawn_step=np.full(b, np.iinfo(np.int64).max), queues=[empty_queue()] * b,
                log=RecordLog(b), pair_state=PairState.empty(b, m), rngs=list(rngs))
     return out
@@ -294,5 +322,5 @@ def _episode_fields(b: int, m: int, rngs: list[np.random.Generator]) -> dict:
 def state_names() -> frozenset[str]:
     """Every name a :class:`SimState` answers: its fields, its rows and its properties."""
     rows = {name for names in BUFFER_SLOTS.values() for name in names}
-    props = {"n_airspaces", "n_slots", "positions_m", "hdist_m", "dz_abs_m"}
+    props = {"n_airspaces", "n_slots", "delay", "positions_m", "hdist_m", "dz_abs_m"}
     return frozenset({f.name for f in fields(SimState)} | rows | props)

@@ -12,12 +12,22 @@ every step::
     reward = task.rewards(sim, result)
 
 and :meth:`Task.sync` after every ``sim.reset`` and after a step whose rewards it does not
-need.  The task keeps Φ of the last update (the shaping potential) as its only state, saved by
+need.  The task keeps Φ of the last update (the shaping potential) as its state, saved by
 :meth:`Task.state_dict`.
+
+Observation noise (``TaskConfig.obs`` with surveillance noise, ``ObsSpec.noisy``): the task
+also holds one ``np.random.Generator`` per airspace for it, never the simulator's, so the
+physics, records and metrics fly exactly as without noise.  The faces seed them when they seed
+the simulator (:meth:`Task.seed`: airspace b gets ``SeedSequence([seed, OBS_NOISE_STREAM, b])``,
+or ``SeedSequence([seeds[b], OBS_NOISE_STREAM, 0])`` - the simulator's entropy with the stream
+tag, so ``seeds=[s]`` equals ``seed=s`` with B = 1); an unseeded task draws fresh entropy at its
+first noisy observation, and later episodes continue each airspace's stream.  A task whose
+observation is noiseless constructs and draws from no generator at all.
 """
 
 from __future__ import annotations
 
+import copy
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -28,7 +38,11 @@ from .config import RewardConfig, TaskConfig
 if TYPE_CHECKING:
     from marl_atc.sim.core import BatchedAirspace, StepResult
 
-__all__ = ["Task"]
+__all__ = ["OBS_NOISE_STREAM", "Task"]
+
+#: Mixed into the seeds of the observation-noise generators (:meth:`Task.seed`), so that they
+#: never coincide with the simulator's own (``SeedSequence([seed, b])``).
+OBS_NOISE_STREAM = 7_301
 
 
 class Task:
@@ -42,6 +56,11 @@ class Task:
         self._consts: tuple[tuple, terms.TermConstants] | None = None
         self._n_conf0: np.ndarray | None = None
         self._done_any = False
+        # Observation noise: the seed rows of the next generators, and the generators (built
+        # at the first noisy observation, one per airspace; None while the observation has
+        # no noise).
+        self._noise_entropy: list[list[int]] | None = None
+        self.obs_rngs: list[np.random.Generator] | None = None
 
     @property
     def reward(self) -> RewardConfig:
@@ -87,16 +106,54 @@ class Task:
             res.crashed if any_crash else None, self._n_conf0, (maneuvered, bad_exit))
         return reward
 
+    def seed(self, n_airspaces: int, seed: int | None = None,
+             seeds: list[int] | None = None) -> None:
+        """Seed the observation noise of ``n_airspaces`` airspaces as the simulator's
+        ``seed(seed=...)`` / ``seed(seeds=...)`` (module docstring); neither: fresh entropy.
+        The generators are built at the next noisy observation (none for a noiseless one)."""
+        if seeds is not None:
+            if len(seeds) != n_airspaces:
+                raise ValueError(f"need {n_airspaces} seeds, got {len(seeds)}")
+            self._noise_entropy = [[int(s), OBS_NOISE_STREAM, 0] for s in seeds]
+        elif seed is not None:
+            self._noise_entropy = [[int(seed), OBS_NOISE_STREAM, b] for b in range(n_airspaces)]
+        else:
+            self._noise_entropy = None
+        self.obs_rngs = None
+
+    def _noise_rngs(self, n_airspaces: int) -> list[np.random.Generator]:
+        if self.obs_rngs is None or len(self.obs_rngs) != n_airspaces:
+            rows = self._noise_entropy
+            if rows is None or len(rows) != n_airspaces:
+                rows = [None] * n_airspaces
+            self.obs_rngs = [np.random.default_rng(np.random.SeedSequence(r)) for r in rows]
+        return self.obs_rngs
+
     def observe(self, sim: BatchedAirspace, departed: np.ndarray | None = None) -> np.ndarray:
         """``[B, M, obs.dim]`` float32: what each slot's aircraft observes
         (:meth:`~marl_atc.sim.obs_spec.ObsSpec.compute`; ``departed`` ``[B, M]``: aircraft that
-        just left, observed in their final state)."""
-        return self.config.obs.compute(sim, departed)
+        just left, observed in their final state), with each airspace's observation noise
+        drawn from its generator (:meth:`seed`) when the observation has noise."""
+        obs = self.config.obs
+        if not obs.noisy:
+            return obs.compute(sim, departed)
+        return obs.compute(sim, departed, rng=self._noise_rngs(sim.n_airspaces))
 
     def state_dict(self) -> dict[str, Any]:
-        """The task's state (Φ of the last update), a copy."""
-        return {"phi": self.phi.copy()}
+        """The task's state (Φ of the last update; the observation-noise generators' states
+        once they exist), a copy."""
+        state: dict[str, Any] = {"phi": self.phi.copy()}
+        if self.obs_rngs is not None:
+            state["obs_rngs"] = [copy.deepcopy(g.bit_generator.state) for g in self.obs_rngs]
+        return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Continue from :meth:`state_dict` ``state``."""
         self.phi = np.array(state["phi"], dtype=float, copy=True)
+        self.obs_rngs = None
+        if "obs_rngs" in state:
+            self.obs_rngs = []
+            for s in state["obs_rngs"]:
+                bit_generator = getattr(np.random, s["bit_generator"])()
+                bit_generator.state = s
+                self.obs_rngs.append(np.random.Generator(bit_generator))

@@ -6,13 +6,13 @@
 * :mod:`.training`, :mod:`.poisson`, :mod:`.scenario`: :class:`TrainingTraffic`,
   :class:`PoissonTraffic`, :class:`ScenarioTraffic`.
 
-:func:`traffic_mode` turns a :class:`~marl_atc.sim.config.TrafficConfig` into its mode object;
+:func:`traffic_mode` turns a :class:`~marl_atc.sim.settings.TrafficConfig` into its mode object;
 callers ask that object rather than compare ``TrafficConfig.mode`` strings.
 """
 
 from __future__ import annotations
 
-from ..config import TrafficConfig
+from ..settings import _MODES, TrafficConfig
 from .base import ENTRY_TOLERANCE_S, SPAWN_FIELDS, SpawnQueue, TrafficMode, empty_queue
 from .draws import draw_pairs
 from .poisson import (
@@ -39,6 +39,9 @@ def traffic_mode(traffic: TrafficConfig) -> TrafficMode:
         raise ValueError(f"traffic.mode must be one of {tuple(TRAFFIC_MODES)}, got "
                          f"{traffic.mode!r}")
     return cls(traffic)
+
+
+_MODES.traffic_mode = traffic_mode   # TrafficConfig.validate's view of the modes
 
 
 __all__ = ["ENTRY_TOLERANCE_S", "POISSON_SLOTS_PER_DENSITY", "SPAWN_FIELDS", "TRAFFIC_MODES",

@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..config import AirspaceConfig, TrafficConfig
+from ..settings import AirspaceConfig, TrafficConfig
 
 #: Columns of an aircraft spawn record (one row per aircraft).
 SPAWN_FIELDS = ("t_s", "x_m", "y_m", "z_m", "heading_deg", "speed_mps", "desired_alt_m",

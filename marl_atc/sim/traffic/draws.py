@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import AirspaceConfig, TrafficConfig
 from ..geometry import wrap_deg_360
+from ..settings import AirspaceConfig, TrafficConfig
 from .base import SPAWN_FIELDS
 
 

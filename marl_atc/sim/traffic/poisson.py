@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from ..config import AirspaceConfig, TrafficConfig
+from ..settings import AirspaceConfig, TrafficConfig
 from .base import SpawnQueue, TrafficMode, empty_queue
 from .draws import draw_pairs
 

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import AirspaceConfig, TrafficConfig
+from ..settings import AirspaceConfig, TrafficConfig
 from .base import SPAWN_FIELDS, SpawnQueue, TrafficMode
 
 _REQUIRED = ("x_m", "y_m", "z_m", "heading_deg", "speed_mps", "desired_alt_m",

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import AirspaceConfig, TrafficConfig
+from ..settings import AirspaceConfig, TrafficConfig
 from .base import SpawnQueue, TrafficMode
 from .draws import draw_pairs
 
