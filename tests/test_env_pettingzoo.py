@@ -451,3 +451,13 @@ def test_pettingzoo_observation_carries_the_previous_action():
         for a, act in acts.items():
             if a in obs and not (term[a] or trunc[a]):
                 assert obs[a][-7:].tolist() == [float(k == act) for k in range(7)]
+
+
+def test_observation_and_action_space_dicts_on_both_views():
+    """PettingZoo's ``observation_spaces`` / ``action_spaces`` dicts (read by skrl's wrapper and
+    others) hold, for every possible agent, the space its method returns."""
+    for env in (parallel_env(), parallel_env(fixed_agents=True, n_slots=4)):
+        assert set(env.observation_spaces) == set(env.possible_agents) == set(env.action_spaces)
+        for agent in env.possible_agents[:3] + env.possible_agents[-1:]:
+            assert env.observation_spaces[agent] == env.observation_space(agent)
+            assert env.action_spaces[agent] == env.action_space(agent)

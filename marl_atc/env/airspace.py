@@ -282,6 +282,9 @@ and the task's observation noise (``SeedSequence([s, OBS_NOISE_STREAM, 0])``, on
   ``SimConfig.world``, opt-in, off by default: trajectories and random draws are bit for bit
   unchanged, so the id stays v0).  Under wind the final observation after an exit may lie up
   to ``|w|·dt / R`` beyond the ``x / R``, ``y / R`` bounds.
+* v0, PettingZoo's ``observation_spaces`` / ``action_spaces`` dicts on both views (every possible
+  agent to its shared space, as ``observation_space(agent)`` returns it), for libraries that read
+  them (skrl's wrapper); nothing else changes.
 """
 
 from __future__ import annotations
@@ -388,6 +391,9 @@ class AirspaceParallelEnv(ParallelEnv):
         low, high = self.obs.bounds(self.config.airspace)
         self._obs_space = spaces.Box(low, high, (self.obs.dim,), np.float32)
         self._act_space = spaces.Discrete(N_ACTIONS)
+        # PettingZoo's dict convention (skrl and others read these): one shared space per agent
+        self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, self._act_space)
         own_lo, own_hi = own_feature_bounds(self.config.airspace)
         n_rows = len(self.possible_agents)
         self.state_space = spaces.Box(

@@ -159,6 +159,9 @@ class FixedAgentParallelEnv(ParallelEnv):
                                      np.append(high, np.float32(1.0)),
                                      (self.env.obs.dim + 1,), np.float32)
         self._act_space = spaces.Discrete(N_ACTIONS)
+        # PettingZoo's dict convention (skrl and others read these): one shared space per slot
+        self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, self._act_space)
         own_lo, own_hi = own_feature_bounds(cfg.airspace)
         self.state_space = spaces.Box(
             np.tile(np.concatenate([own_lo, np.zeros(2, np.float32)]), self.n_slots),
