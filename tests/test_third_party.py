@@ -166,3 +166,24 @@ def test_fixed_view_scripts_help_and_bad_input(script):
     proc = subprocess.run([*run, "--scenario", "no/such.yaml"], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2 and "no such file" in proc.stderr
+
+
+@pytest.mark.parametrize("fixed_agents", [False, True])
+def test_skrl_pettingzoo_wrapper_runs_on_both_views(fixed_agents):
+    """skrl's ``wrap_env(env, "pettingzoo")`` (the ``[skrl]`` extra) reads the views' space
+    dicts, resets and steps them: observations per live agent, five dicts back per step."""
+    pytest.importorskip("skrl")
+    import torch
+    from skrl.envs.wrappers.torch import wrap_env
+
+    import marl_atc
+
+    env = marl_atc.parallel_env(fixed_agents=fixed_agents, step_limit=30,
+                                **({"n_slots": 4} if fixed_agents else {}))
+    wrapped = wrap_env(env, "pettingzoo")
+    obs, _ = wrapped.reset()
+    assert obs and all(v.shape == (1, env.observation_space(a).shape[0]) for a, v in obs.items())
+    for _ in range(3):
+        acts = {a: torch.zeros((1, 1), dtype=torch.int64) for a in wrapped.agents}
+        out = wrapped.step(acts)
+        assert len(out) == 5 and all(isinstance(d, dict) for d in out)
