@@ -89,8 +89,9 @@ from .solvable import unavoidable_events
 __all__ = ["ALL_FAMILIES", "DEFAULT_STEP_LIMIT", "ENCOUNTER_COLUMNS", "ENTRY_MARGIN_M",
            "ENTRY_SEP_H_M", "ENTRY_SEP_Z_M", "FAMILIES", "MEET_RADIUS_M", "MIN_HEADING_SEP_DEG",
            "MIN_TIME_INSIDE_S", "SUMMARY_COLUMNS", "Encounter", "EncounterRecord",
-           "encounter_config", "encounter_rows", "fly_encounters", "generate_family",
-           "generate_suite", "summarise", "summary_markdown"]
+           "batch_config", "encounter_config", "encounter_record", "encounter_rows",
+           "entry_separated", "fly_encounters", "generate_family", "generate_suite",
+           "heading_unit", "inside_sector", "scenario_aircraft", "summarise", "summary_markdown"]
 
 #: Entries lie at least this far inside the sector's circle (m).
 ENTRY_MARGIN_M = 1000.0
@@ -155,7 +156,7 @@ def _grid(rng: np.random.Generator, low: float, high: float, step: float,
     return low + step * rng.integers(0, count, size=size)
 
 
-def _unit(heading_deg: np.ndarray) -> np.ndarray:
+def heading_unit(heading_deg: np.ndarray) -> np.ndarray:
     """``[..., 2]`` (east, north) unit vectors of headings (0 = north, clockwise)."""
     h = np.deg2rad(heading_deg)
     return np.stack([np.sin(h), np.cos(h)], axis=-1)
@@ -181,13 +182,13 @@ def _headings_apart(rng: np.random.Generator, n: int, air: AirspaceConfig) -> np
     return h if diff.min() >= MIN_HEADING_SEP_DEG else None
 
 
-def _entry_separated(t_s: np.ndarray, pos_m: np.ndarray, heading_deg: np.ndarray,
+def entry_separated(t_s: np.ndarray, pos_m: np.ndarray, heading_deg: np.ndarray,
                      speed_mps: np.ndarray) -> bool:
     """Whether every pair is ≥ ``ENTRY_SEP_H_M`` apart horizontally or ≥ ``ENTRY_SEP_Z_M``
     vertically at the later one's entry (straight flight).  ``pos_m`` ``[n, 3]``, others
     ``[n]``."""
     n = t_s.shape[0]
-    u = _unit(heading_deg)
+    u = heading_unit(heading_deg)
     for i in range(n):
         for j in range(i + 1, n):
             t = max(t_s[i], t_s[j])
@@ -199,12 +200,13 @@ def _entry_separated(t_s: np.ndarray, pos_m: np.ndarray, heading_deg: np.ndarray
     return True
 
 
-def _inside(pos_xy_m: np.ndarray, air: AirspaceConfig) -> bool:
+def inside_sector(pos_xy_m: np.ndarray, air: AirspaceConfig) -> bool:
     """Whether every ``[n, 2]`` point lies ``ENTRY_MARGIN_M`` inside the circle."""
     return bool((np.hypot(pos_xy_m[:, 0], pos_xy_m[:, 1]) <= air.radius_m - ENTRY_MARGIN_M).all())
 
 
-def _aircraft(t_s, pos_m, heading_deg, speed_mps, d_z, d_s, d_h) -> tuple[dict[str, float], ...]:
+def scenario_aircraft(t_s, pos_m, heading_deg, speed_mps, d_z, d_s, d_h
+                      ) -> tuple[dict[str, float], ...]:
     """The scenario dicts of ``[n]`` arrays (``pos_m`` ``[n, 3]``), ``pair`` = own index."""
     return tuple(dict(t_s=float(t_s[k]), x_m=float(pos_m[k, 0]), y_m=float(pos_m[k, 1]),
                       z_m=float(pos_m[k, 2]), heading_deg=float(heading_deg[k]),
@@ -231,8 +233,8 @@ def _converge(n: int) -> Callable[..., dict[str, Any] | None]:
         if h is None:
             return None
         v = _grid(rng, air.speed_min_mps, air.speed_max_mps, air.speed_step_mps, n)
-        start = p - (v * t_meet)[:, None] * _unit(h)
-        if not _inside(start, air):
+        start = p - (v * t_meet)[:, None] * heading_unit(h)
+        if not inside_sector(start, air):
             return None
         level = float(_grid(rng, air.alt_min_m + 2 * air.alt_step_m,
                             air.alt_max_m - 2 * air.alt_step_m, air.alt_step_m))
@@ -241,10 +243,10 @@ def _converge(n: int) -> Callable[..., dict[str, Any] | None]:
             z = z + _grid(rng, -2 * air.alt_step_m, 2 * air.alt_step_m, air.alt_step_m, n)
         t_s = np.zeros(n)
         pos = np.column_stack([start, z])
-        if not _entry_separated(t_s, pos, h, v):
+        if not entry_separated(t_s, pos, h, v):
             return None
         _, d_s, d_h = _desired(rng, h, air, traffic)
-        return dict(aircraft=_aircraft(t_s, pos, h, v, z, d_s, d_h), meet_x_m=float(p[0]),
+        return dict(aircraft=scenario_aircraft(t_s, pos, h, v, z, d_s, d_h), meet_x_m=float(p[0]),
                     meet_y_m=float(p[1]), meet_t_s=t_meet)
 
     return draw
@@ -268,8 +270,8 @@ def _level_change(rng: np.random.Generator, air: AirspaceConfig,
     t_s = np.where(changer, np.floor((t_meet - lead) / dt) * dt, 0.0)
     t_s = np.maximum(t_s, 0.0)
     fly_s = t_meet - t_s
-    start = p - (v * fly_s)[:, None] * _unit(h)
-    if not _inside(start, air):
+    start = p - (v * fly_s)[:, None] * heading_unit(h)
+    if not inside_sector(start, air):
         return None
     # The flight-plan pace: turn first (one heading step per decision step), then one level
     # step per decision step; d puts the crossing of L at about T.
@@ -297,9 +299,9 @@ def _level_change(rng: np.random.Generator, air: AirspaceConfig,
                                   air.alt_step_m)) for f in far])
     d_z = np.where(changer, np.where(climb, level + d_far, level - d_far), level)
     pos = np.column_stack([start, z])
-    if not _entry_separated(t_s, pos, h, v):
+    if not entry_separated(t_s, pos, h, v):
         return None
-    return dict(aircraft=_aircraft(t_s, pos, h, v, d_z, d_s, d_h), meet_x_m=float(p[0]),
+    return dict(aircraft=scenario_aircraft(t_s, pos, h, v, d_z, d_s, d_h), meet_x_m=float(p[0]),
                 meet_y_m=float(p[1]), meet_t_s=t_meet,
                 changers=tuple(int(k) for k in np.flatnonzero(changer)))
 
@@ -313,7 +315,7 @@ def _random(rng: np.random.Generator, air: AirspaceConfig,
     h = _grid(rng, 0.0, 360.0 - air.heading_step_deg, air.heading_step_deg, n)
     v = _grid(rng, air.speed_min_mps, air.speed_max_mps, air.speed_step_mps, n)
     z = _grid(rng, air.alt_min_m, air.alt_max_m, air.alt_step_m, n)
-    vel = v[:, None] * _unit(h)
+    vel = v[:, None] * heading_unit(h)
     # time until each leaves the circle flying straight: |xy + vel·t| = R
     pv = np.einsum("nk,nk->n", xy, vel)
     inside_s = (-pv + np.sqrt(pv ** 2 - v ** 2 * (np.einsum("nk,nk->n", xy, xy)
@@ -322,7 +324,7 @@ def _random(rng: np.random.Generator, air: AirspaceConfig,
         return None
     t_s = np.zeros(n)
     pos = np.column_stack([xy, z])
-    if not _entry_separated(t_s, pos, h, v):
+    if not entry_separated(t_s, pos, h, v):
         return None
     # Straight-line CPA of every pair within the core's look-ahead, clipped to [0, 300] s.
     i, j = np.triu_indices(n, 1)
@@ -340,7 +342,7 @@ def _random(rng: np.random.Generator, air: AirspaceConfig,
         return None
     first = int(np.flatnonzero(hit)[0])
     d_z, d_s, d_h = _desired(rng, h, air, traffic)
-    return dict(aircraft=_aircraft(t_s, pos, h, v, d_z, d_s, d_h),
+    return dict(aircraft=scenario_aircraft(t_s, pos, h, v, d_z, d_s, d_h),
                 conflict_pair=(int(i[first]), int(j[first])))
 
 
@@ -405,7 +407,7 @@ def encounter_config(aircraft: Sequence[dict[str, float]],
     return _scenario_config([dict(a) for a in aircraft], step_limit)
 
 
-def _batch_config(encounters: Sequence[Encounter], step_limit: int) -> SimConfig:
+def batch_config(encounters: Sequence[Encounter], step_limit: int) -> SimConfig:
     """The ``SimConfig`` whose airspace b replays ``encounters[b]`` (one scenario per airspace,
     :mod:`marl_atc.sim.traffic.scenario`), otherwise :func:`encounter_config`'s."""
     return _scenario_config([e.items() for e in encounters], step_limit)
@@ -448,7 +450,8 @@ class EncounterRecord:
     run: RunRecord = field(repr=False)
 
 
-def _record(controller: str, enc: Encounter, run: RunRecord) -> EncounterRecord:
+def encounter_record(controller: str, enc: Encounter, run: RunRecord) -> EncounterRecord:
+    """One controller's :class:`EncounterRecord` of encounter ``enc``, from its run."""
     out = run.records["outcome"]
     exited = out == OUTCOME_EXIT
     return EncounterRecord(
@@ -486,9 +489,9 @@ def fly_encounters(policy, encounters: Sequence[Encounter], controller: str | No
     for lo in range(0, len(encounters), batch_size):
         chunk = list(encounters[lo:lo + batch_size])
         cfg = (encounter_config(chunk[0].aircraft, step_limit) if batch_size == 1
-               else _batch_config(chunk, step_limit))
+               else batch_config(chunk, step_limit))
         runs = fly(policy, cfg, [e.flight_seed for e in chunk], compute_nominal=False)
-        out.extend(_record(name, e, r) for e, r in zip(chunk, runs, strict=True))
+        out.extend(encounter_record(name, e, r) for e, r in zip(chunk, runs, strict=True))
         if progress is not None:
             progress(len(chunk))
     return out

@@ -85,13 +85,13 @@ from .encounter_suite import (
     DEFAULT_STEP_LIMIT,
     ENTRY_MARGIN_M,
     Encounter,
-    _aircraft,
-    _batch_config,
-    _entry_separated,
-    _inside,
-    _record,
-    _unit,
+    batch_config,
     encounter_config,
+    encounter_record,
+    entry_separated,
+    heading_unit,
+    inside_sector,
+    scenario_aircraft,
 )
 from .metrics import RunRecord, avg_extra_maneuvers
 from .protocol import fly
@@ -173,7 +173,8 @@ class StressCase:
 # ------------------------------------------------------------------ the geometries
 def _cruise(t_s, pos_m, heading_deg, speed_mps) -> tuple[dict[str, float], ...]:
     """Scenario dicts whose desired state is the entry state (``[n]`` arrays, pos ``[n, 3]``)."""
-    return _aircraft(t_s, pos_m, heading_deg, speed_mps, pos_m[:, 2], speed_mps, heading_deg)
+    return scenario_aircraft(t_s, pos_m, heading_deg, speed_mps, pos_m[:, 2], speed_mps,
+                             heading_deg)
 
 
 def _fit_t_s(t_s: float, reach_m: Callable[[float], float], limit_m: float, dt_s: float) -> float:
@@ -193,7 +194,7 @@ def _circle(n: int, p: np.ndarray, rot_deg: float, v: float, level: float, t_mee
     h = np.mod(bearing + 180.0, 360.0)
     limit = air.radius_m - ENTRY_MARGIN_M
     t_meet = _fit_t_s(t_meet, lambda t: float(np.hypot(*p)) + v * t, limit, air.decision_dt_s)
-    start = p - v * t_meet * _unit(h)
+    start = p - v * t_meet * heading_unit(h)
     pos = np.column_stack([start, np.full(n, level)])
     return dict(t_s=np.zeros(n), pos=pos, h=h, v=np.full(n, v), t_meet=t_meet,
                 desired_z=pos[:, 2])
@@ -210,7 +211,7 @@ def _circle_level(n: int, p: np.ndarray, rot_deg: float, v: float, level: float,
     descend = changer & ~climb
     lead = min(CHANGER_LEAD_S, t_meet)
     t_s = np.where(changer, t_meet - lead, 0.0)
-    start = p - (v * (t_meet - t_s))[:, None] * _unit(g["h"])
+    start = p - (v * (t_meet - t_s))[:, None] * heading_unit(g["h"])
     z = np.where(climb, level - CHANGER_OFFSET_M, np.where(descend, level + CHANGER_OFFSET_M,
                                                            level))
     d_z = np.where(climb, level + CHANGER_OFFSET_M, np.where(descend, level - CHANGER_OFFSET_M,
@@ -235,8 +236,8 @@ def _wall(n: int, p: np.ndarray, rot_deg: float, v: float, level: float, t_meet:
     off = np.concatenate([off_a, off_a[:n_b]])
     front_b = np.arange(n) >= n_a
     h = np.mod(rot_deg + np.where(front_b, 180.0, 0.0), 360.0)
-    along = _unit(np.full(n, rot_deg))            # front A's direction of flight
-    across = _unit(np.full(n, rot_deg + 90.0))    # abreast, to front A's right
+    along = heading_unit(np.full(n, rot_deg))            # front A's direction of flight
+    across = heading_unit(np.full(n, rot_deg + 90.0))    # abreast, to front A's right
     limit = air.radius_m - ENTRY_MARGIN_M
 
     def reach(t: float) -> float:
@@ -260,7 +261,7 @@ def _trail_crossing(n: int, p: np.ndarray, rot_deg: float, v: float, level: floa
     rank = np.where(stream_b, np.arange(n) - n_a, np.arange(n))
     h = np.mod(rot_deg + np.where(stream_b, crossing_deg, 0.0), 360.0)
     limit = air.radius_m - ENTRY_MARGIN_M
-    u = _unit(h)
+    u = heading_unit(h)
     t_meet = _fit_t_s(t_meet, lambda t: float(np.hypot(*(p - v * t * u).T).max()), limit, dt)
     # aircraft k of each stream enters k·trail_s after the first at the stream's entry point
     t_s = rank * trail_s
@@ -325,12 +326,12 @@ def generate_case(family: str, size: int, variant: int = 0, seed: int = 0,
     g = FAMILIES[family](int(size), p, rot, float(v), float(level), CANONICAL_T_S[family], air,
                          **extra)
     pos = g["pos"]
-    if not _inside(pos[:, :2], air):
+    if not inside_sector(pos[:, :2], air):
         raise ValueError(f"{family} with {size} aircraft does not fit inside the sector")
-    if not _entry_separated(g["t_s"], pos, g["h"], g["v"]):
+    if not entry_separated(g["t_s"], pos, g["h"], g["v"]):
         raise ValueError(f"{family} with {size} aircraft: entries closer than the entry "
                          "separation (too many aircraft for this geometry)")
-    aircraft = _aircraft(g["t_s"], pos, g["h"], g["v"], g["desired_z"], g["v"], g["h"])
+    aircraft = scenario_aircraft(g["t_s"], pos, g["h"], g["v"], g["desired_z"], g["v"], g["h"])
     params = dict(rotation_deg=rot, speed_mps=float(v), level_m=float(level),
                   t_meet_s=float(g["t_meet"]), meet_x_m=float(p[0]), meet_y_m=float(p[1]))
     for key in ("changers", "fronts", "streams", "trail_s", "crossing_deg"):
@@ -400,7 +401,7 @@ def _fly_batch(label: str, policy, cases: Sequence[StressCase], step_limit: int,
     single-scenario config, the encounter suite's reference path)."""
     encounters = [c.encounter() for c in cases]
     cfg = (encounter_config(encounters[0].aircraft, step_limit) if len(encounters) == 1
-           else _batch_config(encounters, step_limit))
+           else batch_config(encounters, step_limit))
     closest = np.full(len(cases), np.inf)
 
     def on_step(sim, _result, _reward) -> None:
@@ -412,7 +413,7 @@ def _fly_batch(label: str, policy, cases: Sequence[StressCase], step_limit: int,
                on_step=on_step)
     out = []
     for k, (case, enc, run) in enumerate(zip(cases, encounters, runs, strict=True)):
-        r = _record(label, enc, run)
+        r = encounter_record(label, enc, run)
         out.append(StressRecord(
             controller=label, case_id=case.case_id, family=case.family, size=case.size,
             variant=case.variant, flight_seed=case.flight_seed, n_aircraft=r.n_aircraft,
@@ -596,10 +597,10 @@ def decode_search_case(u: np.ndarray, air: AirspaceConfig | None = None) -> dict
     z = np.clip(level + dz, air.alt_min_m, air.alt_max_m)
     v = np.array([_on_grid(x, air.speed_min_mps, air.speed_max_mps, air.speed_step_mps)
                   for x in blocks[:, 3]])
-    start = p - (v * (t_meet + dt))[:, None] * _unit(h)
+    start = p - (v * (t_meet + dt))[:, None] * heading_unit(h)
     pos = np.column_stack([start, z])
     t_s = np.zeros(n)
-    feasible = _inside(start, air) and _entry_separated(t_s, pos, h, v)
+    feasible = inside_sector(start, air) and entry_separated(t_s, pos, h, v)
     params = dict(n_aircraft=n, meet_x_m=float(p[0]), meet_y_m=float(p[1]),
                   t_meet_s=float(t_meet), level_m=float(level), rotation_deg=float(rot),
                   heading_deg=[float(x) for x in h], arrival_offset_s=[float(x) for x in dt],
