@@ -708,7 +708,7 @@ def test_finish_line_says_what_happened(tmp_path, caplog):
 
 
 def test_imitation_env_poisson_traffic_leaves_training_config_alone():
-    from marl_atc.training.imitation import imitation_env
+    from marl_atc.training.builders import build_imitation_env as imitation_env
 
     cfg = tiny_config(Path("/nonexistent"))
     cfg.training.imitation = ImitationConfig(rounds=1, traffic="poisson", density=1.5,

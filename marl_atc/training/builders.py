@@ -13,6 +13,7 @@ as TensorDict modules on the keys of :mod:`marl_atc.rl.keys`:
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 
 import torch
@@ -85,6 +86,22 @@ def build_env(cfg: TrainConfig, seed: int):
     return AirspaceGraphEnv(cfg.sim, n_airspaces=cfg.training.n_airspaces,
                             max_slots=cfg.training.max_slots, device=cfg.device, seed=seed,
                             task=cfg.task)
+
+
+def build_imitation_env(cfg: TrainConfig, seed: int):
+    """The ``AirspaceGraphEnv`` the imitation data is collected in (``training.imitation``):
+    the run's training scenario, or Poisson traffic at ``density`` in ``episode_s`` episodes
+    (slots as for the evaluation day, ``default_max_slots``)."""
+    im = cfg.training.imitation
+    sim = cfg.sim
+    training = dataclasses.replace(cfg.training,
+                                   n_airspaces=im.n_airspaces or cfg.training.n_airspaces)
+    if im.traffic == "poisson":
+        traffic = dataclasses.replace(sim.traffic, mode="poisson", density=float(im.density),
+                                      duration_s=float(im.episode_s))
+        sim = dataclasses.replace(sim, traffic=traffic)
+        training = dataclasses.replace(training, max_slots=None)
+    return build_env(dataclasses.replace(cfg, sim=sim, training=training), seed)
 
 
 def wrap_policy(actor_net: torch.nn.Module) -> ProbabilisticActor:

@@ -32,8 +32,6 @@ import torchrl
 from tensordict import TensorDictBase
 
 from marl_atc.rl import AirspaceGraphEnv
-from marl_atc.training import builders
-from marl_atc.training.config import TrainConfig
 
 __all__ = ["TORCHRL_PINNED", "Collection", "carrier", "collection_state", "restore_collection"]
 
@@ -52,17 +50,20 @@ class Collection:
     :meth:`start`), the ``[B, T]`` batches it yields, and its state for a checkpoint.
 
     Args:
-        cfg: the job's config (``training.collector_backend`` picks the collector,
-            :func:`~marl_atc.training.builders.build_collector`).
+        make_collector: ``(env_maker, policy, reuse_batch=False) -> collector``, the job's
+            :func:`~marl_atc.training.builders.build_collector` (its config bound).
+        in_process: the ``sync`` backend (``training.collector_backend``): the collector steps
+            ``env`` in this process; else Ray workers build their own with ``env_maker``.
         env: the batched training env; the ``sync`` collector steps it, the ``ray`` backend
             closes it and its workers build their own with ``env_maker``.
         env_maker: builds an env like ``env``.
         policy: the TorchRL policy the collector samples actions from.
     """
 
-    def __init__(self, cfg: TrainConfig, env, env_maker: Callable[[], Any], policy) -> None:
-        self.cfg, self.env, self.env_maker, self.policy = cfg, env, env_maker, policy
-        self.in_process = cfg.training.collector_backend == "sync"
+    def __init__(self, make_collector: Callable[..., Any], in_process: bool, env,
+                 env_maker: Callable[[], Any], policy) -> None:
+        self.make_collector, self.in_process = make_collector, in_process
+        self.env, self.env_maker, self.policy = env, env_maker, policy
         self.collector = None
         self._batches = None
 
@@ -73,11 +74,10 @@ class Collection:
             return
         if self.in_process:
             # Each batch is consumed within its update: the collector need not copy it.
-            self.collector = builders.build_collector(self.cfg, lambda: self.env, self.policy,
-                                                      reuse_batch=True)
+            self.collector = self.make_collector(lambda: self.env, self.policy, reuse_batch=True)
         else:
             self.env.close()
-            self.collector = builders.build_collector(self.cfg, self.env_maker, self.policy)
+            self.collector = self.make_collector(self.env_maker, self.policy)
 
     def next_batch(self) -> TensorDictBase:
         """The next ``[B, T]`` batch (built on the collector's buffer, which the batch after

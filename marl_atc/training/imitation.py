@@ -41,8 +41,7 @@ from marl_atc.sim import N_ACTIONS
 from marl_atc.sim.compact import present_first_slots
 from marl_atc.training.builders import NET_IN_KEYS, Modules
 
-__all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_env", "imitation_loss",
-           "pretrain"]
+__all__ = ["IMITATION_STREAM", "collect_round", "fit_actor", "imitation_loss", "pretrain"]
 
 #: Stream tag of the executed-action noise (kept apart from traffic and policy streams).
 IMITATION_STREAM = 7_101
@@ -76,32 +75,12 @@ def _expert(name: str):
     return policy
 
 
-def imitation_env(cfg, seed: int):
-    """The ``AirspaceGraphEnv`` the imitation data is collected in (``training.imitation``):
-    the run's training scenario, or Poisson traffic at ``density`` in ``episode_s`` episodes
-    (slots as for the evaluation day, ``default_max_slots``)."""
-    import dataclasses
-
-    from marl_atc.training.builders import build_env
-
-    im = cfg.training.imitation
-    sim = cfg.sim
-    training = dataclasses.replace(cfg.training,
-                                   n_airspaces=im.n_airspaces or cfg.training.n_airspaces)
-    if im.traffic == "poisson":
-        traffic = dataclasses.replace(sim.traffic, mode="poisson", density=float(im.density),
-                                      duration_s=float(im.episode_s))
-        sim = dataclasses.replace(sim, traffic=traffic)
-        training = dataclasses.replace(training, max_slots=None)
-    return build_env(dataclasses.replace(cfg, sim=sim, training=training), seed)
-
-
 def _compact(rec: TensorDict, present: np.ndarray) -> TensorDict:
     """``rec`` ``[B, M]`` with each airspace's present aircraft moved to the front (stable) and
     the slots cut to the largest present count ``P`` (≥ 1): ``[B, P]``.  The nets are
     permutation-equivariant and padding-invariant, and Poisson traffic leaves most of its 64+
     slots empty, so this cuts the fitting cost several-fold."""
-    # The env's records live on its device (``cfg.device``); the slot order is the core's.
+    # The env's records live on its device (the run's device); the slot order is the core's.
     slots = torch.from_numpy(present_first_slots(present)).to(rec.device or "cpu")
     layout = SlotRows.of(slots, present.shape[1])
     out = {key: layout.gather_pairs(value) if key in _ADJ else layout.gather(value)
@@ -225,8 +204,12 @@ def fit_actor(actor_net: torch.nn.Module, data: TensorDict, epochs: int, minibat
     return opt, stats
 
 
-def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[str, Any]:
-    """Run the DAgger phase of ``cfg.training.imitation`` on ``modules.actor_net`` in place.
+def pretrain(im, obs, max_grad_norm: float, progress: bool, modules: Modules, env_maker,
+             seed: int, logger=None) -> dict[str, Any]:
+    """Run the DAgger phase ``im`` (``training.imitation``) on ``modules.actor_net`` in place,
+    the student observing as ``obs`` (the run's ``ObsSpec``), its gradients clipped at
+    ``max_grad_norm``, with progress bars when ``progress``; ``env_maker`` builds the data env
+    (:func:`~marl_atc.training.builders.build_imitation_env`).
 
     Logs ``imitation_loss`` / ``imitation_accuracy`` / ``imitation_samples`` per round when a
     logger is given, at steps ``1 − rounds … 0`` (before RL update 1, so a resume's trimming of
@@ -235,11 +218,9 @@ def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[s
     from marl_atc.baselines import LearnedPolicy
     from marl_atc.training.loggers import log_scalars
 
-    im = cfg.training.imitation
     expert = _expert(im.expert)
     rng = np.random.default_rng(np.random.SeedSequence([seed, IMITATION_STREAM]))
     env = env_maker()
-    progress = cfg.logger.progress_bar
     data: TensorDict | None = None
     opt = None
     stats: dict[str, float] = {}
@@ -247,7 +228,7 @@ def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[s
     for r in range(im.rounds):
         student = None
         if r > 0:
-            student = LearnedPolicy(net, cfg.obs, name="student")
+            student = LearnedPolicy(net, obs, name="student")
         net.eval()
         with torch.no_grad():
             fresh = collect_round(env, expert, student, im.steps_per_round, im.explore_eps, rng,
@@ -255,7 +236,7 @@ def pretrain(cfg, modules: Modules, env_maker, seed: int, logger=None) -> dict[s
         data = fresh if data is None else concat_records([data, fresh])
         net.train()
         opt, stats = fit_actor(net, data, im.epochs, im.minibatch_steps, im.lr,
-                               cfg.training.max_grad_norm, opt, progress, im.avoidance_weight,
+                               max_grad_norm, opt, progress, im.avoidance_weight,
                                im.override_weight)
         stats = {**stats, "imitation_samples": float(data.get(WEIGHT_KEY[1]).sum())}
         if logger is not None:

@@ -98,14 +98,16 @@ class ImitationPhase(Phase):
         """Fit the actor to the expert; adds its summary to ``ctx.notes``."""
         # Imported here: it pulls in the baselines (the expert), which a run without
         # imitation has no use for.
-        from marl_atc.training.imitation import IMITATION_STREAM, imitation_env, pretrain
+        from marl_atc.training.builders import build_imitation_env
+        from marl_atc.training.imitation import IMITATION_STREAM, pretrain
 
         cfg = ctx.cfg
         im = cfg.training.imitation
         # Its own env and noise stream, apart from the RL env's traffic.
         im_seed = int(np.random.SeedSequence([cfg.seed, IMITATION_STREAM]).generate_state(1)[0])
         t0 = time.perf_counter()
-        stats = pretrain(cfg, ctx.modules, functools.partial(imitation_env, cfg, im_seed),
+        stats = pretrain(im, cfg.obs, cfg.training.max_grad_norm, cfg.logger.progress_bar,
+                         ctx.modules, functools.partial(build_imitation_env, cfg, im_seed),
                          cfg.seed, ctx.logger)
         # Its time is its own: the run's wall_time_s (the budget's) counts the RL updates only.
         ctx.notes.append(f"imitation: {im.rounds} DAgger round{'s' if im.rounds != 1 else ''}"

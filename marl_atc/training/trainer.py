@@ -60,6 +60,7 @@ from marl_atc.checkpoint import load_checkpoint, save_checkpoint, training_check
 from marl_atc.rl import keys as K
 from marl_atc.training.builders import (
     Modules,
+    build_collector,
     build_env,
     build_loss,
     build_modules,
@@ -123,7 +124,9 @@ class Trainer:
         self.modules, self.loss, self.optimizer = modules, loss, optimizer
         obs_dim, n_actions = obs_and_action_dims(env)
         self.actor_spec = {"obs_dim": obs_dim, "n_actions": n_actions}
-        self.collection = Collection(cfg, env, env_maker, modules.policy)
+        self.collection = Collection(functools.partial(build_collector, cfg),
+                                     cfg.training.collector_backend == "sync", env, env_maker,
+                                     modules.policy)
         self.rng = rng
         self.logger = logger
         self.counters = _fresh_counters()
