@@ -17,16 +17,12 @@ path (``.pt``).  Exit status 2 for bad arguments, an unloadable controller or an
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 
 from marl_atc.atomic_io import atomic_write_text
-from marl_atc.baselines import BASELINES, make_policy
 from marl_atc.evaluation.encounter_suite import (
     DEFAULT_STEP_LIMIT,
     ENCOUNTER_COLUMNS,
@@ -38,24 +34,15 @@ from marl_atc.evaluation.encounter_suite import (
     summarise,
     summary_markdown,
 )
+from marl_atc.evaluation.suite_cli import (
+    DEFAULT_CONTROLLERS,
+    controller_label,
+    csv_text,
+    existing_outputs,
+    make_controllers,
+)
 
-DEFAULT_CONTROLLERS = ("nominal", "mvp", "mvp_goalhold_inside",
-                       "results/learned-control/checkpoints/gat-rl_goalhold_inside16m_seed0.pt")
 OUTPUT_FILES = ("encounters.csv", "scenarios.json", "summary.csv", "summary.md")
-
-
-def _csv(rows: Sequence[dict], columns: Sequence[str]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in row.items()})
-    return buf.getvalue()
-
-
-def controller_label(spec: str) -> str:
-    """Table name of a controller: a baseline's name, a checkpoint's file stem."""
-    return spec if spec in BASELINES else Path(spec).stem
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -96,17 +83,15 @@ def main(argv: list[str] | None = None) -> int:
     """Run the suite; returns the exit status."""
     args = parse_args(argv)
     out: Path = args.out
-    existing = [out / f for f in OUTPUT_FILES if (out / f).exists()]
+    existing = existing_outputs(out, OUTPUT_FILES)
     if existing and not args.overwrite:
         print(f"error: {existing[0]} exists; pass --overwrite to replace it", file=sys.stderr)
         return 2
-    policies = []
-    for spec in args.controllers:
-        try:
-            policies.append((controller_label(spec), spec, make_policy(spec)))
-        except (ValueError, FileNotFoundError, OSError) as err:
-            print(f"error: controller {spec!r}: {err}", file=sys.stderr)
-            return 2
+    try:
+        policies = make_controllers(args.controllers)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     encounters = generate_suite(args.families, args.per_family, args.seed)
 
     from tqdm import tqdm
@@ -126,9 +111,9 @@ def main(argv: list[str] | None = None) -> int:
             "wall time (s)": {k: round(v, 1) for k, v in wall_s.items()}}
     scenarios = [dict(family=e.family, index=e.index, flight_seed=e.flight_seed,
                       aircraft=e.items()) for e in encounters]
-    atomic_write_text(out / "encounters.csv", _csv(encounter_rows(records), ENCOUNTER_COLUMNS))
+    atomic_write_text(out / "encounters.csv", csv_text(encounter_rows(records), ENCOUNTER_COLUMNS))
     atomic_write_text(out / "scenarios.json", json.dumps(scenarios, indent=1) + "\n")
-    atomic_write_text(out / "summary.csv", _csv(summary, SUMMARY_COLUMNS))
+    atomic_write_text(out / "summary.csv", csv_text(summary, SUMMARY_COLUMNS))
     atomic_write_text(out / "summary.md", summary_markdown(summary, meta))
     for row in summary:
         if row["family"] == "all":

@@ -38,7 +38,7 @@ import argparse
 import math
 import sys
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from typing import NamedTuple
 
 import numpy as np
@@ -80,53 +80,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--zoom-agent", type=int, default=None,
                    help="with --zoom-km: the encounter must involve aircraft_<N>")
     return p.parse_args(argv)
-
-
-def _step(env, policy) -> None:
-    actions = policy.act(env.sim)[0]
-    env.step({agent: int(actions[slot]) for agent, slot in env.aircraft_slots.items()})
-
-
-def fly(env, policy, seed: int, window) -> Iterator:
-    """Reset ``env`` with ``seed``, fly ``policy`` and yield the ``RenderFrame`` s of the
-    ``window`` (a ``ReplayWindow``): one at ``start_s`` and after every ``every``-th step,
-    read from ``env.sim`` (``frame_from_sim``), ending as the module docstring says (the step
-    limit's frame, with its aircraft; never a sector emptied by the last exit)."""
-    from marl_atc.env.render import frame_from_sim
-
-    env.reset(seed=seed)
-    policy.reset(env.sim, [seed])
-    dt = env.config.airspace.decision_dt_s
-    end_s = window.start_s + window.duration_s
-    while env.agents and env.time_s < window.start_s - 1e-9:
-        _step(env, policy)
-    if not env.agents:
-        raise ValueError(f"the episode ended at {env.time_s:g} s, before start_s "
-                         f"{window.start_s:g} s")
-    last = frame_from_sim(env.sim)
-    yield last
-    shown, n = True, 0
-    # Skipped empty steps (the env jumps to the next arrival) may overshoot end_s: the clock
-    # decides, not a step count.
-    while env.agents and env.time_s < end_s - 1e-9:
-        _step(env, policy)
-        n += 1
-        frame = frame_from_sim(env.sim)
-        if not frame.names:
-            # The last aircraft left: the frame to end on is the last one with aircraft, unless
-            # a crash emptied the sector (its marks show where).
-            if frame.n_crashed > last.n_crashed:
-                yield frame
-            elif not shown:
-                yield last
-            return
-        # The env ends the episode at the step limit with its aircraft still present (they stay
-        # in env.sim, though env.agents is empty): that frame closes the replay, on the grid
-        # or not.
-        shown = (n % window.every == 0 and env.time_s <= end_s + dt / 2) or not env.agents
-        if shown:
-            yield frame
-        last = frame
 
 
 class Encounter(NamedTuple):
@@ -210,6 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         GifEncoder,
         ReplayWindow,
         replay_env,
+        replay_frames,
         write_replay,
     )
 
@@ -231,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         policy = make_policy(args.policy)
         renderer = AirspaceRenderer(env.config.airspace, "rgb_array",
                                     lookahead_s=env.config.cpa_lookahead_s)
-        frames = fly(env, policy, args.seed, window)
+        frames = replay_frames(env, policy, args.seed, window)
         if args.zoom_km is not None:
             frames = list(frames)
             enc = find_encounter(frames, args.zoom_agent)

@@ -24,16 +24,13 @@ unloadable controller or an existing output.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 
 from marl_atc.atomic_io import atomic_write_text
-from marl_atc.baselines import BASELINES, make_policy
+from marl_atc.baselines import BASELINES
 from marl_atc.evaluation.encounter_suite import DEFAULT_STEP_LIMIT
 from marl_atc.evaluation.stress import (
     CASE_COLUMNS,
@@ -45,24 +42,15 @@ from marl_atc.evaluation.stress import (
     summarise,
     summary_markdown,
 )
+from marl_atc.evaluation.suite_cli import (
+    DEFAULT_CONTROLLERS,
+    controller_label,
+    csv_text,
+    existing_outputs,
+    make_controllers,
+)
 
-DEFAULT_CONTROLLERS = ("nominal", "mvp", "mvp_goalhold_inside",
-                       "results/learned-control/checkpoints/gat-rl_goalhold_inside16m_seed0.pt")
 OUTPUT_FILES = ("cases.csv", "summary.md", "worst_cases.json")
-
-
-def _csv(rows: Sequence[dict], columns: Sequence[str]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in row.items()})
-    return buf.getvalue()
-
-
-def controller_label(spec: str) -> str:
-    """Table name of a controller: a baseline's name, a checkpoint's file stem."""
-    return spec if spec in BASELINES else Path(spec).stem
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -171,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the suite; returns the exit status."""
     args = parse_args(argv)
     out: Path = args.out
-    existing = [out / f for f in OUTPUT_FILES if (out / f).exists()]
+    existing = existing_outputs(out, OUTPUT_FILES)
     if existing and not args.overwrite:
         print(f"error: {existing[0]} exists; pass --overwrite to replace it", file=sys.stderr)
         return 2
@@ -186,13 +174,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    policies = []
-    for label, spec in zip(labels, args.controllers, strict=True):
-        try:
-            policies.append((label, make_policy(spec)))
-        except (ValueError, FileNotFoundError, OSError) as err:
-            print(f"error: controller {spec!r}: {err}", file=sys.stderr)
-            return 2
+    try:
+        policies = [(label, policy) for label, _, policy in make_controllers(args.controllers)]
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     import torch
     from tqdm import tqdm
 
@@ -229,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
                        f"{[f'{a} > {b}' for a, b in pairs]}") if pairs else "none",
             "wall time (s)": wall_s}
     summary = summarise(records)
-    atomic_write_text(out / "cases.csv", _csv(case_rows(records + worst_records), CASE_COLUMNS))
+    atomic_write_text(out / "cases.csv", csv_text(case_rows(records + worst_records), CASE_COLUMNS))
     atomic_write_text(out / "summary.md", summary_markdown(summary, searches, meta,
                                                            worst_records))
     atomic_write_text(out / "worst_cases.json",

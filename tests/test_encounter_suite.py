@@ -4,14 +4,13 @@ CPA scan, direct ``protocol.fly`` calls and per-record counting."""
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import load_script, read_csv
 
 from marl_atc.baselines import make_policy
 from marl_atc.evaluation import encounter_suite as es
@@ -279,15 +278,7 @@ def test_summary_against_per_record_counts(suite):
 # ------------------------------------------------------------------ the command line
 @pytest.fixture(scope="module")
 def cli():
-    spec = importlib.util.spec_from_file_location("encounter_suite_cli", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def read_csv(path: Path) -> list[dict[str, str]]:
-    with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
+    return load_script(SCRIPT, "encounter_suite_cli")
 
 
 def test_cli_writes_the_files_and_refuses_to_overwrite(cli, tmp_path, capsys):

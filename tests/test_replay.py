@@ -20,6 +20,7 @@ from marl_atc.evaluation.replay import (
     fly_frames,
     radar_palette,
     replay_env,
+    replay_frames,
     write_replay,
 )
 from marl_atc.sim.core import BatchedAirspace
@@ -344,7 +345,7 @@ def test_zoom_centres_on_the_first_loss_of_separation(tmp_path):
 
     cli = load_cli()
     env = replay_env(encounter="head_on", end_s=200.0)
-    frames = list(cli.fly(env, make_policy("noop"), 0, ReplayWindow(0.0, 200.0)))
+    frames = list(replay_frames(env, make_policy("noop"), 0, ReplayWindow(0.0, 200.0)))
     enc = cli.find_encounter(frames)
     assert enc.kind == "loss of separation" and enc.names == ("aircraft_0", "aircraft_1")
     first = next(f for f in frames if len(f.los_pairs))
@@ -388,10 +389,9 @@ def test_the_replay_ends_on_a_frame_with_aircraft():
     crash that empties it ends on the crash marks."""
     import marl_atc
 
-    cli = load_cli()
     noop = make_policy("noop")
     env = replay_env(encounter="head_on", end_s=100.0)          # step limit at 100 s
-    frames = list(cli.fly(env, noop, 0, ReplayWindow(0.0, 100.0, every=7)))
+    frames = list(replay_frames(env, noop, 0, ReplayWindow(0.0, 100.0, every=7)))
     assert not env.agents                                         # the episode is over ...
     assert [f.time_s for f in frames] == [0.0, 35.0, 70.0, 100.0]
     assert frames[-1].names == ["aircraft_0", "aircraft_1"]      # ... and its aircraft shown
@@ -399,12 +399,12 @@ def test_the_replay_ends_on_a_frame_with_aircraft():
     # one leaves early, the other at ≈ 217 s: nothing after the last step with aircraft
     env = marl_atc.parallel_env(scenario=[aircraft(140, 0, 90), aircraft(-100, 0, 270)],
                                 render_mode="rgb_array")
-    frames = list(cli.fly(env, noop, 0, ReplayWindow(0.0, 1000.0, every=4)))
+    frames = list(replay_frames(env, noop, 0, ReplayWindow(0.0, 1000.0, every=4)))
     assert not env.agents and env.sim.done[0]
     assert all(f.names for f in frames)
     assert frames[-1].time_s == env.time_s - 5.0 and frames[-1].names == ["aircraft_1"]
 
     env = replay_env(encounter="crossing", end_s=400.0)          # they collide at 175 s
-    frames = list(cli.fly(env, noop, 0, ReplayWindow(0.0, 400.0, every=10)))
+    frames = list(replay_frames(env, noop, 0, ReplayWindow(0.0, 400.0, every=10)))
     assert frames[-1].time_s == 175.0 and not frames[-1].names
     assert len(frames[-1].crashes) == 2 and len(frames[-2].names) == 2

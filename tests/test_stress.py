@@ -4,14 +4,13 @@ single-airspace ``protocol.fly`` calls, and a toy objective for the cross-entrop
 
 from __future__ import annotations
 
-import csv
-import importlib.util
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_helpers import load_script, read_csv
 
 from marl_atc.baselines import make_policy
 from marl_atc.evaluation import stress as st
@@ -410,15 +409,7 @@ def test_differential_search_sign_and_determinism():
 # ------------------------------------------------------------------ the command line
 @pytest.fixture(scope="module")
 def cli():
-    spec = importlib.util.spec_from_file_location("stress_cli", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def read_csv(path: Path) -> list[dict[str, str]]:
-    with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
+    return load_script(SCRIPT, "stress_cli")
 
 
 def test_cli_writes_the_files_and_refuses_to_overwrite(cli, tmp_path, capsys):

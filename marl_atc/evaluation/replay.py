@@ -8,8 +8,10 @@ encounter in the PettingZoo env, its ``rgb_array`` frames written as an animated
   :data:`~.encounters.ENCOUNTERS`.
 * **Flying.**  Each step the policy acts on the env's simulator (``policy.act(env.sim)``, as in
   the evaluation) and its per-slot actions go to the live aircraft through
-  ``env.aircraft_slots``.  A frame is taken at ``start_s`` and after every ``every``-th step
-  until ``start_s + duration_s`` or the episode's end.
+  ``env.aircraft_slots``.  A frame (:func:`replay_frames`, read from the simulator) is taken at
+  ``start_s`` and after every ``every``-th step until ``start_s + duration_s`` or the episode's
+  end: the step limit's frame, with the aircraft still present, or the last frame with aircraft
+  (:func:`fly_frames` draws them).
 * **GIF** (:class:`GifEncoder`, Pillow, which matplotlib already needs): one fixed palette for
   the whole clip (:func:`radar_palette`: the renderer's few flat colours and their anti-aliased
   shades on white; nearest colour, no dithering), and every pixel that did not change since the
@@ -28,6 +30,7 @@ import tempfile
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -38,7 +41,11 @@ from .config import TRAFFIC_PRESETS
 from .encounters import ENCOUNTERS
 from .protocol import day_config
 
+if TYPE_CHECKING:
+    from marl_atc.env.render import RenderFrame
+
 __all__ = ["FORMATS", "MAX_FRAMES", "GifEncoder", "ReplayWindow", "fly_frames", "radar_palette",
+           "replay_frames",
            "replay_env", "write_replay"]
 
 #: A guard on memory: the GIF encoder keeps every frame (≈ 0.8 MB each at full size) until it
@@ -98,9 +105,13 @@ def _step(env, policy) -> None:
     env.step({agent: int(actions[slot]) for agent, slot in env.aircraft_slots.items()})
 
 
-def fly_frames(env, policy, seed: int, window: ReplayWindow) -> Iterator[np.ndarray]:
-    """Reset ``env`` with ``seed``, fly ``policy`` and yield the window's ``[H, W, 3]`` uint8
-    frames (see the module docstring)."""
+def replay_frames(env, policy, seed: int, window: ReplayWindow) -> Iterator[RenderFrame]:
+    """Reset ``env`` with ``seed``, fly ``policy`` and yield the ``RenderFrame`` s of the
+    ``window``: one at ``start_s`` and after every ``every``-th step, read from ``env.sim``
+    (``frame_from_sim``), ending on the step limit's frame (its aircraft still present), and
+    never on a sector that the last exit emptied (a crash that emptied it is shown)."""
+    from marl_atc.env.render import frame_from_sim
+
     env.reset(seed=seed)
     policy.reset(env.sim, [seed])
     dt = env.config.airspace.decision_dt_s
@@ -110,15 +121,43 @@ def fly_frames(env, policy, seed: int, window: ReplayWindow) -> Iterator[np.ndar
     if not env.agents:
         raise ValueError(f"the episode ended at {env.time_s:g} s, before start_s "
                          f"{window.start_s:g} s")
-    yield env.render()
-    n = 0
+    last = frame_from_sim(env.sim)
+    yield last
+    shown, n = True, 0
     # Skipped empty steps (the env jumps to the next arrival) may overshoot end_s: the clock
     # decides, not a step count.
     while env.agents and env.time_s < end_s - 1e-9:
         _step(env, policy)
         n += 1
-        if n % window.every == 0 and env.time_s <= end_s + dt / 2:
-            yield env.render()
+        frame = frame_from_sim(env.sim)
+        if not frame.names:
+            # The last aircraft left: the frame to end on is the last one with aircraft, unless
+            # a crash emptied the sector (its marks show where).
+            if frame.n_crashed > last.n_crashed:
+                yield frame
+            elif not shown:
+                yield last
+            return
+        # The env ends the episode at the step limit with its aircraft still present (they stay
+        # in env.sim, though env.agents is empty): that frame closes the replay, on the grid
+        # or not.
+        shown = (n % window.every == 0 and env.time_s <= end_s + dt / 2) or not env.agents
+        if shown:
+            yield frame
+        last = frame
+
+
+def fly_frames(env, policy, seed: int, window: ReplayWindow) -> Iterator[np.ndarray]:
+    """The ``[H, W, 3]`` uint8 pictures of :func:`replay_frames`."""
+    from marl_atc.env.render import AirspaceRenderer
+
+    renderer = AirspaceRenderer(env.config.airspace, "rgb_array",
+                                lookahead_s=env.config.cpa_lookahead_s)
+    try:
+        for frame in replay_frames(env, policy, seed, window):
+            yield renderer.draw(frame)
+    finally:
+        renderer.close()
 
 
 def radar_palette(steps: int = 12) -> np.ndarray:
