@@ -487,18 +487,30 @@ def _intruder_columns(sim, air: AirspaceConfig, blocks: PairBlocks, kind: str,
             np.where(valid, dist, 0.0) / air.c1_radius_m, valid.astype(float)]
     if kind == "basic":
         return cols
-    t_cpa, miss_h, miss_z, _ = blocks.cpa
-    pick, c = chosen.pick, CPA_MISS_CLIP
-    cols += [pick(t_cpa) / blocks.lookahead_s,
-             np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
-             np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
+    cols += _cpa_columns(air, kind, chosen.pick, blocks)[1]
+    if kind == "cpa_goal_body":
+        cols += _body_columns(sim, air, chosen, vx, vy, blocks.cpa[0])
+    return cols
+
+
+def _cpa_columns(air: AirspaceConfig, kind: str, pick, blocks
+                 ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """``(t, columns)``: the chosen intruders' CPA time ``t`` ``[B, M, K]`` (s) and the CPA
+    columns of a non-basic ``kind`` (time to CPA / lookahead, miss distances), with the goal
+    columns of the ``cpa_goal`` kinds, from the pair blocks of ``blocks`` (a
+    :class:`PairBlocks` or the observed picture's :class:`ObservedPairs`: ``cpa``, ``goal``,
+    read only when needed, and ``lookahead_s``) through ``pick``."""
+    t_cpa, miss_h, miss_z = blocks.cpa[:3]
+    lookahead_s = blocks.lookahead_s
+    c = CPA_MISS_CLIP
+    t = pick(t_cpa)
+    cols = [t / lookahead_s, np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
+            np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
     if kind in ("cpa_goal", "cpa_goal_body"):
         _, g_h, g_z = blocks.goal
         cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, c),
                  np.clip(pick(g_z) / air.c2_half_height_m, -c, c)]
-    if kind == "cpa_goal_body":
-        cols += _body_columns(sim, air, chosen, vx, vy, t_cpa)
-    return cols
+    return t, cols
 
 
 def _body_columns(sim, air: AirspaceConfig, chosen: _Chosen, vx: np.ndarray, vy: np.ndarray,
@@ -757,14 +769,8 @@ def _observed_columns(sim, air: AirspaceConfig, pairs: ObservedPairs, kind: str,
             valid.astype(float)]
     if kind == "basic":
         return cols
-    t_cpa, miss_h, miss_z, _ = pairs.cpa
-    t = pick(t_cpa)
-    cols += [t / pairs.lookahead_s, np.clip(pick(miss_h) / air.c2_radius_m, 0.0, c),
-             np.clip(pick(miss_z) / air.c2_half_height_m, -c, c)]
-    if kind in ("cpa_goal", "cpa_goal_body"):
-        _, g_h, g_z = pairs.goal
-        cols += [np.clip(pick(g_h) / air.c2_radius_m, 0.0, c),
-                 np.clip(pick(g_z) / air.c2_half_height_m, -c, c)]
+    t, more = _cpa_columns(air, kind, pick, pairs)
+    cols += more
     if kind == "cpa_goal_body":
         h = np.deg2rad(sim.heading_deg)[..., None]
         ux, uy = np.sin(h), np.cos(h)
