@@ -57,7 +57,7 @@ from .layout import D_ALT, D_HDG, D_SPD, DYN, DYN_SLOTS
 from .pairs import PresentCPA, cpa_present, offdiag, update_pairs
 from .records import OUTCOME_CRASH, OUTCOME_EXIT, OUTCOME_TRUNCATED, RECORD_DTYPE
 from .spawn import spawn, sync_queue
-from .state import SimState, state_names
+from .state import Row, SimState, state_names
 from .traffic import traffic_mode
 
 __all__ = ["NEIGHBOUR_SKIN_M", "OUTCOME_CRASH", "OUTCOME_EXIT", "OUTCOME_TRUNCATED",
@@ -115,6 +115,35 @@ class _Flown:
                 vars(self)[name] = np.pad(value, ((0, 0), (0, m - value.shape[1])))
 
 
+class _StateAttr:
+    """A field, row or property of the simulator's :class:`~marl_atc.sim.state.SimState` read as
+    an attribute of the simulator (``sim.x_m`` is ``sim.state.x_m``), in one lookup: the faces
+    and the observation read them many times a step.  Writing one raises, so that a simulator
+    never holds a stale copy of a field beside its state (write ``sim.state.<name>``)."""
+
+    __slots__ = ("buffer", "index", "name")
+
+    def __init__(self, name: str):
+        self.name = name
+        row = vars(SimState).get(name)
+        self.buffer, self.index = (row.buffer, row.index) if isinstance(row, Row) else (None, 0)
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        state = obj.__dict__.get("state")
+        if state is None:
+            raise AttributeError(f"{type(obj).__name__!r} object has no state yet")
+        if self.buffer is not None:
+            return state.__dict__[self.buffer][self.index]
+        fields = state.__dict__
+        return fields[self.name] if self.name in fields else getattr(state, self.name)
+
+    def __set__(self, obj, value) -> None:
+        raise AttributeError(f"{self.name!r} is a field of the simulator's state: write it as "
+                             f"sim.state.{self.name}")
+
+
 class BatchedAirspace:
     """B airspaces of the paper's experiment, stepped together.
 
@@ -142,21 +171,6 @@ class BatchedAirspace:
         self.traffic_mode = traffic_mode(self.config.traffic)
         self.traffic_mode.prepare(self.config.airspace)
         self._c = self._consts()
-
-    # The state's fields read as the simulator's attributes (only reached for names that are
-    # not its own); they are written through ``state``, so that a simulator never holds a stale
-    # copy of a field beside its state.
-    def __getattr__(self, name: str):
-        state = self.__dict__.get("state")
-        if state is not None and name in _STATE_NAMES:
-            return getattr(state, name)
-        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-
-    def __setattr__(self, name: str, value) -> None:
-        if name in _STATE_NAMES:
-            raise AttributeError(f"{name!r} is a field of the simulator's state: write it as "
-                                 f"sim.state.{name}")
-        object.__setattr__(self, name, value)
 
     # ------------------------------------------------------------------ reset
     def seed(self, seed: int | None = None, seeds: list[int] | None = None,
@@ -440,3 +454,8 @@ class BatchedAirspace:
         valid = (p[:, :, None] & p[:, None, :]) & offdiag(self.n_slots)
         return valid, self.in_c1 & valid, self.in_c2.copy()
 
+
+# The state's names, as attributes of the simulator (the class body does not restate them).
+for _name in sorted(_STATE_NAMES):
+    setattr(BatchedAirspace, _name, _StateAttr(_name))
+del _name

@@ -64,7 +64,7 @@ class Row:
     def __get__(self, obj: SimState | None, owner: type | None = None):
         if obj is None:
             return self
-        return getattr(obj, self.buffer)[self.index]
+        return obj.__dict__[self.buffer][self.index]   # the hot path: no getattr
 
     def __set__(self, obj: SimState, value: np.ndarray) -> None:
         np.copyto(getattr(obj, self.buffer)[self.index], value)
