@@ -267,3 +267,45 @@ def test_efficiency_terms_against_loop(grow):
     assert RewardConfig(maneuver_penalty=-1.0).costs and not RewardConfig(exit_penalty=-1.0).safety
     with pytest.raises(ValueError, match="exit_penalty"):
         RewardConfig(exit_penalty=2.0).validate()
+
+
+def test_density_scaled_los_penalty_against_a_loop():
+    """``los_penalty_ref_aircraft``: on dense no-action traffic the scaled reward differs from
+    the fixed one by exactly ``los_penalty·(scale − 1)·(new LoS entries)`` per aircraft, where
+    scale = clip(aircraft present in the airspace at s' / ref, 1, scale_max), counted by a loop."""
+    def sim_with(reward):
+        cfg = SimConfig()
+        cfg.traffic.mode, cfg.traffic.density = "poisson", 3.0
+        sim = TaskedSim(BatchedAirspace(cfg, n_airspaces=3), reward)
+        sim.reset(seed=4)
+        return sim
+
+    ref_n, cap = 6.0, 2.5
+    fixed = sim_with(RewardConfig(**SAFETY))
+    scaled = sim_with(RewardConfig(**SAFETY, los_penalty_ref_aircraft=ref_n,
+                                   los_penalty_scale_max=cap))
+    seen = {"scaled": 0, "capped": 0}
+    for _ in range(400):
+        n0 = fixed.n_conflicts.copy()
+        noop = np.zeros((3, fixed.n_slots), np.int64)
+        r0, r1 = fixed.step(noop), scaled.step(noop)
+        new = fixed.n_conflicts - np.pad(n0, ((0, 0), (0, fixed.n_slots - n0.shape[1])))
+        for b in range(3):
+            n_present = sum(bool(v) for v in fixed.present[b])
+            scale = min(max(n_present / ref_n, 1.0), cap)
+            for i in range(fixed.n_slots):
+                # a newcomer (not present at s) earns nothing; a crash's reward replaces the costs
+                flew = r0.was_present[b, i] and not r0.crashed[b, i]
+                expected = -100.0 * (scale - 1.0) * new[b, i] if flew else 0.0
+                assert r1.reward[b, i] - r0.reward[b, i] == pytest.approx(expected, abs=1e-9)
+                if new[b, i] and scale > 1:
+                    seen["scaled"] += 1
+                    seen["capped"] += scale == cap
+    assert seen["scaled"] > 0 and seen["capped"] > 0, seen
+
+
+def test_density_scaled_los_penalty_rejects_bad_settings():
+    with pytest.raises(ValueError, match="los_penalty_ref_aircraft"):
+        RewardConfig(los_penalty_ref_aircraft=-1.0).validate()
+    with pytest.raises(ValueError, match="los_penalty_scale_max"):
+        RewardConfig(los_penalty_scale_max=0.5).validate()

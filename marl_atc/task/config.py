@@ -50,6 +50,13 @@ class RewardConfig:
     # Once per entry into another aircraft's C2: los_penalty × the number of pairs of this
     # aircraft that entered C2 during the step (the core's n_conflicts increment).
     los_penalty: float = 0.0
+    # Density-dependent LoS penalty (0 = off, the fixed penalty above): when > 0, the step's
+    # los_penalty in an airspace is scaled by clip(n_present / los_penalty_ref_aircraft, 1,
+    # los_penalty_scale_max), n_present the aircraft in that airspace at s'.  Why: a heavier
+    # penalty helped at 2x and hurt at 1x (docs/variants.md round 10); this keeps the 1x weight
+    # and raises it only where the sector is busy, which the policy sees in its neighbours.
+    los_penalty_ref_aircraft: float = 0.0
+    los_penalty_scale_max: float = 3.0
     # Each step inside C2: intrusion_penalty·(1 − nearest_c2_norm), the depth of the deepest
     # intrusion (0 on the C2 boundary, 1 when the two coincide).
     intrusion_penalty: float = 0.0
@@ -78,6 +85,12 @@ class RewardConfig:
                      "conflict_potential_b", "predicted_conflict_potential", "predicted_margin",
                      *COST_TERMS):
             _require(math.isfinite(getattr(self, name)), f"reward.{name} must be finite")
+        _require(math.isfinite(self.los_penalty_ref_aircraft)
+                 and self.los_penalty_ref_aircraft >= 0,
+                 f"reward.los_penalty_ref_aircraft must be >= 0 (0 = off), got "
+                 f"{self.los_penalty_ref_aircraft!r}")
+        _require(math.isfinite(self.los_penalty_scale_max) and self.los_penalty_scale_max >= 1,
+                 f"reward.los_penalty_scale_max must be >= 1, got {self.los_penalty_scale_max!r}")
         for name in COST_TERMS:
             _require(getattr(self, name) <= 0,
                      f"reward.{name} is a cost and must be <= 0, got {getattr(self, name)!r}")

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 
     from .config import RewardConfig
 
-__all__ = ["TermConstants", "phi", "rewards", "safety", "separation_term"]
+__all__ = ["TermConstants", "los_scale", "phi", "rewards", "safety", "separation_term"]
 
 
 class TermConstants:
@@ -82,6 +82,8 @@ def safety(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
         if n_conf0.shape != s.n_conflicts.shape:    # slots grew: the new ones are empty
             n_conf0 = np.pad(n_conf0, ((0, 0), (0, s.n_slots - n_conf0.shape[1])))
         new_los = s.n_conflicts - n_conf0
+        if rew.los_penalty_ref_aircraft > 0:
+            new_los = new_los * los_scale(s.present, rew)
     if c.rew.predicted_cost:
         def term(t, miss_h, miss_z, valid):
             return predicted_threat(t, miss_h, miss_z, valid, sim_cfg.airspace)
@@ -90,6 +92,13 @@ def safety(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
     else:
         depth = c.zero
     return safety_cost(new_los, s.pair_state.near, depth, rew, maneuvered, bad_exit)
+
+
+def los_scale(present: np.ndarray, rew: RewardConfig) -> np.ndarray:
+    """The density-dependent LoS weight ``[B, 1]``: clip(aircraft present in the airspace /
+    ``rew.los_penalty_ref_aircraft``, 1, ``rew.los_penalty_scale_max``); ``present`` ``[B, M]``."""
+    n_present = np.count_nonzero(present, axis=1)[:, None]
+    return np.clip(n_present / rew.los_penalty_ref_aircraft, 1.0, rew.los_penalty_scale_max)
 
 
 def rewards(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
