@@ -134,6 +134,15 @@ class TrafficConfig:
     # airspace (its length must equal the simulator's number of airspaces; see
     # ``marl_atc.sim.traffic.scenario``).
     scenario: Any = None
+    # Poisson traffic only: the fraction of arrivals that are groups of 3 to group_size_max
+    # aircraft converging on one point (``traffic.draws.draw_groups``) instead of pairs (0 = the
+    # paper's pairs only; evaluation days keep 0).  Why: the training traffic had only pairs,
+    # and the students fail on multi-aircraft encounters they never met (docs/variants.md).
+    group_fraction: float = 0.0
+    group_size_max: int = 4
+    # Members of a group pass the common point at its meeting time plus a uniform offset in
+    # [-group_time_spread_s, +group_time_spread_s] (0: all at once).
+    group_time_spread_s: float = 0.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -150,4 +159,10 @@ class TrafficConfig:
         _require(self.duration_s > 0, "traffic.duration_s must be positive")
         _require(self.pairs_per_day_at_1x > 0, "traffic.pairs_per_day_at_1x must be positive")
         _require(self.min_warning_time_s >= 0, "traffic.min_warning_time_s must be >= 0")
+        _require(math.isfinite(self.group_fraction) and 0.0 <= self.group_fraction <= 1.0,
+                 f"traffic.group_fraction must be in [0, 1], got {self.group_fraction!r}")
+        _require(isinstance(self.group_size_max, int) and self.group_size_max >= 3,
+                 f"traffic.group_size_max must be an integer >= 3, got {self.group_size_max!r}")
+        _require(math.isfinite(self.group_time_spread_s) and self.group_time_spread_s >= 0,
+                 f"traffic.group_time_spread_s must be >= 0, got {self.group_time_spread_s!r}")
         mode.validate()

@@ -79,3 +79,61 @@ def draw_pairs(rng: np.random.Generator, n_pairs: int, air: AirspaceConfig,
         np.zeros((0, len(SPAWN_FIELDS)))
     table[:, 9] = np.repeat(np.arange(n_pairs), 2)
     return table
+
+
+def draw_groups(rng: np.random.Generator, n_groups: int, air: AirspaceConfig,
+                traffic: TrafficConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Draw ``n_groups`` groups of 3 to ``traffic.group_size_max`` aircraft converging on one
+    point; returns ``(table, group)``: ``table`` ``[K, len(SPAWN_FIELDS)]`` (``t_s`` = each
+    member's entry offset from its group's first entry, ≥ 0; ``pair`` unset) and ``group``
+    ``[K]`` int, the group index of each row (rows of a group are contiguous).
+
+    Per group: a meeting point P uniform in the disc of 0.6·radius (so that every member flies
+    a good part of the sector before it), one flight level, distinct headings on the heading
+    grid; member i enters on the border straight upstream of P and, flying straight at its
+    initial speed, passes P at the group's meeting time + δ_i, δ_i uniform in
+    ``[-group_time_spread_s, group_time_spread_s]``.  A group whose earliest member would reach P
+    sooner than ``min_warning_time_s`` after entering is drawn again.  Desired states are drawn
+    as for pairs (:func:`draw_pairs`).  A loop over groups is fine here: it runs once per
+    episode, not per step.
+    """
+    radius = air.radius_m
+    off = traffic.desired_heading_offset_max_deg
+    n_headings = int(round(360.0 / air.heading_step_deg))
+    tables, groups = [], []
+    g = 0
+    while g < n_groups:
+        k = int(rng.integers(3, traffic.group_size_max + 1))
+        r = 0.6 * radius * np.sqrt(rng.random())
+        ang = rng.uniform(0.0, 2.0 * np.pi)
+        p = r * np.array([np.sin(ang), np.cos(ang)])
+        heading = air.heading_step_deg * rng.choice(n_headings, size=k, replace=False)
+        speed = _grid(rng, air.speed_min_mps, air.speed_max_mps, air.speed_step_mps, k)
+        alt = _grid(rng, air.alt_min_m, air.alt_max_m, air.alt_step_m, 1)[0]
+        spread = traffic.group_time_spread_s
+        delta = rng.uniform(-spread, spread, size=k) if spread > 0 else np.zeros(k)
+        d_h = _grid(rng, -off, off, air.heading_step_deg, k)
+        d_s = _grid(rng, air.speed_min_mps, air.speed_max_mps, air.speed_step_mps, k)
+        d_z = _grid(rng, air.alt_min_m, air.alt_max_m, air.alt_step_m, k)
+        u = np.stack([np.sin(np.deg2rad(heading)), np.cos(np.deg2rad(heading))], axis=-1)
+        pu = u @ p
+        upstream_m = pu + np.sqrt(pu * pu + radius * radius - p @ p)   # |P − L·u| = radius
+        to_p_s = upstream_m / speed
+        if to_p_s.min() < max(traffic.min_warning_time_s, 1e-9):
+            continue
+        entry_s = (to_p_s - delta).max() - (to_p_s - delta)   # passes P at meet + δ_i
+        rows = np.zeros((k, len(SPAWN_FIELDS)))
+        rows[:, 0] = entry_s
+        rows[:, 1:3] = p - upstream_m[:, None] * u
+        rows[:, 3] = alt
+        rows[:, 4] = heading
+        rows[:, 5] = speed
+        rows[:, 6] = d_z
+        rows[:, 7] = d_s
+        rows[:, 8] = wrap_deg_360(heading + d_h)
+        tables.append(rows)
+        groups.append(np.full(k, g))
+        g += 1
+    if not tables:
+        return np.zeros((0, len(SPAWN_FIELDS))), np.zeros(0, np.int64)
+    return np.concatenate(tables), np.concatenate(groups)

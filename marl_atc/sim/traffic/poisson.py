@@ -11,7 +11,7 @@ import numpy as np
 
 from ..settings import AirspaceConfig, TrafficConfig
 from .base import SpawnQueue, TrafficMode, empty_queue
-from .draws import draw_pairs
+from .draws import draw_groups, draw_pairs
 
 DAY_S = 86_400.0
 #: Slots per 1× of Poisson density.  Measured on 24-hour days under a random policy (grown
@@ -59,9 +59,40 @@ def poisson_queue(rng: np.random.Generator, air: AirspaceConfig,
         times = np.concatenate([times, times[-1] + np.cumsum(
             rng.exponential(1.0 / rate_per_s, size=times.size))])
     times = times[times < traffic.duration_s]
+    if traffic.group_fraction > 0:
+        return SpawnQueue(_mixed_table(rng, times, air, traffic))
     table = draw_pairs(rng, times.size, air, traffic)
     table[:, 0] = np.repeat(times, 2)
     return SpawnQueue(table)
+
+
+def _mixed_table(rng: np.random.Generator, times: np.ndarray, air: AirspaceConfig,
+                 traffic: TrafficConfig) -> np.ndarray:
+    """The queue table of arrivals at ``times`` ``[A]`` when each is a group
+    (:func:`draw_groups`) with probability ``group_fraction``, else a pair; ``pair`` = the
+    arrival's index, rows sorted by entry time (stable: arrival order breaks ties)."""
+    is_group = rng.random(times.size) < traffic.group_fraction
+    pairs = draw_pairs(rng, int(np.count_nonzero(~is_group)), air, traffic)
+    pair_arrival = np.flatnonzero(~is_group)
+    pairs[:, 0] = np.repeat(times[pair_arrival], 2)
+    pairs[:, 9] = np.repeat(pair_arrival, 2)
+    groups, member_of = draw_groups(rng, int(np.count_nonzero(is_group)), air, traffic)
+    group_arrival = np.flatnonzero(is_group)[member_of]
+    groups[:, 0] += times[group_arrival]
+    groups[:, 9] = group_arrival
+    table = np.concatenate([pairs, groups])
+    return table[np.lexsort((table[:, 9], table[:, 0]))]
+
+
+def _members_max(traffic: TrafficConfig) -> int:
+    """The most aircraft one arrival brings: 2 (a pair), or ``group_size_max`` with groups."""
+    return traffic.group_size_max if traffic.group_fraction > 0 else 2
+
+
+def _members_mean(traffic: TrafficConfig) -> float:
+    """The mean aircraft per arrival (group sizes uniform in [3, ``group_size_max``])."""
+    group_mean = (3 + traffic.group_size_max) / 2
+    return 2 + traffic.group_fraction * (group_mean - 2)
 
 
 class PoissonTraffic(TrafficMode):
@@ -75,14 +106,16 @@ class PoissonTraffic(TrafficMode):
         this traffic can draw (``density_max`` when set: :func:`poisson_queue` draws each
         day's density up to it, so a bound at ``density`` could be exceeded)."""
         densest = max(self.traffic.density, self.traffic.density_max or 0.0)
-        return 2 * arrival_draw_size(dataclasses.replace(self.traffic, density=densest))
+        return _members_max(self.traffic) * arrival_draw_size(
+            dataclasses.replace(self.traffic, density=densest))
 
     def slot_capacity(self, air: AirspaceConfig) -> int:
         """``64 · ceil(density)`` (≥ 64, at ``density_max`` when set): Poisson traffic has no
         cap, and this leaves headroom over the measured maxima (:data:`POISSON_SLOTS_PER_DENSITY`).
         A pair that finds no slot waits, which changes the traffic; denser days need more."""
         density = max(self.traffic.density, self.traffic.density_max or 0.0)
-        return POISSON_SLOTS_PER_DENSITY * max(1, math.ceil(density))
+        return POISSON_SLOTS_PER_DENSITY * max(1, math.ceil(density * _members_mean(
+            self.traffic) / 2))
 
     def queue(self, rng: np.random.Generator, air: AirspaceConfig) -> SpawnQueue:
         """One day's arrivals (:func:`poisson_queue`)."""
