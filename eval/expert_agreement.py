@@ -7,7 +7,8 @@ Flies ``--airspaces`` Poisson airspaces of ``--hours`` hours with the expert (th
 expert's), and reports, over present and controllable aircraft: the share of steps where the
 policy's greedy action equals the expert's; the share of *resolution* steps (the expert's action
 differs from the nominal controller's, i.e. the expert is resolving or holding for a conflict)
-and the agreement on them; the policy's deviations from nominal where the expert flies
+and the agreement on them; for a planner expert, its own choices (the steps where it overrode its
+base rule) and the agreement on them; the policy's deviations from nominal where the expert flies
 nominally; and the confusion matrix on resolution steps (rows: expert action, columns: policy).
 Used in docs/variants.md to explain why imitation students solve fewer conflicts than MVP.
 """
@@ -22,7 +23,13 @@ from marl_atc.baselines import make_policy
 from marl_atc.baselines.checkpoint import load_actor, obs_spec_from_config
 from marl_atc.rl import AirspaceGraphEnv
 from marl_atc.sim import SimConfig
-from marl_atc.training.imitation import LABEL_KEY, NOMINAL_KEY, WEIGHT_KEY, collect_round
+from marl_atc.training.imitation import (
+    LABEL_KEY,
+    NOMINAL_KEY,
+    OVERRIDE_KEY,
+    WEIGHT_KEY,
+    collect_round,
+)
 
 
 def main() -> None:
@@ -63,6 +70,11 @@ def main() -> None:
     print(f"  resolution steps:                {share(resolve, weight):.3f} of all")
     print(f"  agreement on resolution steps:   {share((pred == label) & resolve, resolve):.3f}")
     print(f"  deviations where expert nominal: {share((pred != nominal) & calm, calm):.3f}")
+    if OVERRIDE_KEY[1] in d.keys():   # a planner: its own choices, where it overrode its base
+        own = weight & d[OVERRIDE_KEY[1]]
+        print(f"  planner's own choices:           {int(own.sum())} aircraft-steps "
+              f"({share(own, weight):.4f} of all)")
+        print(f"  agreement on them:               {share((pred == label) & own, own):.3f}")
     cm = torch.zeros(7, 7, dtype=torch.long)
     for a in range(7):
         for b in range(7):

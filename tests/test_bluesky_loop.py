@@ -216,3 +216,33 @@ def test_a_short_day_in_bluesky(tmp_path):
     assert np.isfinite([m["conflicts_solved_pct"], m["los_per_hour"], m["crashes"]]).all()
     again = fly_in_bluesky(make_policy("mvp"), cfg, 0, flight)       # a second day: reset
     assert again.n_spawned == run.n_spawned
+
+
+def test_temporary_bluesky_workdir_is_removed_when_the_process_ends(tmp_path):
+    """Without ``workdir``, BlueSky's work directory is a temporary one that is gone once the
+    process exits (each run used to leave ~16 MB behind).  A stand-in ``bluesky`` package (its
+    settings file and a no-op ``init``) replaces the real one, in a child process."""
+    import textwrap
+
+    fake = tmp_path / "fake" / "bluesky"
+    (fake / "resources").mkdir(parents=True)
+    (fake / "resources" / "default.cfg").write_text("# stand-in\n")
+    (fake / "__init__.py").write_text("def init(**kwargs):\n    pass\n")
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    code = textwrap.dedent("""
+        from marl_atc.evaluation import bluesky_loop
+        bluesky_loop._bluesky(0.5, None)
+        work = bluesky_loop._BLUESKY["workdir"]
+        assert (work / "settings.cfg").read_text().endswith("simdt = 0.5\\n")
+        print(work)
+    """)
+    env = {**os.environ, "PYTHONPATH": f"{fake.parent}:{ROOT}", "TMPDIR": str(tmp)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)
+    work = Path(out.stdout.strip())
+    assert work.parent == tmp and not work.exists()
+    given = tmp_path / "kept"
+    code_kept = code.replace("_bluesky(0.5, None)", f"_bluesky(0.5, {str(given)!r})")
+    subprocess.run([sys.executable, "-c", code_kept], env=env, capture_output=True, check=True)
+    assert (given / "settings.cfg").exists()     # a directory the user gave is theirs

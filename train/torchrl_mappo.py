@@ -1,4 +1,4 @@
-"""Multi-agent PPO from TorchRL on the fixed-agent view: one MLP policy shared by all slots.
+"""Multi-agent PPO from TorchRL on the fixed-agent view: one MLP or GAT policy shared by all slots.
 
 TorchRL's own multi-agent PPO recipe (``PettingZooWrapper``, ``MultiAgentMLP``, ``ClipPPOLoss``,
 ``GAE``, a collector: ``SyncDataCollector``, ``Collector`` since torchrl 0.13) on
@@ -10,6 +10,16 @@ package (torchrl is a dependency)::
     python train/torchrl_mappo.py --traffic poisson --density 1.5 --duration-s 3600
     python train/torchrl_mappo.py --iterations 4 --frames-per-batch 400 --step-limit 100 \
         --minibatch-size 100 --num-epochs 4                         # the test: seconds
+    python train/torchrl_mappo.py --policy gat --out runs/torchrl_gat   # the project's GAT
+
+``--policy gat`` (or ``gcn``, ``edge_gat``) trains the project's own graph actor-critic
+(``marl_atc.models``, the default ``ModelConfig`` with that layer) in the same recipe, through
+:mod:`marl_atc.rl.graph_policy`: the nets read the slot observations, rebuild the aircraft graph
+from the own positions, and skip empty slots; the critic is the project's graph critic (each
+aircraft's value from its own and its neighbours' observations), so ``--critic local`` is the
+MLP's option only.  ``--out DIR`` writes ``DIR/metrics.json`` (the arguments and the printed
+rows) and, for a graph policy, ``DIR/checkpoint.pt`` in the project's checkpoint format, which
+``marl_atc.baselines.checkpoint.load_actor`` (hence the project's evaluation) reads.
 
 What the recipe adapts to this env (the env card's "Fixed-agent view"):
 
@@ -23,7 +33,7 @@ What the recipe adapts to this env (the env card's "Fixed-agent view"):
   an aircraft's return stops at its end (the per-aircraft objective) instead of flowing into the
   next aircraft of the slot; at the step limit the wrapper's ``truncated`` bootstraps.
 
-The critic is centralised (MAPPO, all slots' observations) unless ``--critic local`` (IPPO).
+The MLP critic is centralised (MAPPO, all slots' observations) unless ``--critic local`` (IPPO).
 Each iteration prints one line: PPO's mean losses over the iteration's minibatches, the mean
 reward per aircraft-step of the batch it trained on (collected by the current policy), the mean
 return of episodes that ended in the batch (summed over slots; nan if none), the greedy
@@ -34,7 +44,11 @@ same traffic each time, so it moves with the policy only) and frames so far.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import math
+import time
+from pathlib import Path
 
 from marl_atc.env.train_scripts import (
     add_env_arguments,
@@ -51,6 +65,9 @@ ACTIVE_KEY = (GROUP, "active")
 LOG_PROB_KEY = (GROUP, "action_log_prob")
 ADVANTAGE_KEY = (GROUP, "advantage")
 LOSS_TERMS = ("loss_objective", "loss_critic", "loss_entropy")
+#: ``--policy`` values: the MLP, or a graph layer of ``marl_atc.models`` (``MODEL_LAYERS``, kept
+#: literal so that ``--help`` imports no torch).
+POLICIES = ("mlp", "gat", "gcn", "edge_gat")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -70,29 +87,46 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--gamma", type=float, default=0.99)
     p.add_argument("--lmbda", type=float, default=0.95, help="GAE lambda")
     p.add_argument("--max-grad-norm", type=float, default=1.0)
-    p.add_argument("--hidden", type=positive_int, default=64, help="MLP width (2 layers)")
+    p.add_argument("--policy", choices=POLICIES, default="mlp",
+                   help="the MLP, or the project's graph actor-critic with this layer")
+    p.add_argument("--hidden", type=positive_int, default=64,
+                   help="MLP width (2 layers; --policy mlp)")
     p.add_argument("--critic", choices=["centralised", "local"], default="centralised",
-                   help="MAPPO (critic sees every slot) or IPPO (critic sees its own slot)")
+                   help="--policy mlp: MAPPO (critic sees every slot) or IPPO (its own slot)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="write metrics.json (and a graph policy's checkpoint.pt) here")
     add_run_arguments(p, seed_help="env and torch seed")
     args = fill_run_defaults(p.parse_args(argv))
+    if args.policy != "mlp" and args.critic == "local":
+        p.error(f"--critic local is the MLP's IPPO option; --policy {args.policy}'s critic is "
+                "the project's graph critic (each aircraft and its neighbours)")
     if args.minibatch_size > args.frames_per_batch:
         p.error(f"--minibatch-size ({args.minibatch_size}) exceeds --frames-per-batch "
                 f"({args.frames_per_batch})")
     return args
 
 
+def graph_model(args: argparse.Namespace):
+    """The ``ModelConfig`` of a graph ``--policy``: the project's default net with that layer."""
+    from marl_atc.models import ModelConfig
+
+    return ModelConfig(layer=args.policy)
+
+
 def build(args: argparse.Namespace):
-    """The wrapped env, the sampling policy, the PPO loss (with its GAE) and the policy's bare
-    logits network for ``args``."""
+    """The wrapped env, the sampling policy, the PPO loss (with its GAE), and the policy's and
+    the critic's bare networks (slot observations ``[..., N, F + 1]`` in, ``[..., N, 7]`` logits
+    / ``[..., N, 1]`` values out) for ``args``."""
     import torch
-    from tensordict.nn import TensorDictModule
     from torchrl.envs import PettingZooWrapper
-    from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
+    from torchrl.modules import MultiAgentMLP
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
     import marl_atc
+    from marl_atc.rl.graph_policy import SlotGraphNet, slot_actor, slot_critic
 
-    env = PettingZooWrapper(env=marl_atc.parallel_env(**env_kwargs(args)), seed=args.seed)
+    pz_env = marl_atc.parallel_env(**env_kwargs(args))
+    env = PettingZooWrapper(env=pz_env, seed=args.seed)
     n_agents = len(env.group_map[GROUP])
     obs_dim = env.observation_spec[GROUP, "observation"].shape[-1]
     n_actions = env.full_action_spec[GROUP, "action"].space.n
@@ -103,16 +137,17 @@ def build(args: argparse.Namespace):
                              centralised=centralised, share_params=True, depth=2,
                              num_cells=args.hidden, activation_class=torch.nn.Tanh)
 
-    logits_net = mlp(n_actions, centralised=False)
-    logits = TensorDictModule(logits_net,
-                              in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "logits")])
-    policy = ProbabilisticActor(logits, in_keys={"logits": (GROUP, "logits"),
-                                                 "mask": (GROUP, "action_mask")},
-                                out_keys=[(GROUP, "action")], distribution_class=MaskedCategorical,
-                                return_log_prob=True, log_prob_key=LOG_PROB_KEY)
-    critic = TensorDictModule(mlp(1, centralised=args.critic == "centralised"),
-                              in_keys=[(GROUP, "observation")],
-                              out_keys=[(GROUP, "state_value")])
+    if args.policy == "mlp":
+        logits_net = mlp(n_actions, centralised=False)
+        value_net = mlp(1, centralised=args.critic == "centralised")
+    else:
+        # The project's nets, built by its own factory; the env's airspace undoes the own
+        # features' normalisation when the wrapper rebuilds the aircraft graph.
+        model, air = graph_model(args), pz_env.config.airspace
+        logits_net = SlotGraphNet.build(obs_dim, n_actions, model, air)
+        value_net = SlotGraphNet.build(obs_dim, 1, model, air)
+    policy = slot_actor(logits_net, GROUP, log_prob_key=LOG_PROB_KEY)
+    critic = slot_critic(value_net, GROUP)
     loss = ClipPPOLoss(policy, critic, clip_epsilon=args.clip_epsilon,
                        entropy_coeff=args.entropy_coef, normalize_advantage=False)
     loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"),
@@ -121,7 +156,7 @@ def build(args: argparse.Namespace):
                   advantage=ADVANTAGE_KEY, value_target=(GROUP, "value_target"))
     loss.loss_mask_key = ACTIVE_KEY
     loss.make_value_estimator(ValueEstimators.GAE, gamma=args.gamma, lmbda=args.lmbda)
-    return env, policy, loss, logits_net
+    return env, policy, loss, logits_net, value_net
 
 
 def greedy_act(logits_net):
@@ -185,7 +220,8 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
     import marl_atc
     from marl_atc.training.losses import masked_normalize
 
-    env, policy, loss, logits_net = build(args)
+    env, policy, loss, logits_net, value_net = build(args)
+    started = time.perf_counter()
     eval_env, act = marl_atc.parallel_env(**env_kwargs(args)), greedy_act(logits_net)
     before = greedy_return(eval_env, act, args.eval_seed)
     print(f"iteration 0: eval_return={before:.4g}", flush=True)
@@ -201,6 +237,7 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
     optim = torch.optim.Adam(loss.parameters(), lr=args.lr)
     n_minibatches = max(1, args.frames_per_batch // args.minibatch_size)
     rows, frames = [], 0
+    counters = {"episodes": 0, "aircraft_steps": 0}
     for it, batch in enumerate(collector, start=1):
         mark_aircraft_ends(batch)
         with torch.no_grad():
@@ -223,6 +260,8 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                     sums[k] += float(terms[k].detach())
         collector.update_policy_weights_()
         frames += batch.numel()
+        counters["episodes"] += int(batch["next", "done"].sum())
+        counters["aircraft_steps"] += int(batch[ACTIVE_KEY].sum())
         per_step, episode_return = batch_returns(batch)
         row = {k: v / (args.num_epochs * n_minibatches) for k, v in sums.items()}
         row.update(reward_per_aircraft_step=per_step, episode_return_mean=episode_return,
@@ -231,7 +270,42 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
         rows.append(row)
         print(format_iteration(it, row), flush=True)
     collector.shutdown()
+    if args.out is not None:
+        counters.update(frames=frames, updates=len(rows) * args.num_epochs * n_minibatches,
+                        wall_time_s=time.perf_counter() - started)
+        write_outputs(args, [{"eval_return": before}, *rows], eval_env, logits_net, value_net,
+                      optim, counters)
     return rows
+
+
+def write_outputs(args, rows, pz_env, logits_net, value_net, optim, counters) -> None:
+    """``args.out/metrics.json``: the arguments and the printed rows (row 0: the return before
+    training); for a graph policy also ``args.out/checkpoint.pt``, a ``marl_atc`` checkpoint
+    (format 1) of the trained nets, which ``load_actor`` and the project's evaluation read."""
+    import torch
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plain = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    # nan (no episode ended in a batch) as null: metrics.json stays strict JSON.
+    metrics = {"args": plain, "rows": [{k: v if math.isfinite(v) else None
+                                        for k, v in row.items()} for row in rows]}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    if args.policy == "mlp":
+        return
+    from marl_atc.checkpoint import save_checkpoint, training_checkpoint
+
+    # pz_env: a PettingZoo env of the run's settings (its observation spec and airspace).
+    config = {"variant": f"torchrl_mappo_{args.policy}", "obs": pz_env.obs.to_dict(),
+              "model": dataclasses.asdict(graph_model(args)),
+              "sim": {"airspace": dataclasses.asdict(pz_env.config.airspace)},
+              "torchrl_mappo": plain}
+    state = training_checkpoint(
+        actor=logits_net.net.state_dict(), critic=value_net.net.state_dict(),
+        optimizer=optim.state_dict(), rng={"torch": torch.get_rng_state()}, config=config,
+        counters=counters,
+        actor_spec={"obs_dim": logits_net.net.obs_dim, "n_actions": logits_net.net.out_dim})
+    save_checkpoint(out / "checkpoint.pt", state)
 
 
 def main(argv: list[str] | None = None) -> list[dict[str, float]]:

@@ -31,12 +31,15 @@ positions.  One decision step (5 s):
 
 BlueSky runs in this process (``bs.init(mode="sim", detached=True)`` once per process, reset
 per day), with its default settings file copied into a work directory of its own (a temporary
-one unless given) so that nothing of a user's ``~/bluesky`` is read or written; its conflict
+one unless given, removed when the process exits) so that nothing of a user's ``~/bluesky``
+is read or written; its conflict
 detection is switched off (the mirror counts the conflicts).  One airspace per run.
 """
 
 from __future__ import annotations
 
+import atexit
+import shutil
 import tempfile
 from importlib import resources
 from pathlib import Path
@@ -87,7 +90,13 @@ def _bluesky(sim_dt_s: float, workdir: str | Path | None):
     except ImportError as err:
         raise ImportError(f"BlueSky in the loop needs {BLUESKY_REQUIREMENT}: pip install -e "
                           "'.[bluesky]'") from err
-    work = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="bluesky_"))
+    if workdir is not None:
+        work = Path(workdir)
+    else:
+        # BlueSky writes ~16 MB of caches and logs there: a temporary work directory is
+        # removed when the process ends, so repeated runs leave nothing behind.
+        work = Path(tempfile.mkdtemp(prefix="bluesky_"))
+        atexit.register(shutil.rmtree, work, ignore_errors=True)
     work.mkdir(parents=True, exist_ok=True)
     # BlueSky's own defaults (its performance model, compiled geo functions), with our time
     # step, in a settings file of the work directory: ~/bluesky is never touched.

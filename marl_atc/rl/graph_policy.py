@@ -19,9 +19,12 @@ adj_c1, adj_c2 [..., M, M])``.  :func:`slot_graph` turns the first into the seco
   follow the simulator's rule (``BatchedAirspace.adjacency``): ``adj_all`` every pair of present
   aircraft, ``adj_c1`` / ``adj_c2`` the pairs within the C1 / C2 cylinder (horizontal distance
   < radius and vertical distance < half-height), no self-loops.  The positions come back from
-  float32 features (a few millimetres off in a 150 km sector), so a pair within millimetres of
-  a cylinder's edge may land on the other side of it; elsewhere the matrices are the
-  simulator's own (``tests/test_torchrl_graph_policy.py`` checks them against it).
+  float32 features: horizontally up to ~2 cm off in a 150 km sector, vertically ~0.1 mm.  A
+  vertical distance of exactly the half-height is common (altitudes sit on the 100 m grid) and
+  must stay outside, so the vertical test has a 1 mm margin (:data:`Z_TIE_MARGIN_M`); a pair
+  less than 1 mm inside vertically, or within centimetres of the radius, may therefore land on
+  the other side of the edge.  Elsewhere the matrices are the simulator's own
+  (``tests/test_torchrl_graph_policy.py`` checks them against it over an episode).
 
 :class:`SlotGraphNet` wraps one such net behind that conversion: a plain ``nn.Module`` from the
 slot observation to per-slot outputs, so it goes straight into a ``TensorDictModule``;
@@ -52,14 +55,17 @@ from marl_atc.models import ModelConfig, build_net
 from marl_atc.sim.config import AirspaceConfig
 from marl_atc.sim.observation import OWN_FEATURES
 
-__all__ = ["SLOT_GROUP", "SlotGraph", "SlotGraphNet", "slot_actor", "slot_critic",
-           "slot_graph"]
+__all__ = ["SLOT_GROUP", "Z_TIE_MARGIN_M", "SlotGraph", "SlotGraphNet", "slot_actor",
+           "slot_critic", "slot_graph"]
 
 #: The group name TorchRL's ``PettingZooWrapper`` gives the fixed-agent view's ``slot_<k>``
 #: agents.
 SLOT_GROUP = "slot"
 
 _X, _Y, _Z = (OWN_FEATURES.index(name) for name in ("x", "y", "z"))
+#: Metres added to a pair's rebuilt vertical distance before the strict ``<`` half-height test
+#: (:func:`slot_graph`): 10x float32's error on the rebuilt altitude difference.
+Z_TIE_MARGIN_M = 1e-3
 
 
 class SlotGraph(NamedTuple):
@@ -95,6 +101,10 @@ def slot_graph(observation: Tensor, airspace: AirspaceConfig) -> SlotGraph:
     n = mask.shape[-1]
     off_diag = ~torch.eye(n, dtype=torch.bool, device=mask.device)
     adj_all = mask.unsqueeze(-1) & mask.unsqueeze(-2) & off_diag
+    # Altitudes sit on the alt_step_m grid most of the time, so a vertical distance of exactly
+    # the half-height (outside, for the core's strict <) is common; the margin keeps float32's
+    # ~0.1 mm error on z from turning it into an inside.
+    dz = dz + Z_TIE_MARGIN_M
     adj_c1 = adj_all & (hd < airspace.c1_radius_m) & (dz < airspace.c1_half_height_m)
     adj_c2 = adj_all & (hd < airspace.c2_radius_m) & (dz < airspace.c2_half_height_m)
     return SlotGraph(features, mask, adj_all, adj_c1, adj_c2)
