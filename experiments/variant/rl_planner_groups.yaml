@@ -10,5 +10,4 @@ variant: rl_planner_groups
 sim:
   traffic:
     group_fraction: 0.3
-    group_size_max: 4
     group_time_spread_s: 20.0

@@ -9,4 +9,3 @@ defaults:
 variant: rl_planner_losdens
 reward:
   los_penalty_ref_aircraft: 12.0
-  los_penalty_scale_max: 3.0

@@ -38,6 +38,14 @@ class WorldConfig:
     wind_north_mps: float = 0.0
     wind_gust_std_mps: float = 0.0
     wind_gust_tau_s: float = 600.0
+    # Response: speed, climb/descent and turn reach their commands at limited rates (0 = no
+    # limit beyond the ideal model's): the true airspeed moves toward its command at most this
+    # fast (m/s²; 0: it jumps to it); the vertical rate is at most this (m/s) besides the
+    # flight-path angle; the turn rate at most this (°/s) besides airspace.max_turn_rate_dps.
+    # conf/world/bluesky_response.yaml sets BlueSky's (docs/bluesky.md).
+    response_accel_mps2: float = 0.0
+    response_climb_mps: float = 0.0
+    response_turn_dps: float = 0.0
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -52,6 +60,14 @@ class WorldConfig:
         _require(self.wind_gust_std_mps >= 0, "world.wind_gust_std_mps must be >= 0")
         _require(math.isfinite(self.wind_gust_tau_s) and self.wind_gust_tau_s > 0,
                  "world.wind_gust_tau_s must be positive")
+        for name in ("response_accel_mps2", "response_climb_mps", "response_turn_dps"):
+            value = getattr(self, name)
+            try:
+                ok = math.isfinite(value) and value >= 0
+            except TypeError:
+                ok = False
+            _require(ok,
+                     f"world.{name} must be a finite number >= 0 (0: no limit), got {value!r}")
 
     @property
     def ideal(self) -> bool:

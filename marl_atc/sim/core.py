@@ -50,7 +50,7 @@ from .command import applied_actions, fly, fly_external
 from .config import SimConfig
 from .constants import NEIGHBOUR_SKIN_M, StepConstants, step_constants
 from .crashes import crashes, note_crashes
-from .dynamics import N_ACTIONS, gust_stationary
+from .dynamics import N_ACTIONS, gust_stationary, speed_rows
 from .exits import end_episodes, remove
 from .external import ExternalFlight
 from .layout import D_ALT, D_HDG, D_SPD, DYN, DYN_SLOTS
@@ -162,7 +162,8 @@ class BatchedAirspace:
         if n_airspaces < 1:
             raise ValueError(f"n_airspaces must be >= 1, got {n_airspaces}")
         self.state = SimState.empty(n_airspaces, self.config.initial_slots,
-                                    delay=self.config.world.command_delay_steps)
+                                    delay=self.config.world.command_delay_steps,
+                                    speed_rows=speed_rows(self.config.world))
         self._consts_cache: StepConstants | None = None
         self._next = np.empty(0)               # the next dynamic state, per step (scratch)
         self._spawn_dt = self.config.airspace.decision_dt_s

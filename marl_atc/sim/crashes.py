@@ -15,6 +15,10 @@ position, the only thing the test reads, is the same on the air and on the groun
 the sampled relative track is taken from the air track as it is (adding ``w·t`` to both ends
 would cancel, up to rounding), and the skip test's ``r1`` from the ground end positions equals
 the air-relative one; the bound ``(v_i + v_j)·dt`` on the relative travel holds unchanged.
+
+Response (``WorldConfig.response_*``): the motion is a :class:`~.dynamics.ResponseMotion`,
+sampled the same way (:func:`~.dynamics.position_at` evaluates either kind), and the travel
+bound takes each aircraft's highest speed of the step (``max_speed_mps``).
 """
 
 from __future__ import annotations
@@ -121,7 +125,7 @@ def _may_touch(air: AirspaceConfig, motion: StepMotion, x1: np.ndarray, y1: np.n
     x1f, y1f, z1f = x1.reshape(-1), y1.reshape(-1), z1.reshape(-1)
     r1 = np.sqrt((x1f[fj] - x1f[fi]) ** 2 + (y1f[fj] - y1f[fi]) ** 2
                  + (z1f[fj] - z1f[fi]) ** 2)
-    vf = motion.speed_mps.reshape(-1)
+    vf = motion.max_speed_mps.reshape(-1)
     # airspeeds bound the *relative* travel under wind too (both drift by the same w·dt)
     travel = (vf[fi] + vf[fj]) * dt
     # a metre of slack: the bound only decides what to skip, so erring low is always safe
@@ -138,8 +142,8 @@ def _sampled_hits(air: AirspaceConfig, motion: StepMotion, fi: np.ndarray, fj: n
     t = np.linspace(0.0, air.decision_dt_s, n_sub + 1)
     # both aircraft of every pair in one position_at call: the i ends first, then the j ends
     both = np.concatenate([fi, fj])
-    sub = StepMotion(**{k: getattr(motion, k).reshape(-1)[both][:, None]
-                        for k in motion.__dataclass_fields__})
+    sub = type(motion)(**{k: getattr(motion, k).reshape(-1)[both][:, None]
+                          for k in motion.__dataclass_fields__})
     x, y, z, _ = position_at(sub, t[None, :], air)
     track = np.stack([x, y, z], axis=-1)       # [2·n_pairs, n_sub + 1, 3] (m)
     # the relative track: the same on the ground as in the air (a uniform wind displaces both

@@ -12,6 +12,11 @@ That is the *air* track.  Under the world's wind (``WorldConfig``: a uniform fie
 Gauss-Markov gust per airspace, constant within a step) the ground track adds ``w·t``
 (:func:`blow`, applied by :func:`~marl_atc.sim.command.fly`; the gust process:
 :func:`gust_stationary`, :func:`advance_gusts`).
+
+Under the world's response option (``WorldConfig.response_*``) speed, climb and turn reach their
+commands at limited rates; that flight has a closed form of its own (:class:`ResponseMotion`,
+:func:`plan_response`, :func:`response_position_at`, :func:`response_fly_step`), and without the
+option none of it runs.
 """
 
 from __future__ import annotations
@@ -101,6 +106,11 @@ class StepMotion:
     y0_m: np.ndarray
     z0_m: np.ndarray
 
+    @property
+    def max_speed_mps(self) -> np.ndarray:
+        """The highest speed within the step (what bounds the distance flown): the speed."""
+        return self.speed_mps
+
 
 def plan_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.ndarray,
               alt_cmd_m: np.ndarray, speed_cmd_mps: np.ndarray, heading_cmd_deg: np.ndarray,
@@ -134,8 +144,11 @@ def position_at(m: StepMotion, t_s: np.ndarray | float, cfg: AirspaceConfig
     the ground position adds the airspace's ``wind·t_s``, :func:`blow`).
 
     ``t_s`` broadcasts against the motion arrays (e.g. ``[..., 1]`` against ``[..., S]`` motions
-    expanded).  Returns ``(x_m, y_m, z_m, heading_deg)``.
+    expanded).  Returns ``(x_m, y_m, z_m, heading_deg)``.  A :class:`ResponseMotion` (the
+    world's response option) is evaluated by :func:`response_position_at`.
     """
+    if type(m) is not StepMotion:
+        return response_position_at(m, t_s, cfg)
     rate = m.turn_dir * cfg.max_turn_rate_dps
     t1 = np.minimum(m.turn_time_s, m.climb_time_s)
     t2 = np.maximum(m.turn_time_s, m.climb_time_s)
@@ -538,3 +551,197 @@ def advance_gusts(world: WorldConfig, gust_mps: np.ndarray, rngs: list[np.random
     for b in np.flatnonzero(running):
         gust_mps[b] = a * gust_mps[b] + q * rngs[b].standard_normal(2)
     return gust_mps
+
+
+# ------------------------------------------------------------------ response (WorldConfig)
+# Under the world's response option speed, climb and turn reach their commands at limited
+# rates: the true airspeed moves toward its command at ≤ a (``response_accel_mps2``), the
+# vertical rate is ≤ min(c, v·sin γ_max) (``response_climb_mps``), the turn rate ≤ min(r,
+# airspace.max_turn_rate_dps) (``response_turn_dps``).  Each phase runs at its full rate until
+# its command is reached (never past it), so within a step the speed, heading and altitude are
+# piecewise linear with at most one switch each: at most four pieces, each with a constant
+# acceleration, turn rate and vertical rate, whose displacement has a closed form.
+
+
+def response_on(world: WorldConfig | None) -> bool:
+    """Whether ``world`` limits any response rate; without it the step runs the ideal closed
+    form (:func:`fly_step`) and no response code, bit for bit as the ideal world."""
+    return world is not None and bool(world.response_accel_mps2 > 0
+                                      or world.response_climb_mps > 0
+                                      or world.response_turn_dps > 0)
+
+
+def speed_rows(world: WorldConfig | None) -> int:
+    """Rows of ``SimState.speed_cmd_mps`` that ``world`` needs: 1 when the acceleration is
+    limited (the speed command is then state of its own), else 0."""
+    return 1 if world is not None and world.response_accel_mps2 > 0 else 0
+
+
+def response_turn_rate_dps(cfg: AirspaceConfig, world: WorldConfig) -> float:
+    """The turn rate flown under ``world``: ``min(max_turn_rate_dps, response_turn_dps)``
+    (the airspace's alone when the latter is 0)."""
+    if world.response_turn_dps > 0:
+        return min(cfg.max_turn_rate_dps, world.response_turn_dps)
+    return cfg.max_turn_rate_dps
+
+
+@dataclass
+class ResponseMotion:
+    """Per-aircraft motion over one step under limited response rates (the world's response
+    option), enough to evaluate the state at any time in it (:func:`response_position_at`).
+
+    All arrays ``[...]``.  Each phase runs from the step's start at its signed rate for its
+    time (≤ dt), then holds: ``speed(t) = speed0 + accel·min(t, speed_time)``, ``heading(t) =
+    heading0 + turn_rate·min(t, turn_time)``, ``z(t) = z0 + climb_rate·min(t, climb_time)``;
+    the speed is the 3-D magnitude, the horizontal speed ``√(speed² − vz²)``."""
+
+    speed0_mps: np.ndarray      # speed at the step's start (the command when a = ∞)
+    accel_mps2: np.ndarray      # signed acceleration while the speed changes
+    speed_time_s: np.ndarray    # time spent changing speed, ≤ dt
+    turn_rate_dps: np.ndarray   # signed turn rate while turning (clockwise positive)
+    turn_time_s: np.ndarray     # time spent turning, ≤ dt
+    climb_rate_mps: np.ndarray  # signed vertical rate while climbing/descending
+    climb_time_s: np.ndarray    # time spent climbing/descending, ≤ dt
+    heading0_deg: np.ndarray
+    x0_m: np.ndarray
+    y0_m: np.ndarray
+    z0_m: np.ndarray
+
+    @property
+    def max_speed_mps(self) -> np.ndarray:
+        """The highest speed within the step (what bounds the distance flown)."""
+        return np.maximum(self.speed0_mps, self.speed0_mps + self.accel_mps2 * self.speed_time_s)
+
+
+def plan_response(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.ndarray,
+                  speed_mps: np.ndarray, alt_cmd_m: np.ndarray, speed_cmd_mps: np.ndarray,
+                  heading_cmd_deg: np.ndarray, cfg: AirspaceConfig, world: WorldConfig
+                  ) -> ResponseMotion:
+    """The phases of one decision step toward the commands under ``world``'s response rates.
+
+    ``speed_mps``: the speed at the step's start (ignored when the acceleration is unlimited:
+    the speed then jumps to ``speed_cmd_mps``, as in the ideal world).  The vertical-rate limit
+    is constant within the step: ``min(response_climb_mps, sin γ_max · the lowest speed of the
+    step)``, the angle's term alone when ``response_climb_mps`` is 0 (the lowest speed, so that
+    the flight-path angle stays ≤ γ_max while the speed changes)."""
+    dt = cfg.decision_dt_s
+    a = world.response_accel_mps2
+    zeros = np.zeros(np.shape(x_m))
+    with np.errstate(divide="ignore", invalid="ignore"):    # empty slots hold zeros
+        if a > 0:
+            dv = speed_cmd_mps - speed_mps
+            speed_time = np.minimum(np.abs(dv) / a, dt)
+            accel = np.sign(dv) * a
+            speed0 = speed_mps + zeros
+        else:
+            speed_time, accel, speed0 = zeros, zeros, speed_cmd_mps + zeros
+        speed_end = speed0 + accel * speed_time
+        rate = response_turn_rate_dps(cfg, world)
+        dh = wrap_deg_180(heading_cmd_deg - heading_deg)
+        turn_time = np.minimum(np.abs(dh) / rate, dt)
+        vz_max = np.sin(np.deg2rad(cfg.max_flight_path_angle_deg)) * np.minimum(speed0, speed_end)
+        if world.response_climb_mps > 0:
+            vz_max = np.minimum(vz_max, world.response_climb_mps)
+        dz = alt_cmd_m - z_m
+        climb_time = np.minimum(np.abs(dz) / vz_max, dt)
+    return ResponseMotion(speed0_mps=speed0, accel_mps2=accel, speed_time_s=speed_time,
+                          turn_rate_dps=np.sign(dh) * rate, turn_time_s=turn_time,
+                          climb_rate_mps=np.sign(dz) * vz_max, climb_time_s=climb_time,
+                          heading0_deg=heading_deg + zeros, x0_m=x_m + zeros, y0_m=y_m + zeros,
+                          z0_m=z_m + zeros)
+
+
+def _bend(alpha: np.ndarray) -> np.ndarray:
+    """``(sin α − α cos α) / (2α²)`` (its series ``α/6 − α³/60`` near 0): the sideways
+    displacement, per unit of speed change × duration, of an arc of half-angle ``α`` flown at
+    a linearly changing speed."""
+    small = np.abs(alpha) < 1e-3
+    a = np.where(small, 1.0, alpha)
+    exact = (np.sin(a) - a * np.cos(a)) / (2.0 * a * a)
+    return np.where(small, alpha / 6.0 - alpha ** 3 / 60.0, exact)
+
+
+def response_position_at(m: ResponseMotion, t_s: np.ndarray | float, cfg: AirspaceConfig
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`position_at` for a :class:`ResponseMotion`: position and heading at time ``t_s``
+    (≤ ``decision_dt_s``) into the step, along the air track; ``t_s`` broadcasts against the
+    motion arrays.
+
+    The step splits at the three phase ends into four pieces, in each of which the speed is
+    linear, the turn rate and the vertical rate constant.  A piece of duration T, half-angle
+    α = ω·T/2 and mid heading μ displaces by ``v̄·T·sinc(α)·u(μ) + Δv_h·T·k(α)·u'(μ)``: the
+    mean horizontal speed along the arc's chord, plus the sideways shift of a speed that
+    changes along the arc (:func:`_bend`; u = (sin, cos), u' its derivative).  The horizontal
+    speed √(v² − vz²) of a piece that both climbs and changes speed is taken linear between
+    its end values (off by < 0.1 m per step at the envelope's speeds)."""
+    dt = cfg.decision_dt_s
+    bp = np.sort(np.stack(np.broadcast_arrays(m.speed_time_s, m.turn_time_s, m.climb_time_s)),
+                 axis=0)
+    t = np.asarray(t_s, float)
+    x = m.x0_m + 0.0 * t
+    y = m.y0_m + 0.0 * t
+    starts = (0.0, bp[0], bp[1], bp[2])
+    ends = (bp[0], bp[1], bp[2], dt)
+    for start, end in zip(starts, ends, strict=True):
+        mid = 0.5 * (start + end)
+        lo, hi = np.minimum(start, t), np.minimum(end, t)
+        duration = hi - lo
+        vz = np.where(mid < m.climb_time_s, m.climb_rate_mps, 0.0)
+        vz2 = vz * vz
+        v_lo = m.speed0_mps + m.accel_mps2 * np.minimum(lo, m.speed_time_s)
+        v_hi = m.speed0_mps + m.accel_mps2 * np.minimum(hi, m.speed_time_s)
+        vh_lo = np.sqrt(np.maximum(v_lo * v_lo - vz2, 0.0))
+        vh_hi = np.sqrt(np.maximum(v_hi * v_hi - vz2, 0.0))
+        omega = np.where(mid < m.turn_time_s, m.turn_rate_dps, 0.0)
+        h_lo = m.heading0_deg + m.turn_rate_dps * np.minimum(lo, m.turn_time_s)
+        half = 0.5 * np.deg2rad(omega * duration)
+        mu = np.deg2rad(h_lo) + half
+        chord = 0.5 * (vh_lo + vh_hi) * duration * np.sinc(half / np.pi)
+        bend = (vh_hi - vh_lo) * duration * _bend(half)
+        sin_mu, cos_mu = np.sin(mu), np.cos(mu)
+        x = x + chord * sin_mu + bend * cos_mu
+        y = y + chord * cos_mu - bend * sin_mu
+    z = m.z0_m + m.climb_rate_mps * np.minimum(t, m.climb_time_s)
+    heading = wrap_deg_360(m.heading0_deg + m.turn_rate_dps * np.minimum(t, m.turn_time_s))
+    return x, y, z, heading
+
+
+def plan_motion(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, heading_deg: np.ndarray,
+                speed_mps: np.ndarray, alt_cmd_m: np.ndarray, speed_cmd_mps: np.ndarray,
+                heading_cmd_deg: np.ndarray, cfg: AirspaceConfig,
+                world: WorldConfig | None = None) -> StepMotion | ResponseMotion:
+    """The motion the core flies over one step from the state at its start (``speed_mps``: the
+    flown speed) toward the step's commands, in ``world``: :func:`plan_response` under the
+    response option, else :func:`plan_step` (the ideal flight, which ignores ``speed_mps``).
+    For a caller that rebuilds the core's track (sample it with :func:`position_at`); the
+    speed command of the step is the deltas applied to ``SimState.speed_cmd_mps[0]`` under an
+    acceleration limit, else to ``speed_mps``."""
+    if response_on(world):
+        return plan_response(x_m, y_m, z_m, heading_deg, speed_mps, alt_cmd_m, speed_cmd_mps,
+                             heading_cmd_deg, cfg, world)
+    return plan_step(x_m, y_m, z_m, heading_deg, alt_cmd_m, speed_cmd_mps, heading_cmd_deg, cfg)
+
+
+def response_fly_step(x_m: np.ndarray, y_m: np.ndarray, z_m: np.ndarray,
+                      heading_deg: np.ndarray, speed_mps: np.ndarray, alt_cmd_m: np.ndarray,
+                      speed_cmd_mps: np.ndarray, heading_cmd_deg: np.ndarray,
+                      cfg: AirspaceConfig, world: WorldConfig
+                      ) -> tuple[ResponseMotion, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                 np.ndarray, np.ndarray]:
+    """One whole decision step under ``world``'s response rates:
+    ``(motion, x1, y1, z1, heading1, speed1, vz1)`` at its end (:func:`plan_response`, then
+    :func:`response_position_at` at dt).  A phase that ends inside the step lands exactly on
+    its command (``z1 = alt_cmd``, ``heading1 = heading_cmd``, ``speed1 = speed_cmd``,
+    ``vz1 = 0``); an unfinished one is where its rate has got it, ``vz1`` the climb's rate."""
+    dt = cfg.decision_dt_s
+    m = plan_response(x_m, y_m, z_m, heading_deg, speed_mps, alt_cmd_m, speed_cmd_mps,
+                      heading_cmd_deg, cfg, world)
+    x1, y1, _, _ = response_position_at(m, dt, cfg)
+    climbing = m.climb_time_s >= dt
+    z1 = np.where(climbing, m.z0_m + m.climb_rate_mps * m.climb_time_s, alt_cmd_m)
+    vz1 = np.where(climbing, m.climb_rate_mps, 0.0)
+    h1 = np.where(m.turn_time_s >= dt,
+                  wrap_deg_360(m.heading0_deg + m.turn_rate_dps * m.turn_time_s), heading_cmd_deg)
+    v1 = np.where(m.speed_time_s >= dt, m.speed0_mps + m.accel_mps2 * m.speed_time_s,
+                  speed_cmd_mps)
+    return m, x1, y1, z1, h1, v1, vz1

@@ -24,6 +24,8 @@ is a dict with the key ``"kind"``:
 A snapshot of another format version is refused with a :class:`ValueError` that says so: format
 1 was the simulator's raw attribute dict, before ``SimState``; format 2 the ``SimState`` of the
 ideal world (without the world options' pending actions, non-compliance row and gusts).
+A format-3 snapshot saved before the response option (without ``speed_cmd_mps``) restores with
+no speed commands (:data:`_ADDED`).
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ _PRIMITIVES = (type(None), bool, int, float, str)
 #: The only classes a snapshot holds besides numpy's, by name.
 _TYPES = {cls.__name__: cls for cls in (SpawnQueue, RecordLog, PairState, Neighbours)}
 _FIELDS = tuple(f.name for f in dataclasses.fields(SimState))
+#: Fields added within the current format, with how a snapshot saved before them fills them
+#: from its decoded fields: ``speed_cmd_mps`` (the response option's speed commands) is empty
+#: in a snapshot of the world without it, and the step gives it the rows its world needs.
+_ADDED = {"speed_cmd_mps": lambda f: np.zeros((0, *f["fbuf"].shape[1:]))}
 
 
 def snapshot(sim: BatchedAirspace) -> dict[str, Any]:
@@ -76,12 +82,15 @@ def restore(sim: BatchedAirspace, snap: dict[str, Any]) -> None:
         raise ValueError(f"the snapshot holds {snap.get('n_airspaces')!r} airspaces, the "
                          f"simulator {sim.n_airspaces}")
     stored = snap.get("fields", {})
-    if set(stored) != set(_FIELDS):
+    added = {name for name in _ADDED if name not in stored}
+    if set(stored) != set(_FIELDS) - added:
         missing, extra = sorted(set(_FIELDS) - set(stored)), sorted(set(stored) - set(_FIELDS))
         raise ValueError(f"the snapshot's fields are not SimState's: missing {missing}, "
                          f"unknown {extra}")
     dec = _Decoder()
-    sim.state = SimState(**{name: dec.decode(stored[name]) for name in _FIELDS})
+    values = {name: dec.decode(stored[name]) for name in _FIELDS if name not in added}
+    values.update({name: _ADDED[name](values) for name in added})
+    sim.state = SimState(**values)
     sim._c = sim._consts()
 
 

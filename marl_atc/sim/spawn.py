@@ -101,7 +101,8 @@ def place(s: SimState, bs: np.ndarray, slots: np.ndarray, rows: np.ndarray,
           agent_ids: np.ndarray, dt_s: float, noncompliant_fraction: float = 0.0) -> SimState:
     """Write new aircraft (queue ``rows`` ``[K, len(SPAWN_FIELDS)]``, ids ``agent_ids`` ``[K]``)
     into the slots ``(bs[k], slots[k])``, entering at the airspace's current step, with no
-    pending action; returns ``s``.
+    pending action and (under an acceleration limit) their entry speed as speed command;
+    returns ``s``.
 
     Non-compliance: only when ``noncompliant_fraction`` > 0, each newcomer's ``noncompliant``
     flag is drawn from its airspace's generator (``s.rngs[b].random(n) < fraction``, the
@@ -127,5 +128,7 @@ def place(s: SimState, bs: np.ndarray, slots: np.ndarray, rows: np.ndarray,
         bl[BOOL_ROW["noncompliant"], f] = flags
     if s.delay:
         s.pending_actions[:, bs, slots] = 0
+    if s.speed_rows:                                # the speed command: the entry speed
+        s.speed_cmd_mps[:, bs, slots] = rows[:, SPAWN_FIELDS.index("speed_mps")]
     s.controllable.reshape(-1)[f] = True
     return s

@@ -90,6 +90,11 @@ class SimState:
             actions given but not yet carried out, oldest first (row ``r`` takes effect ``r + 1``
             steps from now; ``d = 0``: none, an empty array).  0 = no change: empty slots,
             newcomers and ignored actions.
+        speed_cmd_mps: float ``[r, B, M]``, ``r`` = 1 when ``WorldConfig.response_accel_mps2``
+            limits the acceleration, else 0 (an empty array): each aircraft's true-airspeed
+            command (m/s), which ``speed_mps`` (the flown speed) approaches at that rate; a
+            newcomer's is its entry speed.  Without the limit the speed jumps to its command,
+            so ``speed_mps`` is the command and no row is kept.
         step_count: ``[B]`` decision steps flown in the current episode.
         n_spawned, n_exited, n_crashed: ``[B]`` aircraft that entered / exited / crashed.
         crash_events, los_events: ``[B]`` crashed pairs, losses of separation (C2 entries).
@@ -118,6 +123,7 @@ class SimState:
     in_c1: np.ndarray
     in_c2: np.ndarray
     pending_actions: np.ndarray
+    speed_cmd_mps: np.ndarray
     step_count: np.ndarray
     n_spawned: np.ndarray
     n_exited: np.ndarray
@@ -174,13 +180,13 @@ class SimState:
 
     @classmethod
     def empty(cls, b: int, m: int, rngs: list[np.random.Generator] | None = None,
-              delay: int = 0) -> SimState:
+              delay: int = 0, speed_rows: int = 0) -> SimState:
         """``b`` airspaces of ``m`` empty slots, nothing queued, every episode over (``done``),
-        room for ``delay`` steps of pending actions; ``rngs`` default to fresh unseeded
-        generators."""
+        room for ``delay`` steps of pending actions and ``speed_rows`` (0 or 1) rows of speed
+        commands; ``rngs`` default to fresh unseeded generators."""
         if rngs is None:
             rngs = [np.random.default_rng(np.random.SeedSequence()) for _ in range(b)]
-        return cls(**dict(zip(_SLOT_FIELDS, _slot_arrays(b, m, delay), strict=True)),
+        return cls(**dict(zip(_SLOT_FIELDS, _slot_arrays(b, m, delay, speed_rows), strict=True)),
                    **_episode_fields(b, m, rngs))
 
     @property
@@ -197,6 +203,11 @@ class SimState:
     def delay(self) -> int:
         """``d``: the rows of ``pending_actions`` (the command delay it was made for)."""
         return self.pending_actions.shape[0]
+
+    @property
+    def speed_rows(self) -> int:
+        """``r``: the rows of ``speed_cmd_mps`` (1 under an acceleration limit, else 0)."""
+        return self.speed_cmd_mps.shape[0]
 
     @property
     def positions_m(self) -> np.ndarray:
@@ -234,7 +245,8 @@ class SimState:
         ones empty (the other fields shared); the pair module's state is made anew but keeps
         the nearest-C2 norm of the old slots."""
         b, m_old = self.n_airspaces, self.n_slots
-        padded = dict(zip(_SLOT_FIELDS, _slot_arrays(b, m_new, self.delay), strict=True))
+        padded = dict(zip(_SLOT_FIELDS, _slot_arrays(b, m_new, self.delay, self.speed_rows),
+                          strict=True))
         for name, new in padded.items():
             old = getattr(self, name)
             new[(...,) + (slice(0, m_old),) * (old.ndim - 1 - (name in _STACKED))] = old
@@ -266,12 +278,14 @@ class SimState:
         a new pair state.  The pending actions are copied (a controller knows what it has
         commanded) but not the ``noncompliant`` flags: the copy, a controller's look-ahead
         (``BatchedAirspace.fork``), assumes that every aircraft complies, as the controller does
-        not know who will not.  ``out``: a state of the same shape made earlier, whose slot
-        arrays are overwritten (saves their allocation).  The wind gust (``wind_gust_mps``) is
+        not know who will not.  The speed commands (``speed_cmd_mps``) are copied too.
+        ``out``: a state of the same shape made earlier, whose slot arrays are overwritten
+        (saves their allocation).  The wind gust (``wind_gust_mps``) is
         copied: the copy's gusts go on from the source's, with its own generators."""
         k, m = len(index), self.n_slots
-        if out is None or out.n_airspaces != k or out.n_slots != m or out.delay != self.delay:
-            out = SimState.empty(k, m, rngs, self.delay)
+        if (out is None or out.n_airspaces != k or out.n_slots != m or out.delay != self.delay
+                or out.speed_rows != self.speed_rows):
+            out = SimState.empty(k, m, rngs, self.delay, self.speed_rows)
         else:
             for name, value in _episode_fields(k, m, rngs).items():
                 setattr(out, name, value)
@@ -289,23 +303,24 @@ class SimState:
 
 #: The per-slot and per-pair array fields, in the order :func:`_slot_arrays` makes them.
 _SLOT_FIELDS = ("fbuf", "ibuf", "bbuf", "pbuf", "controllable", "any_c1", "freed", "in_c1",
-                "in_c2", "pending_actions")
+                "in_c2", "pending_actions", "speed_cmd_mps")
 #: The fields of :data:`_SLOT_FIELDS` with a leading row axis before ``[B, ...]``.
-_STACKED = frozenset(BUFFER_SLOTS) | {"pending_actions"}
+_STACKED = frozenset(BUFFER_SLOTS) | {"pending_actions", "speed_cmd_mps"}
 #: The ``[B]`` counters that a reset zeroes.
 _COUNTERS = ("step_count", "n_spawned", "n_exited", "n_crashed", "crash_events", "los_events",
              "los_pairs", "predicted_pairs")
 
 
-def _slot_arrays(b: int, m: int, delay: int = 0) -> tuple[np.ndarray, ...]:
+def _slot_arrays(b: int, m: int, delay: int = 0, speed_rows: int = 0) -> tuple[np.ndarray, ...]:
     """Empty arrays of :data:`_SLOT_FIELDS` for ``b`` airspaces of ``m`` slots (``delay`` rows
-    of pending actions)."""
+    of pending actions, ``speed_rows`` rows of speed commands)."""
     ibuf = np.empty((len(INT_SLOTS), b, m), np.int64)
     ibuf[:] = INT_INIT
     return (np.zeros((len(FLOAT_SLOTS), b, m)), ibuf, np.zeros((len(BOOL_SLOTS), b, m), bool),
             np.zeros((len(PAIR_SLOTS), b, m, m), bool), np.zeros((b, m), bool),
             np.zeros((b, m), bool), np.zeros((b, m), bool), np.zeros((b, m, m), bool),
-            np.zeros((b, m, m), bool), np.zeros((delay, b, m), np.int64))
+            np.zeros((b, m, m), bool), np.zeros((delay, b, m), np.int64),
+            np.zeros((speed_rows, b, m)))
 
 
 def _episode_fields(b: int, m: int, rngs: list[np.random.Generator]) -> dict:
@@ -322,5 +337,5 @@ def _episode_fields(b: int, m: int, rngs: list[np.random.Generator]) -> dict:
 def state_names() -> frozenset[str]:
     """Every name a :class:`SimState` answers: its fields, its rows and its properties."""
     rows = {name for names in BUFFER_SLOTS.values() for name in names}
-    props = {"n_airspaces", "n_slots", "delay", "positions_m", "hdist_m", "dz_abs_m"}
+    props = {"n_airspaces", "n_slots", "delay", "speed_rows", "positions_m", "hdist_m", "dz_abs_m"}
     return frozenset({f.name for f in fields(SimState)} | rows | props)
