@@ -26,7 +26,8 @@ hydra:
     app_name: eval/evaluate.py
     template: |
       Evaluate baselines and trained checkpoints on the 24-hour day (paper §VI, docs/model.md §8).
-      Results: out_dir/{runs.csv, summary.csv, summary.md, metrics.md, timing.json, plots/}.
+      Results: out_dir/{runs.csv, summary.csv, summary.md, metrics.md, los_severity.csv,
+      timing.json, plots/}.
 
         python eval/evaluate.py baselines=[noop,nominal,mvp] densities=[1.0,1.5]
         python eval/evaluate.py sweep_dir=multirun/paper-grid out_dir=results/grid

@@ -7,8 +7,8 @@
 
 Every key is typed by ``marl_atc.evaluation.config.EvalConfig`` (``evaluate_schema``): a
 misspelt key or a wrong type fails at compose time.  Results: out_dir/{runs.csv, summary.csv,
-summary.md, metrics.md, timing.json, plots/}.  Exit status 2 on an input error (missing or
-corrupt checkpoint, out_dir already holding results), with nothing written.
+summary.md, metrics.md, los_severity.csv, timing.json, plots/}.  Exit status 2 on an input
+error (missing or corrupt checkpoint, out_dir already holding results), with nothing written.
 """
 
 from __future__ import annotations

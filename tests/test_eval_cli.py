@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 import os
 import subprocess
 import sys
@@ -13,7 +14,13 @@ import pytest
 import torch
 
 from marl_atc.evaluation.config import EvalConfig, register_configs
-from marl_atc.evaluation.report import TABLE_I_METRICS, run_columns, summary_columns
+from marl_atc.evaluation.metrics import METRICS
+from marl_atc.evaluation.report import (
+    LOS_SEVERITY_COLUMNS,
+    TABLE_I_METRICS,
+    run_columns,
+    summary_columns,
+)
 from marl_atc.evaluation.runner import EvalError, run_evaluation
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -71,14 +78,62 @@ def test_cli_baselines_writes_everything_and_refuses_second_run(tmp_path):
     assert "denominator" in (out / "metrics.md").read_text().lower()
     plots = sorted(p.name for p in (out / "plots").iterdir())
     assert "traffic_hour.png" in plots and "box_crashes.png" in plots
-    assert len([p for p in plots if p.startswith("box_")]) == len(summary_columns()[3::2])
+    assert len([p for p in plots if p.startswith("box_")]) == len(METRICS)
     assert not list(out.glob(".*.tmp"))                         # atomic writes left nothing
+    # the separation-safety columns: bootstrap intervals around the medians, LoS severity per
+    # event, NMAC rate
+    for r in summary:
+        for m in METRICS:
+            med, lo, hi = (float(r[f"{m}_{k}"]) for k in ("median", "ci_lo", "ci_hi"))
+            assert (math.isnan(med) and math.isnan(lo)) or lo <= med <= hi, (m, r)
+        assert not math.isnan(float(r["nmac_per_h_median"]))
+    severity = read_csv(out / "los_severity.csv")
+    assert list(severity[0]) == list(LOS_SEVERITY_COLUMNS)
+    for key in {(r["method"], r["density"], r["seed"]) for r in runs}:
+        rows = [e for e in severity if (e["method"], e["density"], e["seed"]) == key]
+        run = next(r for r in runs if (r["method"], r["density"], r["seed"]) == key)
+        assert len(rows) == int(run["los_events"])
+        if rows:
+            assert float(run["los_min_sep_min_m"]) == min(float(e["min_sep_m"]) for e in rows)
+    assert all(0 <= float(e["min_sep_norm"]) < 1 and float(e["min_sep_m"]) < 10_000
+               for e in severity)
+    md = (out / "metrics.md").read_text()
+    assert "percentile-bootstrap" in md and "2000 times" in md and "152.4 m" in md
+    assert "## Separation safety" in (out / "summary.md").read_text()
 
     before = (out / "runs.csv").read_bytes()
     again = run_cli("baselines=[noop]", "seeds=[0]", "duration_s=600", f"out_dir={out}")
     assert again.returncode == 2
     assert "already holds results" in again.stderr and "overwrite=true" in again.stderr
     assert (out / "runs.csv").read_bytes() == before
+
+
+#: runs.csv and summary.csv as they were before the separation-safety columns: a reader that
+#: indexes them by position keeps working, the new columns come after these.
+OLD_METRICS = ("avg_delay_s", "avg_extra_maneuvers", "crashes", "conflicts_solved_pct",
+               "correct_exit_pct", "solvable_conflicts_pct", "solved_of_solvable_pct",
+               "conflicts_solved_pair_pct", "avg_extra_maneuvers_exited", "los_per_hour", "ipr",
+               "dep", "dep_los", "mean_aircraft", "max_aircraft")
+OLD_RUN_COLUMNS = ("method", "density", "checkpoint", "seed", "duration_s", *OLD_METRICS,
+                   "n_spawned", "n_exited", "n_crashed", "n_truncated", "los_events",
+                   "los_pairs", "predicted_pairs", "unavoidable_los_events")
+
+
+def test_older_columns_keep_their_positions():
+    old_summary = ["method", "density", "n_runs"]
+    for m in OLD_METRICS:
+        old_summary += [f"{m}_median", f"{m}_iqr"]
+    runs, summary = run_columns(), summary_columns()
+    assert runs[:len(OLD_RUN_COLUMNS)] == list(OLD_RUN_COLUMNS)
+    assert runs[len(OLD_RUN_COLUMNS):] == ["los_min_sep_median_m", "los_min_sep_min_m",
+                                           "los_min_sep_norm_median", "los_min_sep_norm_min",
+                                           "nmac_per_h", "nmac_events"]
+    assert summary[:len(old_summary)] == old_summary
+    new = summary[len(old_summary):]
+    assert new[:10] == [f"{m}_{k}" for m in ("los_min_sep_median_m", "los_min_sep_min_m",
+                                             "los_min_sep_norm_median", "los_min_sep_norm_min",
+                                             "nmac_per_h") for k in ("median", "iqr")]
+    assert new[10:] == [f"{m}_{k}" for m in METRICS for k in ("ci_lo", "ci_hi")]
 
 
 def test_typo_fails_at_compose_time():
@@ -104,7 +159,7 @@ def quick(out: Path, **kw) -> EvalConfig:
 def test_summary_is_deterministic(tmp_path):
     a = run_evaluation(quick(tmp_path / "a", baselines=["noop", "random", "mvp"]), log=lambda s: 0)
     b = run_evaluation(quick(tmp_path / "b", baselines=["noop", "random", "mvp"]), log=lambda s: 0)
-    for name in ("summary.csv", "runs.csv"):
+    for name in ("summary.csv", "runs.csv", "los_severity.csv"):
         assert (a / name).read_bytes() == (b / name).read_bytes()
 
 
@@ -210,6 +265,9 @@ def test_merge_of_split_jobs_equals_one_job(tmp_path):
             x, y = float(r1[col]), float(r2[col])
             assert (math.isnan(x) and math.isnan(y)) or math.isclose(x, y, rel_tol=1e-8,
                                                                        abs_tol=1e-9), col
+    # the per-event severity files are joined
+    assert sorted((merged / "los_severity.csv").read_text().splitlines()) == sorted(
+        (both / "los_severity.csv").read_text().splitlines())
     with pytest.raises(ValueError, match="more than one input"):
         merge_results([a, a], tmp_path / "dup")
     with pytest.raises(FileExistsError):

@@ -326,7 +326,8 @@ def test_metric_registry_is_the_one_list_of_metrics():
         "avg_delay_s", "avg_extra_maneuvers", "crashes", "conflicts_solved_pct",
         "correct_exit_pct", "solvable_conflicts_pct", "solved_of_solvable_pct",
         "conflicts_solved_pair_pct", "avg_extra_maneuvers_exited", "los_per_hour", "ipr", "dep",
-        "dep_los", "mean_aircraft", "max_aircraft"]
+        "dep_los", "mean_aircraft", "max_aircraft", "los_min_sep_median_m", "los_min_sep_min_m",
+        "los_min_sep_norm_median", "los_min_sep_norm_min", "nmac_per_h"]
     for name, m in M.METRICS.items():
         assert m.name == name and getattr(M, name) is m.fn  # the decorator returns fn itself
         assert m.doc and m.title and m.axis and m.header

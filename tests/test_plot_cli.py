@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from marl_atc.evaluation.metrics import METRICS
+from marl_atc.evaluation.metrics import LATER_COLUMNS, METRICS
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "eval" / "plot.py"
@@ -52,7 +52,8 @@ def test_plot_cli_writes_one_box_plot_per_metric_present(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     header = RUNS_CSV.splitlines()[0].split(",")
     expected = {f"box_{m}.png" for m in METRICS if m in header}
-    assert len(expected) == len(METRICS) - 2           # the two later columns are absent
+    later = [m for m in METRICS if m in LATER_COLUMNS]  # the solvable and separation metrics
+    assert len(later) == 7 and len(expected) == len(METRICS) - len(later)   # absent here
     written = {p.name for p in (out / "plots").iterdir()}
     assert written == expected                         # no empty plot, no leftover .tmp file
     for name in expected:

@@ -3,7 +3,9 @@
 Cells flown as separate jobs (on different machines, or while other work held the cores) are
 summarised together exactly as if one job had flown them: the per-run rows already hold every
 metric (DEP included, computed against its twin in its own job), so the summary is recomputed
-from the union of rows.  The traffic picture is copied from the first input that has one.
+from the union of rows (the bootstrap intervals too: they depend on a cell's values only).  The
+per-event los_severity.csv files are joined when every input has one.  The traffic picture is
+copied from the first input that has one.
 """
 
 from __future__ import annotations
@@ -14,9 +16,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from . import report
-from .metrics import COUNT_COLUMNS, LATER_COLUMNS, METRICS
+from .metrics import APPENDED_COUNT_COLUMNS, COUNT_COLUMNS, LATER_COLUMNS, METRICS
 
-_NUMERIC = ("density", "seed", "duration_s", *METRICS, *COUNT_COLUMNS)
+_NUMERIC = ("density", "seed", "duration_s", *METRICS, *COUNT_COLUMNS, *APPENDED_COUNT_COLUMNS)
 
 
 def read_runs(path: Path) -> list[dict]:
@@ -39,6 +41,16 @@ def read_runs(path: Path) -> list[dict]:
             r[c] = float(r[c]) if r[c] not in ("", "nan") else float("nan")
         r["seed"] = int(r["seed"])
     return rows
+
+
+def read_severity(path: Path) -> list[dict]:
+    """Rows of one los_severity.csv, as text (written back unchanged)."""
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        if tuple(reader.fieldnames or ()) != report.LOS_SEVERITY_COLUMNS:
+            raise ValueError(f"{path} is not a marl_atc los_severity.csv (columns "
+                             f"{reader.fieldnames})")
+        return list(reader)
 
 
 def merge_results(inputs: Sequence[str | Path], out_dir: str | Path, overwrite: bool = False
@@ -66,6 +78,10 @@ def merge_results(inputs: Sequence[str | Path], out_dir: str | Path, overwrite: 
     report.atomic_write_text(out / "summary.csv", report.summary_csv(summary))
     report.atomic_write_text(out / "summary.md", report.summary_markdown(summary, meta))
     report.atomic_write_text(out / "metrics.md", report.metrics_markdown())
+    severity = [Path(d) / "los_severity.csv" for d in inputs]
+    if all(p.is_file() for p in severity):
+        report.atomic_write_text(out / "los_severity.csv", report.los_severity_csv(
+            [r for p in severity for r in read_severity(p)]))
     report.box_plots(rows, out)
     for d in inputs:
         pic = Path(d) / "plots" / "traffic_hour.png"

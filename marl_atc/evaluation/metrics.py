@@ -27,14 +27,18 @@ from marl_atc.sim.core import OUTCOME_CRASH, OUTCOME_EXIT, OUTCOME_TRUNCATED, RE
 from marl_atc.sim.geometry import wrap_deg_180
 from marl_atc.sim.goal import goal_distance_steps
 
+from .nmac import NMAC_EVENT_DTYPE
+from .severity import LOS_SEVERITY_DTYPE
 from .solvable import LOS_EVENT_DTYPE, unavoidable_events
 
-__all__ = ["METRICS", "METRIC_DOCS", "METRIC_LABELS", "Metric", "RunRecord", "all_metrics",
+__all__ = ["APPENDED_COUNT_COLUMNS", "APPENDED_METRICS", "METRICS", "METRIC_DOCS",
+           "METRIC_LABELS", "Metric", "RunRecord", "all_metrics",
            "avg_delay_s", "avg_extra_maneuvers", "avg_extra_maneuvers_exited",
            "conflicts_solved_pair_pct", "conflicts_solved_pct", "correct_exit_pct", "crashes",
-           "dep", "dep_los", "ipr", "los_per_hour", "max_aircraft", "mean_aircraft", "metric",
-           "minimum_maneuvers", "solvable_conflicts_pct", "solved_of_solvable_pct",
-           "unsolvable_pair_mask"]
+           "dep", "dep_los", "ipr", "los_min_sep_median_m", "los_min_sep_min_m",
+           "los_min_sep_norm_median", "los_min_sep_norm_min", "los_per_hour", "max_aircraft",
+           "mean_aircraft", "metric", "minimum_maneuvers", "nmac_per_h",
+           "solvable_conflicts_pct", "solved_of_solvable_pct", "unsolvable_pair_mask"]
 
 
 @dataclass
@@ -50,6 +54,11 @@ class RunRecord:
         air: the airspace config (grid steps for the maneuver count).
         los_log: ``LOS_EVENT_DTYPE`` array of every loss of separation (``solvable``'s
             ``ConflictLog``), or None when not recorded (the solvable-limit metrics are NaN).
+        los_severity: ``LOS_SEVERITY_DTYPE`` array, the minimum separation of every loss of
+            separation (:mod:`.severity`), or None when not recorded (``fly``'s
+            ``track_separation``; the severity metrics are then NaN).
+        nmac_log: ``NMAC_EVENT_DTYPE`` array of every NMAC event (:mod:`.nmac`), or None when
+            not recorded (``nmac_per_h`` is then NaN).
     """
 
     records: np.ndarray
@@ -63,12 +72,19 @@ class RunRecord:
     nominal_time_s: np.ndarray | None = None
     air: AirspaceConfig = field(default_factory=AirspaceConfig)
     los_log: np.ndarray | None = None
+    los_severity: np.ndarray | None = None
+    nmac_log: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.records.dtype != RECORD_DTYPE:
             raise ValueError("records must be a RECORD_DTYPE array")
-        if self.los_log is not None and self.los_log.dtype != LOS_EVENT_DTYPE:
-            raise ValueError("los_log must be a LOS_EVENT_DTYPE array")
+        for name, dtype, label in (("los_log", LOS_EVENT_DTYPE, "LOS_EVENT_DTYPE"),
+                                   ("los_severity", LOS_SEVERITY_DTYPE, "LOS_SEVERITY_DTYPE"),
+                                   ("nmac_log", NMAC_EVENT_DTYPE, "NMAC_EVENT_DTYPE")):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, np.ndarray) or value.dtype != dtype
+                                      or value.ndim != 1):
+                raise ValueError(f"{name} must be a one-dimensional {label} array")
 
 
 @dataclass(frozen=True)
@@ -347,6 +363,75 @@ def max_aircraft(run: RunRecord) -> float:
     return float(run.present_counts.max()) if run.present_counts.size else float("nan")
 
 
+def _event_stat(run: RunRecord, field: str, stat: Callable[[np.ndarray], float]) -> float:
+    """``stat`` of the ``field`` of the run's LoS severity events (NaN: none, or not recorded)."""
+    sev = run.los_severity
+    if sev is None or sev.size == 0:
+        return float("nan")
+    return float(stat(sev[field]))
+
+
+_SEVERITY_DOC = (
+    "over the run's loss-of-separation events (each entry of a pair into C2, as `los_events` "
+    "counts them) of the event's {what}, taken while the pair is inside C2 on its flown track "
+    "sampled every 0.1 s, from the decision instant before the onset to the one that ends the "
+    "event (preamble; every event in los_severity.csv).  Denominator: the run's LoS events "
+    "(NaN without any, or when not recorded).  Truncated aircraft: their events before the day "
+    "ended count, with the minimum reached until then.")
+_SEP_M = "minimum horizontal separation `min_sep_m` (m)"
+_SEP_NORM = ("minimum normalised separation `min_sep_norm` = max(d_h/R_C2, |dz|/H_C2) (below 1 "
+             "inside C2; small only when the pair is close both horizontally and vertically)")
+
+
+@metric(title="Minimum horizontal separation in losses of separation, median over events",
+        axis="horizontal distance (m)", header="LoS min. sep. median (m)", digits=0,
+        doc="Median " + _SEVERITY_DOC.format(what=_SEP_M))
+def los_min_sep_median_m(run: RunRecord) -> float:
+    """Median over the run's LoS events of their minimum horizontal separation (m)."""
+    return _event_stat(run, "min_sep_m", np.median)
+
+
+@metric(title="Minimum horizontal separation in losses of separation, worst event",
+        axis="horizontal distance (m)", header="LoS min. sep. worst (m)", digits=0,
+        doc="Minimum " + _SEVERITY_DOC.format(what=_SEP_M) + "  The worst event of the run.")
+def los_min_sep_min_m(run: RunRecord) -> float:
+    """Minimum over the run's LoS events of their minimum horizontal separation (m)."""
+    return _event_stat(run, "min_sep_m", np.min)
+
+
+@metric(title="Minimum normalised separation in losses of separation, median over events",
+        axis="max(d_h/R_C2, |dz|/H_C2)", header="LoS min. norm. sep. median", digits=3,
+        doc="Median " + _SEVERITY_DOC.format(what=_SEP_NORM))
+def los_min_sep_norm_median(run: RunRecord) -> float:
+    """Median over the run's LoS events of their minimum normalised separation."""
+    return _event_stat(run, "min_sep_norm", np.median)
+
+
+@metric(title="Minimum normalised separation in losses of separation, worst event",
+        axis="max(d_h/R_C2, |dz|/H_C2)", header="LoS min. norm. sep. worst", digits=3,
+        doc="Minimum " + _SEVERITY_DOC.format(what=_SEP_NORM) + "  The worst event of the run.")
+def los_min_sep_norm_min(run: RunRecord) -> float:
+    """Minimum over the run's LoS events of their minimum normalised separation."""
+    return _event_stat(run, "min_sep_norm", np.min)
+
+
+@metric(title="Near mid-air collisions (NMAC)", axis="NMAC events per hour", header="NMAC / h",
+        digits=2)
+def nmac_per_h(run: RunRecord) -> float:
+    """Near mid-air collision (NMAC) events per simulated hour: entries of a pair into the NMAC
+    volume, horizontal separation < 500 ft (152.4 m) and vertical separation < 100 ft
+    (30.48 m) — the standard volume of collision-avoidance safety studies, not the
+    simulator's crash sphere (3-D distance < 100 m; crashes are counted in `crashes`) — along
+    the flown track (0.1 s segments, see the preamble).  A pair that stays inside over several
+    steps counts once, one that leaves and enters again twice; an aircraft entering the
+    airspace inside another's volume counts.  Denominator: simulated time (h).  NaN when not
+    recorded.  Truncated aircraft: their events before the day ended count."""
+    hours = run.duration_s / 3600.0
+    if run.nmac_log is None or hours <= 0:
+        return float("nan")
+    return run.nmac_log.size / hours
+
+
 def _counts(run: RunRecord) -> dict[str, float]:
     out = run.records["outcome"]
     return {"n_spawned": float(run.n_spawned), "n_exited": float((out == OUTCOME_EXIT).sum()),
@@ -355,7 +440,9 @@ def _counts(run: RunRecord) -> dict[str, float]:
             "los_events": float(run.los_events), "los_pairs": float(run.los_pairs),
             "predicted_pairs": float(run.predicted_pairs),
             "unavoidable_los_events": float(unavoidable_events(run.los_log).sum())
-            if run.los_log is not None else float("nan")}
+            if run.los_log is not None else float("nan"),
+            "nmac_events": float(run.nmac_log.size) if run.nmac_log is not None
+            else float("nan")}
 
 
 #: The function documenting each metric (its docstring is the metrics.md definition).
@@ -368,12 +455,21 @@ METRIC_LABELS: dict[str, tuple[str, str]] = {k: (m.title, m.axis) for k, m in ME
 COUNT_COLUMNS = ("n_spawned", "n_exited", "n_crashed", "n_truncated", "los_events", "los_pairs",
                  "predicted_pairs", "unavoidable_los_events")
 
+#: The separation-safety metrics (LoS severity, NMAC rate) and their raw count, added after
+#: runs.csv's layout was in use: written after the columns above (``report.run_columns``), so
+#: every older column keeps its position.
+APPENDED_METRICS = ("los_min_sep_median_m", "los_min_sep_min_m", "los_min_sep_norm_median",
+                    "los_min_sep_norm_min", "nmac_per_h")
+APPENDED_COUNT_COLUMNS = ("nmac_events",)
+
 #: Columns added after results were first written: a runs.csv without them still merges (NaN).
-LATER_COLUMNS = ("solvable_conflicts_pct", "solved_of_solvable_pct", "unavoidable_los_events")
+LATER_COLUMNS = ("solvable_conflicts_pct", "solved_of_solvable_pct", "unavoidable_los_events",
+                 *APPENDED_METRICS, *APPENDED_COUNT_COLUMNS)
 
 
 def all_metrics(run: RunRecord, twin: RunRecord | None = None) -> dict[str, float]:
-    """Every metric of ``METRICS`` plus the raw counts (``COUNT_COLUMNS``)."""
+    """Every metric of ``METRICS`` plus the raw counts (``COUNT_COLUMNS``,
+    ``APPENDED_COUNT_COLUMNS``)."""
     out = {name: float(fn(run, twin)) for name, fn in METRICS.items()}
     out.update(_counts(run))
     return out

@@ -17,6 +17,9 @@
   (:mod:`.nominal`).
 * Every loss of separation is logged with its onset and whether it was unavoidable
   (:class:`~.solvable.ConflictLog`, for the solvable-limit metrics).
+* Opt-in (``track_separation=True``, off by default; the evaluation CLI turns it on): the
+  severity of every loss of separation and the NMAC events
+  (:class:`~.separation.SeparationLog`), read from the simulator without changing it.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from marl_atc.task import Task
 
 from .metrics import RunRecord
 from .nominal import nominal_times_for_records
+from .separation import SeparationLog
 from .solvable import ConflictLog
 
 __all__ = ["DAY_S", "NominalCache", "TrackLog", "TwinCache", "attach_nominal_times", "day_config",
@@ -95,7 +99,8 @@ class TrackLog:
 def fly(policy, config: SimConfig, seeds: Sequence[int], progress=None,
         track: TrackLog | None = None, compute_nominal: bool = True,
         nominal_cache: NominalCache | None = None, on_step=None,
-        flight: ExternalFlight | None = None, task: Task | None = None) -> list[RunRecord]:
+        flight: ExternalFlight | None = None, task: Task | None = None,
+        track_separation: bool = False) -> list[RunRecord]:
     """Fly ``len(seeds)`` airspaces of ``config`` together under ``policy`` until every one is
     done (step limit or empty); airspace b gets ``seeds[b]``.
 
@@ -106,13 +111,14 @@ def fly(policy, config: SimConfig, seeds: Sequence[int], progress=None,
     seeds = [int(s) for s in seeds]
     return fly_sim(policy, BatchedAirspace(config, len(seeds)), seeds, progress=progress,
                    track=track, compute_nominal=compute_nominal, nominal_cache=nominal_cache,
-                   on_step=on_step, flight=flight, task=task)
+                   on_step=on_step, flight=flight, task=task, track_separation=track_separation)
 
 
 def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
             track: TrackLog | None = None, compute_nominal: bool = True,
             nominal_cache: NominalCache | None = None, on_step=None,
-            flight: ExternalFlight | None = None, task: Task | None = None) -> list[RunRecord]:
+            flight: ExternalFlight | None = None, task: Task | None = None,
+            track_separation: bool = False) -> list[RunRecord]:
     """Fly the simulator ``sim`` (built by the caller, e.g. over a per-airspace scenario)
     under ``policy`` until every airspace is done (``sim.config.step_limit`` or empty): reset
     with ``seeds`` (airspace b gets ``seeds[b]``; ``len(seeds) == sim.n_airspaces``), then
@@ -128,6 +134,9 @@ def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
     :mod:`.reward_ranking`), None without a task: the protocol itself needs no reward.
     ``nominal_cache``: reuse nominal crossing times across calls flying the same seeds (keyed
     by ``sim.config``'s traffic settings and the seed).
+    ``track_separation``: also record the severity of every loss of separation and the NMAC
+    events (:class:`~.separation.SeparationLog`: ``RunRecord.los_severity`` / ``nmac_log``,
+    else None and those metrics NaN); not with ``flight``, whose track it cannot rebuild.
     Returns one :class:`RunRecord` per airspace, in ``seeds`` order.
     """
     seeds = [int(s) for s in seeds]
@@ -135,6 +144,9 @@ def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
     if b != sim.n_airspaces:
         raise ValueError(f"fly_sim needs one seed per airspace: {b} seeds for "
                          f"{sim.n_airspaces} airspaces")
+    if track_separation and flight is not None:
+        raise ValueError("track_separation needs the core's own flight: the track of a step "
+                         "flown by an ExternalFlight cannot be rebuilt")
     config = sim.config
     sim.reset(seeds=seeds)
     if task is not None:
@@ -145,15 +157,22 @@ def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
     n = 0
     conflicts = ConflictLog(sim)
     conflicts.update(sim)
+    separation = SeparationLog(sim) if track_separation else None
+    if separation is not None:
+        separation.start(sim)
     if track is not None:
         track.sample(sim)
     while not sim.done.all() and n < n_max:
         actions = policy.act(sim, None)
         if task is not None:
             task.begin_step(sim)
+        if separation is not None:
+            separation.before_step(sim)
         res = sim.step(actions, flight=flight)
         reward = task.rewards(sim, res) if task is not None else None
         conflicts.update(sim)
+        if separation is not None:
+            separation.after_step(sim, res)
         if on_step is not None:
             on_step(sim, res, reward)
         counts[n] = sim.present.sum(axis=1)
@@ -173,7 +192,11 @@ def fly_sim(policy, sim: BatchedAirspace, seeds: Sequence[int], progress=None,
                               predicted_pairs=int(sim.predicted_pairs[k]),
                               n_spawned=int(sim.n_spawned[k]),
                               present_counts=counts[:steps_k, k].copy(),
-                              air=config.airspace, los_log=conflicts.events(k)))
+                              air=config.airspace, los_log=conflicts.events(k),
+                              los_severity=None if separation is None
+                              else separation.severity.events(k),
+                              nmac_log=None if separation is None
+                              else separation.nmac.events(k)))
     if compute_nominal:
         attach_nominal_times(runs, config, seeds, nominal_cache)
     return runs

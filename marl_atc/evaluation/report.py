@@ -2,7 +2,12 @@
 
 Every file is written atomically (a temporary file in the same directory, then ``os.replace``),
 so an interrupted job never leaves a half-written table.  Numbers are formatted with a fixed
-format (``%.10g``), so identical runs give byte-identical CSVs.
+format (``%.10g``), so identical runs give byte-identical CSVs (the bootstrap intervals of
+summary.csv included: :mod:`.bootstrap` draws from its own seeded generator).
+
+Column order: older readers index runs.csv and summary.csv by name or by position, so columns
+added later go after the existing ones (runs.csv: ``APPENDED_METRICS`` after the counts;
+summary.csv: the ``_ci_lo`` / ``_ci_hi`` columns after every ``_median`` / ``_iqr`` one).
 """
 
 from __future__ import annotations
@@ -19,11 +24,19 @@ import numpy as np
 
 from marl_atc.atomic_io import atomic_write_bytes, atomic_write_text
 
-from .metrics import COUNT_COLUMNS, METRIC_LABELS, METRICS
+from .bootstrap import BOOTSTRAP_LEVEL, BOOTSTRAP_RESAMPLES, median_ci
+from .metrics import (
+    APPENDED_COUNT_COLUMNS,
+    APPENDED_METRICS,
+    COUNT_COLUMNS,
+    METRIC_LABELS,
+    METRICS,
+)
+from .severity import LOS_SEVERITY_DTYPE
 
-__all__ = ["METRIC_LABELS", "PAPER_TABLE_I", "PAPER_TRAFFIC", "RUN_KEY_COLUMNS",
-           "SUMMARY_KEY_COLUMNS", "TABLE_I_METRICS", "atomic_write_bytes", "atomic_write_text",
-           "csv_table",
+__all__ = ["LOS_SEVERITY_COLUMNS", "METRIC_LABELS", "PAPER_TABLE_I", "PAPER_TRAFFIC",
+           "RUN_KEY_COLUMNS", "SUMMARY_KEY_COLUMNS", "TABLE_I_METRICS", "atomic_write_bytes",
+           "atomic_write_text", "csv_table", "los_severity_csv", "los_severity_rows",
            "metrics_markdown", "runs_csv", "summarize", "summary_csv", "summary_markdown",
            "summary_title"]
 
@@ -37,6 +50,12 @@ SOLVABLE_TABLE_METRICS = ("conflicts_solved_pct", "solvable_conflicts_pct",
                           "solved_of_solvable_pct")
 FIELD_TABLE_METRICS = ("los_per_hour", "ipr", "dep", "dep_los", "conflicts_solved_pair_pct",
                        "mean_aircraft", "max_aircraft")
+SAFETY_TABLE_METRICS = ("crashes", "nmac_per_h", "los_per_hour", "los_min_sep_median_m",
+                        "los_min_sep_min_m", "los_min_sep_norm_median", "los_min_sep_norm_min")
+#: The metrics whose bootstrap intervals summary.md shows (summary.csv has every metric's).
+CI_TABLE_METRICS = (*TABLE_I_METRICS, "nmac_per_h", "los_per_hour", "los_min_sep_min_m")
+#: los_severity.csv: one row per loss of separation of every run (``LOS_SEVERITY_DTYPE``).
+LOS_SEVERITY_COLUMNS = ("method", "density", "checkpoint", "seed", *LOS_SEVERITY_DTYPE.names)
 
 # METRIC_LABELS (plot title and axis label with unit of every metric) is the metric registry's,
 # re-exported here.
@@ -87,13 +106,20 @@ def csv_table(header: Sequence[str], rows: Iterable[dict]) -> str:
 
 
 def run_columns() -> list[str]:
-    return [*RUN_KEY_COLUMNS, *METRICS, *COUNT_COLUMNS]
+    """runs.csv's columns: the run's keys, the metrics, the raw counts, then the metrics and
+    counts appended later (``APPENDED_METRICS``, ``APPENDED_COUNT_COLUMNS``)."""
+    return [*RUN_KEY_COLUMNS, *(m for m in METRICS if m not in APPENDED_METRICS),
+            *COUNT_COLUMNS, *APPENDED_METRICS, *APPENDED_COUNT_COLUMNS]
 
 
 def summary_columns() -> list[str]:
+    """summary.csv's columns: the cell's keys, ``<metric>_median`` and ``<metric>_iqr`` of
+    every metric, then ``<metric>_ci_lo`` and ``<metric>_ci_hi`` of every metric."""
     cols = list(SUMMARY_KEY_COLUMNS)
     for m in METRICS:
         cols += [f"{m}_median", f"{m}_iqr"]
+    for m in METRICS:
+        cols += [f"{m}_ci_lo", f"{m}_ci_hi"]
     return cols
 
 
@@ -122,13 +148,29 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
     for (method, density), rs in cells.items():
         row = {"method": method, "density": density, "n_runs": len(rs)}
         for m in METRICS:
-            row[f"{m}_median"], row[f"{m}_iqr"] = median_iqr([r[m] for r in rs])
+            values = [r[m] for r in rs]
+            row[f"{m}_median"], row[f"{m}_iqr"] = median_iqr(values)
+            row[f"{m}_ci_lo"], row[f"{m}_ci_hi"] = median_ci(values)
         out.append(row)
     return out
 
 
 def summary_csv(summary: Sequence[dict]) -> str:
     return csv_table(summary_columns(), summary)
+
+
+def los_severity_rows(run_row: dict, events: np.ndarray) -> list[dict]:
+    """los_severity.csv rows of one run: its keys (``method``, ``density``, ``checkpoint``,
+    ``seed`` of ``run_row``) and each ``LOS_SEVERITY_DTYPE`` event of ``events`` ``[E]``."""
+    if events.dtype != LOS_SEVERITY_DTYPE:
+        raise ValueError("los_severity_rows needs a LOS_SEVERITY_DTYPE array")
+    keys = {k: run_row[k] for k in LOS_SEVERITY_COLUMNS[:4]}
+    return [{**keys, **{f: e[f].item() for f in LOS_SEVERITY_DTYPE.names}} for e in events]
+
+
+def los_severity_csv(rows: Sequence[dict]) -> str:
+    """los_severity.csv: one row per loss of separation (``LOS_SEVERITY_COLUMNS``)."""
+    return csv_table(LOS_SEVERITY_COLUMNS, rows)
 
 
 def _cell(value: float, iqr: float, digits: int = 1) -> str:
@@ -140,6 +182,15 @@ def _cell(value: float, iqr: float, digits: int = 1) -> str:
 def _metric_cell(summary_row: dict, metric: str) -> str:
     return _cell(summary_row[f"{metric}_median"], summary_row[f"{metric}_iqr"],
                  METRICS[metric].digits)
+
+
+def _ci_cell(summary_row: dict, metric: str) -> str:
+    """``[lo, hi]`` of the metric's bootstrap interval (``–`` when NaN)."""
+    lo, hi = summary_row[f"{metric}_ci_lo"], summary_row[f"{metric}_ci_hi"]
+    if math.isnan(lo) or math.isnan(hi):
+        return "–"
+    d = METRICS[metric].digits
+    return f"[{lo:.{d}f}, {hi:.{d}f}]"
 
 
 def _header(metrics: Sequence[str]) -> str:
@@ -176,10 +227,12 @@ def summary_title(duration_s) -> str:
     return f"Evaluation ({' and '.join(_day_length(d) for d in values)} days): summary"
 
 
-def _cell_rows(summary: Sequence[dict], density: float, metrics: Sequence[str]) -> list[str]:
-    """One Markdown row per method at ``density``: its cells of ``metrics``."""
+def _cell_rows(summary: Sequence[dict], density: float, metrics: Sequence[str],
+               cell=_metric_cell) -> list[str]:
+    """One Markdown row per method at ``density``: its cells of ``metrics`` (``cell(row,
+    metric)``: median (IQR) by default)."""
     return [f"| {s['method']} | {_density_label(density)} | "
-            + " | ".join(_metric_cell(s, m) for m in metrics) + " |"
+            + " | ".join(cell(s, m) for m in metrics) + " |"
             for s in summary if float(s["density"]) == density]
 
 
@@ -217,6 +270,21 @@ def summary_markdown(summary: Sequence[dict], meta: dict) -> str:
         if d in PAPER_TRAFFIC:
             mean, mx = PAPER_TRAFFIC[d]
             lines.append(f"| *paper* | {_density_label(d)} | – | – | – | – | – | {mean} | {mx} |")
+    lines += ["", "## Separation safety", "",
+              "Crashes, near mid-air collisions (NMAC: < 152.4 m horizontally and < 30.48 m "
+              "vertically) and losses of separation per hour, and how close the losses of "
+              "separation came (per run: the median and the worst of its events' minimum "
+              "separation; every event in los_severity.csv).", "",
+              _header(SAFETY_TABLE_METRICS), _rule(SAFETY_TABLE_METRICS)]
+    for d in densities:
+        lines += _cell_rows(summary, d, SAFETY_TABLE_METRICS)
+    lines += ["", f"## {100 * BOOTSTRAP_LEVEL:g} % confidence intervals of the medians", "",
+              f"Percentile bootstrap over the runs of each cell ({BOOTSTRAP_RESAMPLES} "
+              "resamples, seeded; summary.csv has every metric's as `<metric>_ci_lo`, "
+              "`<metric>_ci_hi`).", "",
+              _header(CI_TABLE_METRICS), _rule(CI_TABLE_METRICS)]
+    for d in densities:
+        lines += _cell_rows(summary, d, CI_TABLE_METRICS, cell=_ci_cell)
     lines.append("")
     return "\n".join(lines)
 
@@ -261,6 +329,33 @@ bounds ignore the envelope and assume both aircraft controllable, so they only u
 pair called unsolvable is.  Which pairs are trapped depends on where the controller has flown the
 aircraft already present, so the solvable share differs a little between methods.
 
+**Confidence intervals** (summary.csv `<metric>_ci_lo`, `<metric>_ci_hi`): the {level:g} %
+percentile-bootstrap interval of the cell's median.  The runs of the cell (NaN runs ignored) are
+resampled with replacement {resamples} times, the median of every resample is taken, and the
+{lo:g} % and {hi:g} % percentiles (linear) of those medians are reported.  The resamples come from
+a `numpy.random.default_rng` with a fixed seed, made afresh for every interval and drawn over the
+sorted values, so the same runs always give the same interval (also after a merge).  It states
+how much the median moves between seeds (and checkpoints), not the variation within one day; with
+5 runs it is close to the range of the runs (the median of 5 resampled values is one of them).
+
+**Separation along the flown track** (the LoS severity and NMAC metrics): the core keeps the state
+at the decision instants only, 5 s apart, during which two aircraft closing head-on cover 2.5 km.
+The evaluation therefore rebuilds every step of the pairs concerned from the core's own closed-form
+motion (the commands the applied actions gave, the turn and climb phases) and samples it every
+0.1 s, the crash check's resolution; the decision instants themselves are the core's states, and
+the rebuilt step end is checked against them.  It reads the simulation and never changes it
+(training and the default simulator fly bit for bit as without it).  An LoS event lasts from the
+decision instant the pair is first found inside C2 (or enters the airspace inside it) to the first
+one at which it is out of C2 again or an aircraft of it has left; its minimum separation is taken
+over the samples inside C2 from the decision instant before the onset to the one that ends it.
+
+**NMAC volume**: the standard one of collision-avoidance safety studies, horizontal separation
+< 500 ft (152.4 m) and vertical separation < 100 ft (30.48 m).  It is not the simulator's crash
+volume (3-D distance < 100 m, a sphere): the NMAC cylinder is wider (152.4 m against 100 m) and
+flatter (30.48 m against 100 m), so a pass 120 m apart at one altitude is an NMAC and no crash,
+and a crash with 50 m of vertical separation no NMAC.  An NMAC event is an entry into the volume,
+found exactly on the straight 0.1 s segments between samples.
+
 ## runs.csv / summary.csv columns
 
 """
@@ -268,17 +363,25 @@ aircraft already present, so the solvable share differs a little between methods
 
 def metrics_markdown() -> str:
     """metrics.md: the preamble plus each metric's docstring."""
-    parts = [_PREAMBLE]
+    parts = [_PREAMBLE.format(level=100 * BOOTSTRAP_LEVEL, resamples=BOOTSTRAP_RESAMPLES,
+                              lo=50 * (1 - BOOTSTRAP_LEVEL), hi=50 * (1 + BOOTSTRAP_LEVEL))]
     for name, m in METRICS.items():
         parts.append(f"- **`{name}`** — " + " ".join(m.doc.split()) + "\n")
     parts.append("\nRaw counts per run in runs.csv: `n_spawned` (aircraft that entered), "
                  "`n_exited`, `n_crashed` (aircraft), `n_truncated` (airborne at the end), "
                  "`los_events`, `los_pairs` (distinct pairs that lost separation), "
                  "`predicted_pairs` (distinct pairs predicted to, CPA lookahead 300 s), "
-                 "`unavoidable_los_events` (losses of separation no controller could avoid).\n\n"
+                 "`unavoidable_los_events` (losses of separation no controller could avoid), "
+                 "`nmac_events` (NMAC events).\n\n"
                  "summary.csv: `n_runs`, and `<metric>_median`, `<metric>_iqr` for every metric "
-                 "above.  The five Table I metrics are "
-                 + ", ".join(f"`{m}`" for m in TABLE_I_METRICS) + ".\n")
+                 "above, then `<metric>_ci_lo`, `<metric>_ci_hi` (the bootstrap interval of the "
+                 "median) for every metric.  The five Table I metrics are "
+                 + ", ".join(f"`{m}`" for m in TABLE_I_METRICS) + ".\n\n"
+                 "los_severity.csv: one row per loss of separation of every run: the run "
+                 "(`method`, `density`, `checkpoint`, `seed`), the pair (`agent_i`, `agent_j`), "
+                 "`onset_s` and `end_s` (the decision instants it began and ended; `nan`: still "
+                 "inside C2 when the run ended), `min_sep_m` (smallest horizontal distance inside "
+                 "C2, m) and `min_sep_norm` (smallest max(d_h/R_C2, |dz|/H_C2) inside C2).\n")
     return "".join(parts)
 
 

@@ -10,7 +10,11 @@ written):
    from that baseline's runs when it is listed, else flown once; then each baseline (one
    batch of S = len(seeds) airspaces) and each learned cell (one batch of C × S airspaces,
    C checkpoints, via ``GroupedPolicy``);
-4. write runs.csv, summary.csv, summary.md, metrics.md, plots/, timing.json.
+4. write runs.csv, summary.csv, summary.md, metrics.md, los_severity.csv, plots/, timing.json.
+
+Every cell is flown with the separation observer on (``fly(track_separation=True)``): the
+severity of every loss of separation (los_severity.csv, the ``los_min_sep_*`` metrics) and the
+NMAC events (``nmac_per_h``).
 """
 
 from __future__ import annotations
@@ -196,6 +200,7 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
     twins = TwinCache(cfg.dep_twin)
     nominal_cache = NominalCache()
     rows: list[dict] = []
+    severity_rows: list[dict] = []
     timing: list[dict] = []
     panels: list[tuple[str, np.ndarray, np.ndarray]] = []
     t_win = _track_window(cfg)
@@ -227,7 +232,7 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
         with tqdm(total=n_steps, desc=f"{cell.method} {cell.density:g}x (B={len(air_seeds)})",
                   disable=not cfg.progress) as bar:
             runs = fly(policy, sim_cfg, air_seeds, progress=bar.update, track=track,
-                       nominal_cache=nominal_cache)
+                       nominal_cache=nominal_cache, track_separation=True)
         wall = time.perf_counter() - start
         if cell.baseline == cfg.dep_twin:
             twins.put(cell.density, seeds, runs)
@@ -239,6 +244,7 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
             metrics = all_metrics(run, twins.get(cell.density, seed))
             rows.append({"method": cell.method, "density": cell.density, "checkpoint": label,
                          "seed": seed, "duration_s": run.duration_s, **metrics})
+            severity_rows += report.los_severity_rows(rows[-1], run.los_severity)
         if track is not None:
             panels.append((cell.method, track.array(0), _crashes_in(runs[0], t_win)))
     summary = report.summarize(rows)
@@ -255,6 +261,7 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
     report.atomic_write_text(out / "summary.csv", report.summary_csv(summary))
     report.atomic_write_text(out / "summary.md", report.summary_markdown(summary, meta))
     report.atomic_write_text(out / "metrics.md", report.metrics_markdown())
+    report.atomic_write_text(out / "los_severity.csv", report.los_severity_csv(severity_rows))
     if cfg.plots:
         report.box_plots(rows, out)
         h0, h1 = t_win[0] / 3600, t_win[1] / 3600

@@ -166,6 +166,14 @@ class BatchedAirspace:
                                     speed_rows=speed_rows(self.config.world))
         self._consts_cache: StepConstants | None = None
         self._next = np.empty(0)               # the next dynamic state, per step (scratch)
+        #: With ``keep_motion`` set, ``last_motion`` holds a copy of the last step's air-track
+        #: motion (``dynamics.StepMotion`` or ``ResponseMotion``, fields ``[B, M]``; None after
+        #: a step flown elsewhere): what a measurement between decision instants samples with
+        #: ``dynamics.position_at`` instead of rebuilding the flight (``evaluation.
+        #: flown_track``).  A copy, because the motion's start fields are views of the state,
+        #: which the step then overwrites; off by default, so training pays nothing.
+        self.keep_motion = False
+        self.last_motion = None
         self._spawn_dt = self.config.airspace.decision_dt_s
         # The traffic mode (capacity, queues, entry rule, step limit), one for this config: it
         # reads config.traffic's fields live, and a scenario is loaded (and checked) here once.
@@ -392,7 +400,12 @@ class BatchedAirspace:
                                      self.config.world)
             hits = crashes(s, self.config.airspace, c, s.pair_state.neighbours, motion, acting,
                            x1, y1, z1)
+            if self.keep_motion:
+                self.last_motion = type(motion)(**{
+                    f: np.array(getattr(motion, f), copy=True)
+                    for f in motion.__dataclass_fields__})
         else:
+            self.last_motion = None
             hits = fly_external(s, self._next, live, acting, c, flight, self, self.config.world)
         if hits is not None:
             note_crashes(s, hits)
