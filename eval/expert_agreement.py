@@ -14,6 +14,7 @@ Used in docs/variants.md to explain why imitation students solve fewer conflicts
 """
 
 import argparse
+import copy
 import sys
 
 import numpy as np
@@ -29,6 +30,7 @@ from marl_atc.training.imitation import (
     OVERRIDE_KEY,
     WEIGHT_KEY,
     collect_round,
+    fit_actor,
 )
 
 
@@ -40,7 +42,15 @@ def main() -> None:
     parser.add_argument("--airspaces", type=int, default=4)
     parser.add_argument("--density", type=float, default=1.0)
     parser.add_argument("--seed", type=int, default=123)
+    parser.add_argument("--fit-epochs", type=int, default=0,
+                        help="then fine-tune a copy of the policy this many epochs on the "
+                             "expert's labels and report the agreement again, on these states "
+                             "(can it fit them?) and on a fresh day (seed + 1: does it carry?)")
+    parser.add_argument("--override-weight", type=float, default=10.0,
+                        help="loss weight of a planner's own choices in the fine-tuning")
     args = parser.parse_args()
+    if args.fit_epochs < 0:
+        parser.error(f"--fit-epochs must be >= 0, got {args.fit_epochs}")
     try:
         actor, conf = load_actor(args.checkpoint)
     except (FileNotFoundError, ValueError) as err:
@@ -49,12 +59,32 @@ def main() -> None:
     cfg = SimConfig()
     cfg.traffic.mode, cfg.traffic.density = "poisson", args.density
     cfg.traffic.duration_s = args.hours * 3600.0
-    env = AirspaceGraphEnv(cfg, n_airspaces=args.airspaces, seed=args.seed,
-                           obs=obs_spec_from_config(conf))
     steps = int(round(cfg.traffic.duration_s / cfg.airspace.decision_dt_s))
+
+    def collect(seed):
+        env = AirspaceGraphEnv(cfg, n_airspaces=args.airspaces, seed=seed,
+                               obs=obs_spec_from_config(conf))
+        with torch.no_grad():
+            return collect_round(env, make_policy(args.expert), None, steps, 0.0,
+                                 np.random.default_rng(seed))
+
+    d = collect(args.seed)
+    report(actor, d, f"{args.checkpoint}", args.expert, confusion=True)
+    if args.fit_epochs:
+        fresh = collect(args.seed + 1)
+        report(actor, fresh, "the same policy on a fresh day (seed + 1)", args.expert)
+        fitted = copy.deepcopy(actor).train()
+        fit_actor(fitted, d, args.fit_epochs, 64, 3e-4, 1.0, override_weight=args.override_weight,
+                  generator=torch.Generator().manual_seed(args.seed))
+        fitted.eval()
+        report(fitted, d, f"fine-tuned {args.fit_epochs} epochs, on its training states",
+               args.expert)
+        report(fitted, fresh, "fine-tuned, on the fresh day", args.expert)
+
+
+def report(actor, d, title: str, expert: str, confusion: bool = False) -> None:
+    """Print the agreement of ``actor`` with the expert labels of the collection ``d``."""
     with torch.no_grad():
-        d = collect_round(env, make_policy(args.expert), None, steps, 0.0,
-                          np.random.default_rng(args.seed))
         logits = actor(d["observation"], d["mask"], d["adj_all"], d["adj_c1"], d["adj_c2"])
         logits = logits.masked_fill(~d["action_mask"], torch.finfo(logits.dtype).min)
     pred, label = logits.argmax(-1), d[LABEL_KEY[1]]
@@ -65,7 +95,7 @@ def main() -> None:
     def share(num, den):
         return float(num.sum()) / max(1, int(den.sum()))
 
-    print(f"{args.checkpoint}: {int(weight.sum())} aircraft-steps flown by {args.expert}")
+    print(f"{title}: {int(weight.sum())} aircraft-steps flown by {expert}")
     print(f"  agreement, all steps:            {share((pred == label) & weight, weight):.3f}")
     print(f"  resolution steps:                {share(resolve, weight):.3f} of all")
     print(f"  agreement on resolution steps:   {share((pred == label) & resolve, resolve):.3f}")
@@ -75,6 +105,8 @@ def main() -> None:
         print(f"  planner's own choices:           {int(own.sum())} aircraft-steps "
               f"({share(own, weight):.4f} of all)")
         print(f"  agreement on them:               {share((pred == label) & own, own):.3f}")
+    if not confusion:
+        return
     cm = torch.zeros(7, 7, dtype=torch.long)
     for a in range(7):
         for b in range(7):

@@ -59,8 +59,10 @@ Per library (tested in ``tests/test_fixed_agents.py`` and ``tests/test_third_par
   at the step limit ``truncated`` bootstraps.
 * **Stable-Baselines3 via SuperSuit** (``train/sb3_ppo.py``): ``pettingzoo_env_to_vec_env_v1``
   makes each slot a vector entry and resets all at the episode end; SuperSuit folds
-  ``truncated`` into ``done`` and passes no masks (SB3 samples all 7 actions; the env ignores
-  them for empty slots), so the script's ``AircraftEnds`` wrapper sets SB3's
+  ``truncated`` into ``done`` and passes the masks only in the step infos, which plain SB3
+  PPO does not read (it samples all 7 actions; the env ignores them for empty slots);
+  ``--algo maskable_ppo`` hands them to sb3-contrib's MaskablePPO (``SlotActionMasks``).  The
+  script's ``AircraftEnds`` wrapper sets SB3's
   ``TimeLimit.truncated`` from ``ended_truncated`` (bootstrap at the step limit) and marks a
   slot ``done`` at ``ended_terminated`` (its aircraft's return stops there).
   ``concat_vec_envs_v1`` cloudpickles the env, which the simulator supports (its row views are

@@ -179,10 +179,11 @@ def imitation_loss(actor_net: torch.nn.Module, g: TensorDict, avoidance_weight: 
 def fit_actor(actor_net: torch.nn.Module, data: TensorDict, epochs: int, minibatch_steps: int,
               lr: float, max_grad_norm: float, optimizer: torch.optim.Optimizer | None = None,
               progress: bool = False, avoidance_weight: float = 1.0,
-              override_weight: float = 1.0
+              override_weight: float = 1.0, generator: torch.Generator | None = None
               ) -> tuple[torch.optim.Optimizer, dict[str, float]]:
     """``epochs`` passes of Adam over ``data`` (``[N, M]``); returns the optimiser (reused
-    across rounds) and the last epoch's mean loss and accuracy."""
+    across rounds) and the last epoch's mean loss and accuracy.  ``generator`` draws the
+    minibatch order (None: torch's default generator, which the trainer seeds)."""
     from tqdm.auto import tqdm
 
     opt = optimizer or torch.optim.Adam(actor_net.parameters(), lr=lr)
@@ -190,7 +191,7 @@ def fit_actor(actor_net: torch.nn.Module, data: TensorDict, epochs: int, minibat
     stats: dict[str, float] = {}
     for _ in tqdm(range(epochs), disable=not progress, desc="imitation: fit", leave=False):
         tot_loss = tot_acc = 0.0
-        chunks = torch.randperm(n).split(minibatch_steps)
+        chunks = torch.randperm(n, generator=generator).split(minibatch_steps)
         for idx in chunks:
             loss, acc = imitation_loss(actor_net, data[idx], avoidance_weight, override_weight)
             opt.zero_grad(set_to_none=True)
