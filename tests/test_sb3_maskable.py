@@ -151,7 +151,7 @@ def test_tiny_maskable_run_writes_its_outputs(tmp_path):
     proc = subprocess.run([sys.executable, str(SCRIPT), "--algo", "maskable_ppo",
                            *SHORT_POISSON, "--iterations", "2", "--n-steps", "32",
                            "--batch-size", "512", "--n-epochs", "2", "--eval-days", "2",
-                           "--out", str(out)],
+                           "--eval-every", "1", "--out", str(out)],
                           capture_output=True, text=True, timeout=300, env=env, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert "held-out evaluation, 2 days (seeds 1000-1001)" in proc.stdout
@@ -161,6 +161,10 @@ def test_tiny_maskable_run_writes_its_outputs(tmp_path):
     methods = metrics["evaluation"]["methods"]
     assert list(methods) == ["noop", "random", "mvp", "maskable_ppo (untrained)",
                              "maskable_ppo"]
+    curve = metrics["evaluation"]["curve"]     # iterations 0, 1 (--eval-every 1) and 2 (the end)
+    assert [p["iteration"] for p in curve] == [0, 1, 2]
+    assert curve[0] == methods["maskable_ppo (untrained)"] | {"iteration": 0}
+    assert curve[-1] == methods["maskable_ppo"] | {"iteration": 2}
     for row in methods.values():
         assert math.isfinite(row["los_per_h"]) and math.isfinite(row["return"])
         assert 0 <= row["solved_pct"] <= 100

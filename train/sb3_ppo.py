@@ -74,6 +74,7 @@ from pathlib import Path
 
 import numpy as np
 
+from marl_atc.atomic_io import atomic_write_text
 from marl_atc.env.train_scripts import (
     add_env_arguments,
     add_run_arguments,
@@ -149,6 +150,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "(VecNormalize, reward only)" + _per_algo("normalize_reward"))
     p.add_argument("--num-vec-envs", type=positive_int, default=1,
                    help="airspaces stepped side by side (in this process)")
+    p.add_argument("--eval-every", type=int, default=0,
+                   help="also fly the held-out days every this many iterations (the learning "
+                        "curve in metrics.json's 'curve'; 0: only before and after training)")
     p.add_argument("--eval-days", type=int, default=5,
                    help="held-out days (seeds --eval-seed onwards) flown before and after "
                         "training beside the baselines; 0: none")
@@ -158,6 +162,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = fill_run_defaults(p.parse_args(argv))
     if args.eval_days < 0:
         p.error(f"--eval-days must be 0 or more, got {args.eval_days}")
+    if args.eval_every < 0:
+        p.error(f"--eval-every must be 0 or more, got {args.eval_every}")
     for key, value in ALGO_DEFAULTS[args.algo].items():
         if getattr(args, key) is None:
             setattr(args, key, value)
@@ -474,6 +480,8 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
     before = greedy_return(eval_env, act, args.eval_seed)
     print(f"iteration 0: eval_return={before:.4g}", flush=True)
     rows = []
+    # the learning curve: the held-out days at iteration 0 and every --eval-every iterations
+    curve = [{"iteration": 0, **table[f"{args.algo} (untrained)"]}] if seeds else []
     per_rollout = args.n_steps * env.num_envs
     for it in range(1, args.iterations + 1):
         t0 = time.perf_counter()
@@ -488,12 +496,18 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                    iteration_s=time.perf_counter() - t0)
         rows.append(row)
         print(format_iteration(it, row), flush=True)
+        if seeds and args.eval_every and it % args.eval_every == 0 and it < args.iterations:
+            point = evaluate_model(model, eval_env, args, seeds, args.algo)
+            curve.append({"iteration": it, **point})
+            print(f"iteration {it}: held-out " + ", ".join(
+                f"{k}={v:.4g}" for k, v in point.items()), flush=True)
     if seeds:
         table[args.algo] = evaluate_model(model, eval_env, args, seeds, args.algo)
+        curve.append({"iteration": args.iterations, **table[args.algo]})
         print(format_evaluation(table, seeds), flush=True)
     if args.out is not None:
         write_outputs(args, [{"eval_return": before}, *rows], table, seeds, model, env,
-                      time.perf_counter() - started)
+                      time.perf_counter() - started, curve)
     env.close()
     return rows
 
@@ -503,8 +517,10 @@ def _strict(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def write_outputs(args, rows, table, seeds, model, env, wall_time_s: float) -> None:
-    """``args.out/metrics.json`` (the arguments, the printed rows, the held-out evaluation),
+def write_outputs(args, rows, table, seeds, model, env, wall_time_s: float,
+                  curve: Sequence[dict[str, float]] = ()) -> None:
+    """``args.out/metrics.json`` (the arguments, the printed rows, the held-out evaluation and
+    its learning ``curve``; written atomically),
     ``args.out/model.zip`` (``model.save``; load with the ``--algo`` class's ``load``) and,
     when the reward was normalised, ``args.out/vecnormalize.pkl`` (its running statistics)."""
     from stable_baselines3.common.vec_env import VecNormalize
@@ -517,8 +533,10 @@ def write_outputs(args, rows, table, seeds, model, env, wall_time_s: float) -> N
                "rows": [{k: _strict(v) for k, v in row.items()} for row in rows],
                "evaluation": {"seeds": list(seeds),
                               "methods": {name: {k: _strict(v) for k, v in row.items()}
-                                          for name, row in table.items()}}}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+                                          for name, row in table.items()},
+                              "curve": [{k: _strict(v) for k, v in point.items()}
+                                        for point in curve]}}
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1) + "\n")
     model.save(out / "model.zip")
     if isinstance(env, VecNormalize):
         env.save(str(out / "vecnormalize.pkl"))
