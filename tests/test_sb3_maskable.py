@@ -159,7 +159,7 @@ def test_tiny_maskable_run_writes_its_outputs(tmp_path):
     assert metrics["args"]["algo"] == "maskable_ppo" and metrics["args"]["gae_lambda"] == 0.5
     assert len(metrics["rows"]) == 3 and metrics["rows"][2]["agent_steps"] == 2 * 32 * 64
     methods = metrics["evaluation"]["methods"]
-    assert list(methods) == ["noop", "random", "mvp", "maskable_ppo (untrained)",
+    assert list(methods) == ["noop", "random", "nominal", "mvp", "maskable_ppo (untrained)",
                              "maskable_ppo"]
     curve = metrics["evaluation"]["curve"]     # iterations 0, 1 (--eval-every 1) and 2 (the end)
     assert [p["iteration"] for p in curve] == [0, 1, 2]

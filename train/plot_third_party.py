@@ -20,7 +20,8 @@ from pathlib import Path
 PANELS = (("solved_pct", "% potential conflicts solved"), ("los_per_h", "LoS per hour"),
           ("return", "return per day"))
 #: Baselines drawn as lines, when present: (method name, label, style).
-BASELINES = (("noop", "no action", ":"), ("random", "random", "--"), ("mvp", "MVP", "-."))
+BASELINES = (("noop", "no action", ":"), ("random", "random", "--"), ("nominal", "nominal", "-"),
+             ("mvp", "MVP", "-."))
 
 
 def load_curve(path: Path) -> tuple[list[dict], dict[str, dict], list[int], str]:

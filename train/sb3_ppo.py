@@ -103,7 +103,7 @@ ALGO_DEFAULTS = {
 }
 
 #: Baselines flown on the held-out days beside the learned policy (make_policy names).
-EVAL_BASELINES = ("noop", "random", "mvp")
+EVAL_BASELINES = ("noop", "random", "nominal", "mvp")
 
 #: The per-method entries of the held-out evaluation, in print order.
 EVAL_METRICS = ("solved_pct", "los_per_h", "return")
