@@ -18,8 +18,31 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["add_env_arguments", "add_run_arguments", "env_kwargs", "existing_file",
-           "fill_run_defaults", "format_iteration", "greedy_return", "positive_int"]
+__all__ = ["REWARD_PRESETS", "ROOT_CONF_REWARD", "add_env_arguments", "add_run_arguments",
+           "env_kwargs", "existing_file",
+           "fill_run_defaults", "format_iteration", "greedy_return", "positive_int",
+           "reward_preset"]
+
+
+#: ``--reward`` choices: the paper's reward, or a preset file of ``conf/reward/``.
+REWARD_PRESETS = ("paper", "safety")
+ROOT_CONF_REWARD = Path(__file__).resolve().parents[2] / "conf" / "reward"
+
+
+def reward_preset(name: str) -> dict[str, float]:
+    """The ``RewardConfig`` fields of ``conf/reward/<name>.yaml`` as a plain dict (``paper``:
+    none, the defaults).  Read here, at the scripts' edge, so the third-party scripts fly the
+    same reward as ``train/train.py reward=<name>``."""
+    if name not in REWARD_PRESETS:
+        raise ValueError(f"reward must be one of {REWARD_PRESETS}, got {name!r}")
+    if name == "paper":
+        return {}
+    import yaml
+
+    with open(ROOT_CONF_REWARD / f"{name}.yaml") as f:
+        fields = yaml.safe_load(f) or {}
+    # interpolations (gamma: ${training.gamma}) belong to Hydra's composition: keep the default
+    return {k: v for k, v in fields.items() if not (isinstance(v, str) and "${" in v)}
 
 
 def positive_int(text: str) -> int:
@@ -58,6 +81,9 @@ def add_env_arguments(p: argparse.ArgumentParser, fixed_agents: bool = False,
                         + ("" if step_limit is None else f" (default {step_limit})"))
     p.add_argument("--n-intruders", type=int, default=4,
                    help="nearest intruders in each observation")
+    p.add_argument("--reward", choices=REWARD_PRESETS, default="paper",
+                   help="the reward: the paper's, or conf/reward/safety.yaml's conflict-averse "
+                        "one (its LoS, intrusion and predicted-intrusion costs)")
     if fixed_agents:
         p.add_argument("--n-slots", type=int, default=None,
                        help="slots of the fixed-agent view (default: the traffic's capacity, "
@@ -96,6 +122,8 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         cfg.update(density=args.density, duration_s=args.duration_s)
     elif args.step_limit is not None:
         cfg["step_limit"] = args.step_limit
+    if getattr(args, "reward", "paper") != "paper":
+        cfg.update(reward_preset(args.reward))     # bare RewardConfig field names
     if getattr(args, "n_slots", None) is not None:
         cfg.update(fixed_agents=True, n_slots=args.n_slots)
     elif hasattr(args, "n_slots"):
