@@ -113,7 +113,10 @@ Per aircraft, from :mod:`marl_atc.sim.observation` (float32), as the ``obs`` arg
 * with ``obs.exit_time=True``, 2 more at the end: the time until the aircraft crosses the
   sector's circle flying straight on with its current heading and speed, and with its desired
   ones, each over ``obs.cpa_lookahead_s`` and clipped to [0, 1] - how long it has to be back at
-  its desired state before it exits.
+  its desired state before it exits;
+* with ``obs.command=True``, 3 more at the end: the altitude, speed and heading command minus
+  the state (the pending command, in [-1, 1]) - what a policy needs when a command takes several
+  steps (the response world option).
 
 The observation returned together with ``terminated=True`` is the aircraft's final own state
 (outside the circle after an exit) with an all-zero intruder block; its value is 0, so learners
@@ -264,6 +267,7 @@ and the task's observation noise (``SeedSequence([s, OBS_NOISE_STREAM, 0])``, on
 * v0, observation options ``cpa_goal_body``, ``summary`` and ``prev_action`` (opt-in; the
   default observation is unchanged).
 * v0, observation option ``exit_time`` (opt-in; the default observation is unchanged).
+* v0, observation option ``command`` (opt-in; the default observation is unchanged).
 * v0, fixed-agent view (``fixed_agents=True``, ``n_slots``; "Fixed-agent view" above): an
   opt-in face with constant slot agents for fixed-agent libraries; the dynamic-agent env, its
   defaults and trajectories are unchanged, so the id stays v0.

@@ -72,6 +72,9 @@ class ObsSpec:
         prev_action: append the one-hot of the action flown at the previous step (memory).
         exit_time: append the 2 times to the sector's boundary flying straight on with the
             current and with the desired velocity (/ ``cpa_lookahead_s``, clipped to [0, 1]).
+        command: append the 3 pending-command gaps (altitude, speed and heading command minus
+            the state), what a policy needs when commands take several steps (the response
+            world option).
         noise_pos_m: σ of each horizontal position component (east, north) of every observed
             intruder, m (0 = exact; module docstring).
         noise_alt_m: σ of every observed intruder's altitude, m.
@@ -91,6 +94,7 @@ class ObsSpec:
     summary: bool = False
     prev_action: bool = False
     exit_time: bool = False
+    command: bool = False
     noise_pos_m: float = 0.0
     noise_alt_m: float = 0.0
     noise_vel_mps: float = 0.0
@@ -131,12 +135,12 @@ class ObsSpec:
     @property
     def dim(self) -> int:
         """Length of one aircraft's observation vector: ``9 + F·K`` (+ 3 summaries, + 7 for
-        the previous action, + 2 exit times)."""
+        the previous action, + 2 exit times, + 3 pending commands)."""
         return obs_dim(self.n_intruders, self.intruder_features, *self._flags)
 
     @property
-    def _flags(self) -> tuple[bool, bool, bool]:
-        return self.summary, self.prev_action, self.exit_time
+    def _flags(self) -> tuple[bool, bool, bool, bool]:
+        return self.summary, self.prev_action, self.exit_time, self.command
 
     @property
     def feature_names(self) -> tuple[str, ...]:
@@ -193,7 +197,8 @@ class ObsSpec:
     # ------------------------------------------------------------------ plain data
     def to_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (what a checkpoint stores as ``config["obs"]``).  The
-        opt-in flags (``summary``, ``prev_action``, ``exit_time``) and noise settings
+        opt-in flags (``summary``, ``prev_action``, ``exit_time``, ``command``) and noise
+        settings
         (``noise_pos_m``, ``noise_alt_m``, ``noise_vel_mps``, ``dropout``) appear only when set,
         so a spec without them writes the same dict as before they existed."""
         return {f.name: getattr(self, f.name) for f in fields(self)
@@ -228,5 +233,5 @@ class ObsSpec:
 
 
 _FIELD_NAMES = tuple(f.name for f in fields(ObsSpec))
-_OPT_IN = ("summary", "prev_action", "exit_time")
+_OPT_IN = ("summary", "prev_action", "exit_time", "command")
 _NOISE = ("noise_pos_m", "noise_alt_m", "noise_vel_mps", "dropout")

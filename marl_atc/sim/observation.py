@@ -48,6 +48,13 @@ desired heading and speed, each / ``lookahead_s`` and clipped to [0, 1].  An exi
 correct only at the desired state, and a policy that must infer the boundary's distance from
 x, y and heading cannot tell a resolution it still has time to undo from one it will exit in.
 
+Pending commands (``ObsSpec.command``, ``COMMAND_FEATURES``, 3, after the exit times): the
+command minus the state of altitude, speed and heading (``alt_cmd_m − z_m`` and the speed gap by
+the envelope's range, the wrapped heading gap / 180°).  In the ideal world a command is reached
+within a step and these stay near 0; under the response world option a command takes several
+steps, and without them a policy cannot tell an aircraft already climbing to its goal from one
+that was never told to, so it commands again every step (results/robustness/).
+
 Bounds (:func:`observation_bounds`, the faces' ``observation_space`` / ``observation_spec``):
 every feature is bounded by the geometry, for any valid ``AirspaceConfig``; R = radius, v_max =
 speed_max, dt = decision step.
@@ -97,6 +104,7 @@ import numpy as np
 
 from .compact import PresentSlots, present_groups
 from .config import CPA_LOOKAHEAD_S, INTRUDER_KINDS, AirspaceConfig
+from .geometry import wrap_deg_180
 from .kinematics import (
     circle_exit_time_s,
     dense_hdist,
@@ -115,6 +123,7 @@ SUMMARY_FEATURES = ("home_closeness", "converging_miss_h", "n_predicted")
 RULE_SUMMARY_FEATURES = ("home_closeness_in_sector",)
 PREV_ACTION_FEATURES = tuple(f"prev_action_{a}" for a in range(7))
 EXIT_FEATURES = ("t_exit", "t_exit_goal")
+COMMAND_FEATURES = ("alt_cmd_gap", "spd_cmd_gap", "hdg_cmd_gap")
 
 
 def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
@@ -127,18 +136,18 @@ def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
 
 
 def extra_feature_names(summary: bool = False, prev_action: bool = False,
-                        exit_time: bool = False) -> tuple[str, ...]:
-    """Names of the columns after the intruders: the own summaries, the previous action, then
-    the exit times (each only when set)."""
+                        exit_time: bool = False, command: bool = False) -> tuple[str, ...]:
+    """Names of the columns after the intruders: the own summaries, the previous action, the
+    exit times, then the pending commands (each only when set)."""
     return ((SUMMARY_FEATURES if summary else ()) + (PREV_ACTION_FEATURES if prev_action else ())
-            + (EXIT_FEATURES if exit_time else ()))
+            + (EXIT_FEATURES if exit_time else ()) + (COMMAND_FEATURES if command else ()))
 
 
 def obs_dim(n_intruders: int, kind: str = "basic", summary: bool = False,
-            prev_action: bool = False, exit_time: bool = False) -> int:
+            prev_action: bool = False, exit_time: bool = False, command: bool = False) -> int:
     """Length of one aircraft's observation vector for K = ``n_intruders``."""
     return (len(OWN_FEATURES) + len(intruder_feature_names(kind)) * n_intruders
-            + len(extra_feature_names(summary, prev_action, exit_time)))
+            + len(extra_feature_names(summary, prev_action, exit_time, command)))
 
 
 #: Clip bound of the CPA miss features (``miss_h``, ``miss_z`` and the ``goal_`` ones), in C2
@@ -172,15 +181,17 @@ def intruder_feature_bounds(air: AirspaceConfig, kind: str = "basic"
 
 def observation_bounds(air: AirspaceConfig, n_intruders: int, kind: str = "basic",
                        summary: bool = False, prev_action: bool = False,
-                       exit_time: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                       exit_time: bool = False, command: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """``(low, high)`` float32 ``[obs_dim(...)]`` bounds that every observation of
     :func:`observations` lies in (see the module docstring)."""
     own_lo, own_hi = own_feature_bounds(air)
     in_lo, in_hi = intruder_feature_bounds(air, kind)
-    extra = extra_feature_names(summary, prev_action, exit_time)
+    extra = extra_feature_names(summary, prev_action, exit_time, command)
     hi_extra = {"home_closeness": CPA_MISS_CLIP, "converging_miss_h": CPA_MISS_CLIP}
     ex_hi = np.array([hi_extra.get(n, 1.0) for n in extra], np.float32)
-    return (np.concatenate([own_lo, np.tile(in_lo, n_intruders), np.zeros_like(ex_hi)]),
+    ex_lo = np.array([-1.0 if n in COMMAND_FEATURES else 0.0 for n in extra], np.float32)
+    return (np.concatenate([own_lo, np.tile(in_lo, n_intruders), ex_lo]),
             np.concatenate([own_hi, np.tile(in_hi, n_intruders), ex_hi]))
 
 
@@ -268,6 +279,19 @@ def prev_action_features(sim) -> np.ndarray:
     out = np.zeros(sim.present.shape + (len(PREV_ACTION_FEATURES),))
     np.put_along_axis(out, sim.last_action[..., None], 1.0, axis=-1)
     return np.where(sim.present[..., None], out, 0.0)
+
+
+def command_features(sim, air: AirspaceConfig) -> np.ndarray:
+    """``[B, M, 3]`` pending-command gaps (``COMMAND_FEATURES``, module docstring): altitude
+    and speed command minus state by the envelope's range, the wrapped heading gap / 180°;
+    zeros in empty slots.  The speed command is ``SimState.speed_cmd_mps`` under an
+    acceleration limit, else the speed itself (reached within the step)."""
+    s = getattr(sim, "state", sim)      # a BatchedAirspace, or its SimState
+    spd_cmd = s.speed_cmd_mps[0] if s.speed_rows else s.speed_mps
+    feats = np.stack([(s.alt_cmd_m - s.z_m) / (air.alt_max_m - air.alt_min_m),
+                      (spd_cmd - s.speed_mps) / (air.speed_max_mps - air.speed_min_mps),
+                      wrap_deg_180(s.heading_cmd_deg - s.heading_deg) / 180.0], axis=-1)
+    return np.where(s.present[..., None], feats, 0.0)
 
 
 def exit_time_features(sim, air: AirspaceConfig, lookahead_s: float = CPA_LOOKAHEAD_S
@@ -541,8 +565,10 @@ def _heading_frame(ex: np.ndarray, ey: np.ndarray, ux: np.ndarray, uy: np.ndarra
 def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
                  lookahead_s: float = CPA_LOOKAHEAD_S, departed: np.ndarray | None = None,
                  summary: bool = False, prev_action: bool = False, exit_time: bool = False,
-                 picture: SurveillancePicture | None = None) -> np.ndarray:
-    """``[B, M, obs_dim(k, kind, summary, prev_action, exit_time)]`` float32 observations of
+                 command: bool = False, picture: SurveillancePicture | None = None
+                 ) -> np.ndarray:
+    """``[B, M, obs_dim(k, kind, summary, prev_action, exit_time, command)]`` float32
+    observations of
     every slot (zeros in empty slots).
 
     ``picture`` (optional): the surveillance noise drawn for this state
@@ -556,7 +582,8 @@ def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
     b, m = sim.present.shape
     # Written into the float32 result directly (the same rounding as a float64 concatenation
     # cast afterwards, without two [B, M, F] float64 copies of mostly empty slots).
-    obs = np.zeros((b, m, obs_dim(k, kind, summary, prev_action, exit_time)), np.float32)
+    obs = np.zeros((b, m, obs_dim(k, kind, summary, prev_action, exit_time, command)),
+                   np.float32)
     n_own = len(OWN_FEATURES)
     obs[..., :n_own] = own_features(sim, air, None if departed is None
                                     else sim.present | departed)
@@ -574,7 +601,10 @@ def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
         obs[..., end:end + len(PREV_ACTION_FEATURES)] = prev_action_features(sim)
         end += len(PREV_ACTION_FEATURES)
     if exit_time:
-        obs[..., end:] = exit_time_features(sim, air, lookahead_s)
+        obs[..., end:end + len(EXIT_FEATURES)] = exit_time_features(sim, air, lookahead_s)
+        end += len(EXIT_FEATURES)
+    if command:
+        obs[..., end:] = command_features(sim, air)
     return obs
 
 

@@ -28,6 +28,6 @@ for d in (1.0, 2.0):
             s = float(r["conflicts_solved_pct_median"])
             delta = "" if w == "ideal" else f" ({s - base:+.1f})"
             los = float(r["los_per_hour_median"])
-            cells.append(f"{s:.1f}{delta} / {los:.2f} / "
-                         f"{float(r['correct_exit_pct_median']):.1f} / {float(r['crashes_median']):g}")
+            exits, crashes = float(r["correct_exit_pct_median"]), float(r["crashes_median"])
+            cells.append(f"{s:.1f}{delta} / {los:.2f} / {exits:.1f} / {crashes:g}")
         print(f"| {w} | " + " | ".join(cells) + " |")
