@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import wrap_deg_360
+from ..kinematics import circle_exit_time_s
 from ..settings import AirspaceConfig, TrafficConfig
 from .base import SPAWN_FIELDS
 
@@ -116,9 +117,9 @@ def draw_groups(rng: np.random.Generator, n_groups: int, air: AirspaceConfig,
         d_s = _grid(rng, air.speed_min_mps, air.speed_max_mps, air.speed_step_mps, k)
         d_z = _grid(rng, air.alt_min_m, air.alt_max_m, air.alt_step_m, k)
         u = np.stack([np.sin(np.deg2rad(heading)), np.cos(np.deg2rad(heading))], axis=-1)
-        pu = u @ p
-        upstream_m = pu + np.sqrt(pu * pu + radius * radius - p @ p)   # |P − L·u| = radius
-        to_p_s = upstream_m / speed
+        # flying P's track backwards, the time to the border is the time from entry to P
+        to_p_s = circle_exit_time_s(p[0], p[1], -speed * u[:, 0], -speed * u[:, 1], radius)
+        upstream_m = speed * to_p_s
         if to_p_s.min() < max(traffic.min_warning_time_s, 1e-9):
             continue
         entry_s = (to_p_s - delta).max() - (to_p_s - delta)   # passes P at meet + δ_i
