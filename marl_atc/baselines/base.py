@@ -23,7 +23,7 @@ import numpy as np
 
 from marl_atc.sim.core import BatchedAirspace
 
-__all__ = ["Policy", "RngLike", "per_airspace_rngs", "split_rng"]
+__all__ = ["Policy", "RngLike", "obs_noise_rngs", "per_airspace_rngs", "split_rng"]
 
 RngLike = np.random.Generator | Sequence[np.random.Generator] | None
 
@@ -55,6 +55,14 @@ class Policy(Protocol):
 def per_airspace_rngs(seeds: Sequence[int], tag: int = 0) -> list[np.random.Generator]:
     """One generator per airspace, ``SeedSequence([seed, POLICY_STREAM, tag])``."""
     return [np.random.default_rng(np.random.SeedSequence([int(s), POLICY_STREAM, int(tag)]))
+            for s in seeds]
+
+
+def obs_noise_rngs(seeds: Sequence[int]) -> list[np.random.Generator]:
+    """One observation-noise generator per run, ``SeedSequence([seed, POLICY_STREAM, 3])``:
+    the stream from which a controller's surveillance picture is drawn (learned policies and
+    rules alike, so neither shares a stream with traffic or with its own sampling)."""
+    return [np.random.default_rng(np.random.SeedSequence([int(s), POLICY_STREAM, 3]))
             for s in seeds]
 
 

@@ -34,7 +34,7 @@ from marl_atc.sim.core import BatchedAirspace
 from marl_atc.sim.obs_spec import ObsSpec
 from marl_atc.sim.observation import RngArg
 
-from .base import POLICY_STREAM, RngLike
+from .base import POLICY_STREAM, RngLike, obs_noise_rngs
 
 __all__ = ["GroupedPolicy", "LearnedPolicy", "policy_inputs"]
 
@@ -57,12 +57,6 @@ def policy_inputs(sim: BatchedAirspace, obs: ObsSpec, device: str | torch.device
     return {"obs": as_t(layout.gather(obs.compute(sim, rng=rng))), "mask": as_t(layout.valid),
             "adj_all": as_t(a_all), "adj_c1": as_t(a_c1), "adj_c2": as_t(a_c2),
             "action_mask": as_t(layout.gather(sim.action_mask())), "slots": as_t(layout.slots)}
-
-
-def _obs_noise_rngs(seeds: Sequence[int]) -> list[np.random.Generator]:
-    """One observation-noise generator per run of ``seeds`` (module docstring)."""
-    return [np.random.default_rng(np.random.SeedSequence([int(s), POLICY_STREAM, 3]))
-            for s in seeds]
 
 
 def _generator(seed: int, tag: int) -> torch.Generator:
@@ -108,7 +102,7 @@ class LearnedPolicy:
     def reset(self, sim: BatchedAirspace, seeds: Sequence[int]) -> None:
         self._gens = [_generator(s, self.tag) for s in seeds]
         if self._own_obs_rng and self.obs.noisy:
-            self.obs_rng = _obs_noise_rngs(seeds)
+            self.obs_rng = obs_noise_rngs(seeds)
 
     def act_inputs(self, inputs: dict[str, torch.Tensor], rows: np.ndarray,
                    gens: Sequence[torch.Generator] | None, n_slots: int) -> np.ndarray:
@@ -174,7 +168,7 @@ class GroupedPolicy:
             if isinstance(p, LearnedPolicy):
                 self._gens[k] = [_generator(seeds[r], p.tag) for r in rows]
                 if p._own_obs_rng and p.obs.noisy:      # it observes the whole batch
-                    p.obs_rng = _obs_noise_rngs(seeds)
+                    p.obs_rng = obs_noise_rngs(seeds)
             else:
                 p.reset(sim, seeds)
 

@@ -61,12 +61,13 @@ from marl_atc.sim.kinematics import (
     pair_delta,
     velocity_3d,
 )
+from marl_atc.sim.observation import SurveillanceNoise, SurveillancePicture, draw_surveillance
 
-from .base import RngLike
+from .base import RngLike, obs_noise_rngs
 from .simple import sim_nominal_actions
 
 __all__ = ["MVP_MODES", "MVPConfig", "MVPPolicy", "conflict_matrix", "detect_conflicts",
-           "mvp_velocity_change", "nearest_action"]
+           "mvp_velocity_change", "nearest_action", "seen_pairs"]
 
 MVP_MODES = ("both", "horizontal", "vertical")
 #: How a level pair (Δz = 0, no vertical relative speed) picks who climbs: ``"slot"`` (the lower
@@ -127,12 +128,20 @@ class PairGeometry:
     tcpa: np.ndarray
     tlos: np.ndarray
     conflict: np.ndarray
+    #: True when the K pairs are *ordered* (own i, intruder j), each as i observes it (the
+    #: surveillance picture: j's broadcast state against i's own); then (j, i) is a pair of
+    #: its own, with its own numbers, and :meth:`oriented` is not needed.
+    ordered: bool = False
 
     def select(self, mask: np.ndarray) -> PairGeometry:
-        return PairGeometry(**{k: getattr(self, k)[mask] for k in self.__dataclass_fields__})
+        return PairGeometry(**{k: getattr(self, k)[mask] for k in self.__dataclass_fields__
+                               if k != "ordered"}, ordered=self.ordered)
 
     def oriented(self) -> PairGeometry:
-        """Both orientations: the K pairs as (own i, intruder j) followed by (own j, intruder i)."""
+        """Both orientations: the K pairs as (own i, intruder j) followed by (own j, intruder i);
+        ordered pairs are returned as they are."""
+        if self.ordered:
+            return self
         cat = np.concatenate
         return PairGeometry(b=cat([self.b, self.b]), i=cat([self.i, self.j]),
                             j=cat([self.j, self.i]), dx=cat([self.dx, -self.dx]),
@@ -156,21 +165,47 @@ def present_pairs(sim: BatchedAirspace) -> tuple[np.ndarray, np.ndarray, np.ndar
     return np.nonzero(sim.present[:, :, None] & sim.present[:, None, :] & upper)
 
 
+def seen_pairs(sim: BatchedAirspace, picture: SurveillancePicture
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(b, i, j)`` of every *ordered* pair i ≠ j of present aircraft in which i receives j's
+    broadcast (``picture.dropped[b, i, j]`` False)."""
+    seen = sim.present[:, :, None] & sim.present[:, None, :]
+    np.einsum("bii->bi", seen)[...] = False
+    if picture.dropped is not None:
+        seen &= ~picture.dropped
+    return np.nonzero(seen)
+
+
 def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S,
-                     inside_only: bool = False) -> PairGeometry:
+                     inside_only: bool = False, picture: SurveillancePicture | None = None
+                     ) -> PairGeometry:
     """BlueSky-style state-based conflict detection over all present pairs (module docstring).
 
     ``inside_only``: a conflict also needs its predicted loss of separation to begin before
     either aircraft, flying straight on, crosses the sector's circle (``MVPConfig.inside_only``).
 
+    ``picture`` (optional): surveillance noise drawn for this state
+    (:func:`~marl_atc.sim.observation.draw_surveillance`).  Each aircraft then sees its
+    intruders as the noisy observation does: its own state exact, the intruder's as broadcast
+    (true + ``picture.error``), and not at all where it misses the broadcast; the pairs are
+    ordered (``PairGeometry.ordered``), one per observer.  None: the truth, unordered pairs.
+
     Vectorised over the K present pairs (not the M² slot pairs)."""
     air = sim.config.airspace
     r, hh = air.c2_radius_m, air.c2_half_height_m
     vx, vy, vz = velocities(sim)
-    b, i, j = present_pairs(sim)
-    own, other = (b, i), (b, j)
-    dx, dy, dz = (pair_delta(q, own, other) for q in (sim.x_m, sim.y_m, sim.z_m))
-    dvx, dvy, dvz = (pair_delta(q, own, other) for q in (vx, vy, vz))
+    true = (sim.x_m, sim.y_m, sim.z_m, vx, vy, vz)
+    if picture is None:
+        b, i, j = present_pairs(sim)
+        own, other = (b, i), (b, j)
+        dx, dy, dz, dvx, dvy, dvz = (pair_delta(q, own, other) for q in true)
+        seen = true
+    else:
+        b, i, j = seen_pairs(sim, picture)
+        # the broadcast state of every aircraft; the own side of each pair stays exact
+        seen = tuple(q + picture.error[..., c] for c, q in enumerate(true))
+        dx, dy, dz, dvx, dvy, dvz = (q_seen[b, j] - q[b, i]
+                                     for q_seen, q in zip(seen, true, strict=True))
     # Horizontal interval: BlueSky's t_cpa is not clipped (a CPA in the past is negative), and
     # the squared miss distance comes from |d|² − t_cpa²·|v_r|².
     tcpa, vr2 = horizontal_tcpa(dx, dy, dvx, dvy, _MIN_REL_SPEED_SQ)
@@ -194,9 +229,11 @@ def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S,
     conflict = hor & ver & (tin <= tout) & (tout > 0.0) & (tin < lookahead_s)
     if inside_only:
         t_exit = circle_exit_time_s(sim.x_m, sim.y_m, vx, vy, air.radius_m)
-        conflict &= tin < np.minimum(t_exit[own], t_exit[other])
+        t_exit_seen = t_exit if picture is None else circle_exit_time_s(
+            seen[0], seen[1], seen[3], seen[4], air.radius_m)
+        conflict &= tin < np.minimum(t_exit[b, i], t_exit_seen[b, j])
     return PairGeometry(b=b, i=i, j=j, dx=dx, dy=dy, dz=dz, dvx=dvx, dvy=dvy, dvz=dvz,
-                        tcpa=tcpa, tlos=tin, conflict=conflict)
+                        tcpa=tcpa, tlos=tin, conflict=conflict, ordered=picture is not None)
 
 
 def conflict_matrix(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S) -> np.ndarray:
@@ -312,6 +349,13 @@ class MVPPolicy:
             self.name = "mvp_inside"
         self._reso: np.ndarray | None = None
         self._ids: np.ndarray | None = None
+        #: What the resolver sees of the other aircraft: None (the truth, the default) or a
+        #: :class:`~marl_atc.sim.observation.SurveillanceNoise`, drawn each step from the
+        #: per-run generators that :meth:`reset` derives from the evaluation seeds (the
+        #: learned policies' observation-noise stream; :mod:`.surveillance`).
+        self.surveillance: SurveillanceNoise | None = None
+        self._noise_rngs: list[np.random.Generator] | None = None
+        self._picture: SurveillancePicture | None = None
         #: After :meth:`act`: ``[B, M]`` aircraft with a current conflict (MVP action) and
         #: aircraft holding their commands until past CPA (action 0); the safety filter of
         #: :mod:`marl_atc.baselines.hybrid` reads them.
@@ -321,6 +365,17 @@ class MVPPolicy:
     def reset(self, sim: BatchedAirspace, seeds: Sequence[int] | None = None) -> None:
         self._reso = np.zeros((sim.n_airspaces, sim.n_slots, sim.n_slots), bool)
         self._ids = sim.agent_id.copy()
+        if seeds is not None and self.surveillance is not None:
+            self._noise_rngs = obs_noise_rngs(seeds)
+
+    def _draw_picture(self, sim: BatchedAirspace) -> SurveillancePicture | None:
+        """This step's surveillance picture, None without surveillance noise."""
+        if self.surveillance is None:
+            return None
+        if self._noise_rngs is None or len(self._noise_rngs) != sim.n_airspaces:
+            # no reset with seeds: a fixed default stream keeps results reproducible
+            self._noise_rngs = obs_noise_rngs(range(sim.n_airspaces))
+        return draw_surveillance(sim.present, self.surveillance, self._noise_rngs)
 
     def _sync_state(self, sim: BatchedAirspace) -> np.ndarray:
         """The per-pair "in resolution" flags, aligned with the sim's current slots."""
@@ -353,11 +408,15 @@ class MVPPolicy:
         return reso.any(axis=2) & ~in_conflict
 
     def act(self, sim: BatchedAirspace, rng: RngLike = None) -> np.ndarray:
-        geo = detect_conflicts(sim, self.config.lookahead_s, self.config.inside_only)
+        # one picture per step, read by the detection and (MVPHoldPolicy) the hold rule alike
+        self._picture = self._draw_picture(sim)
+        geo = detect_conflicts(sim, self.config.lookahead_s, self.config.inside_only,
+                               self._picture)
         c = geo.conflict
         in_conflict = np.zeros((sim.n_airspaces, sim.n_slots), bool)
         in_conflict[geo.b[c], geo.i[c]] = True
-        in_conflict[geo.b[c], geo.j[c]] = True
+        if not geo.ordered:     # an unordered pair is a conflict of both its aircraft
+            in_conflict[geo.b[c], geo.j[c]] = True
         holding = self._holding(sim, geo, in_conflict)
         self.last_in_conflict, self.last_holding = in_conflict, holding
         actions = sim_nominal_actions(sim)

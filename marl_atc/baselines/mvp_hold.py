@@ -38,7 +38,7 @@ import dataclasses
 import numpy as np
 
 from marl_atc.sim.core import BatchedAirspace
-from marl_atc.sim.observation import CPA_MISS_CLIP, summary_features
+from marl_atc.sim.observation import CPA_MISS_CLIP, SurveillancePicture, summary_features
 
 from .mvp import MVPConfig, MVPPolicy, PairGeometry
 
@@ -49,9 +49,10 @@ __all__ = ["DEFAULT_HOLD_FACTOR", "HOLD_RULES", "MVPHoldPolicy", "geometric_hold
 DEFAULT_HOLD_FACTOR = 1.5
 
 
-def _summary(sim: BatchedAirspace, lookahead_s: float, name: str) -> np.ndarray:
+def _summary(sim: BatchedAirspace, lookahead_s: float, name: str,
+             picture: SurveillancePicture | None) -> np.ndarray:
     # the one column a rule reads: the other summaries' CPA blocks are not computed
-    return summary_features(sim, sim.config.airspace, lookahead_s, (name,))[..., 0]
+    return summary_features(sim, sim.config.airspace, lookahead_s, (name,), picture)[..., 0]
 
 
 def _check_scale(scale: float) -> None:
@@ -62,32 +63,35 @@ def _check_scale(scale: float) -> None:
                          f"(hold_factor x margin), got {scale!r}")
 
 
-def geometric_hold(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndarray:
+def geometric_hold(sim: BatchedAirspace, scale: float, lookahead_s: float,
+                   picture: SurveillancePicture | None = None) -> np.ndarray:
     """``[B, M]`` bool: present aircraft with a present, converging intruder (horizontal CPA
     time within ``(0, lookahead_s]``) whose horizontal miss there is below ``scale`` C2 radii.
 
     Read off the own summary ``converging_miss_h`` (``observation.summary_features``), so the
     rule is literally a function of what a policy with ``obs.summary`` observes."""
     _check_scale(scale)
-    return sim.present & (_summary(sim, lookahead_s, "converging_miss_h") < scale)
+    return sim.present & (_summary(sim, lookahead_s, "converging_miss_h", picture) < scale)
 
 
-def goal_hold(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndarray:
+def goal_hold(sim: BatchedAirspace, scale: float, lookahead_s: float,
+              picture: SurveillancePicture | None = None) -> np.ndarray:
     """``[B, M]`` bool: present aircraft for which returning to the goal now (the closest
     approach of ``observation.goal_cpa_blocks``) brings a present intruder within ``scale``
     C2 radii horizontally and ``scale`` C2 half-heights vertically.
 
     Read off the own summary ``home_closeness`` (``observation.summary_features``)."""
     _check_scale(scale)
-    return sim.present & (_summary(sim, lookahead_s, "home_closeness") < scale)
+    return sim.present & (_summary(sim, lookahead_s, "home_closeness", picture) < scale)
 
 
-def goal_hold_in_sector(sim: BatchedAirspace, scale: float, lookahead_s: float) -> np.ndarray:
+def goal_hold_in_sector(sim: BatchedAirspace, scale: float, lookahead_s: float,
+                        picture: SurveillancePicture | None = None) -> np.ndarray:
     """:func:`goal_hold` over the intruders whose goal CPA comes before the aircraft, flying its
     goal, would leave the sector (the rule column ``home_closeness_in_sector`` of
     ``observation.summary_features``)."""
     _check_scale(scale)
-    return sim.present & (_summary(sim, lookahead_s, "home_closeness_in_sector") < scale)
+    return sim.present & (_summary(sim, lookahead_s, "home_closeness_in_sector", picture) < scale)
 
 
 #: Hold rule → (its function, the policy's base name); one table, so a rule cannot lack either.
@@ -132,4 +136,6 @@ class MVPHoldPolicy(MVPPolicy):
     def _holding(self, sim: BatchedAirspace, geo: PairGeometry, in_conflict: np.ndarray
                  ) -> np.ndarray:
         scale = self.hold_factor * self.config.margin
-        return _RULES[self.rule][0](sim, scale, self.config.lookahead_s) & ~in_conflict
+        # the step's surveillance picture (MVPPolicy.act drew it), None for the truth
+        return _RULES[self.rule][0](sim, scale, self.config.lookahead_s, self._picture) \
+            & ~in_conflict

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from marl_atc.baselines.mvp import MVPConfig
 from marl_atc.baselines.planner import PlannerConfig
 from marl_atc.baselines.registry import BASELINES
+from marl_atc.baselines.surveillance import SurveillanceConfig
 from marl_atc.sim.config import WorldConfig
 
 __all__ = ["LEARNED_DENSITY_MODES", "TRAFFIC_PRESETS", "EvalConfig", "register_configs"]
@@ -36,6 +37,9 @@ class EvalConfig:
     named ``"<method>+MVP filter (hybrid)"`` (``mvp.*`` configures the filter).  ``world.*``
     (:class:`~marl_atc.sim.config.WorldConfig`: command latency, non-compliance, wind) is the
     world every method's day flies in, the DEP twin's included (default: the ideal one).
+    ``surveillance.*`` (:class:`~marl_atc.baselines.surveillance.SurveillanceConfig`: position,
+    altitude and velocity noise, dropout) is what every controller sees of the other aircraft,
+    learned and rules alike (default: the truth; not defined for the planner).
     """
 
     sweep_dir: str | None = None
@@ -66,6 +70,8 @@ class EvalConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     # The world the evaluation day flies in (SimConfig.world; all options off by default).
     world: WorldConfig = field(default_factory=WorldConfig)
+    # What every controller sees of the others (baselines/surveillance.py; all 0 = the truth).
+    surveillance: SurveillanceConfig = field(default_factory=SurveillanceConfig)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -107,6 +113,11 @@ class EvalConfig:
         self.mvp.validate()
         self.planner.validate()
         self.world.validate()
+        self.surveillance.validate()
+        if not self.surveillance.exact and "planner" in self.baselines:
+            raise ValueError("surveillance noise is not defined for the planner (its look-ahead "
+                             "flies copies of the true airspace): drop it from baselines or "
+                             "leave surveillance.* at 0")
 
 
 def register_configs() -> None:

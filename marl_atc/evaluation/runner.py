@@ -32,6 +32,7 @@ import numpy as np
 from marl_atc.baselines.hybrid import HybridPolicy, hybrid_method_name
 from marl_atc.baselines.learned import GroupedPolicy, LearnedPolicy
 from marl_atc.baselines.registry import BASELINES, load_learned_policy
+from marl_atc.baselines.surveillance import with_surveillance
 from marl_atc.sim.config import AirspaceConfig, WorldConfig
 from marl_atc.sim.core import OUTCOME_CRASH
 
@@ -222,6 +223,7 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
                 policy = HybridPolicy(policy, cfg.mvp, name=cell.method)
             air_seeds = seeds * c
             ck_labels = [str(ck.path) for ck in cell.checkpoints for _ in seeds]
+        with_surveillance(policy, cfg.surveillance)
         plot_this = cfg.plots and cell.density == float(cfg.densities[0])
         track = TrackLog(rows=[0], t0_s=t_win[0], t1_s=t_win[1]) if plot_this else None
         if cell.baseline != cfg.dep_twin and twins.missing(cell.density, seeds):
@@ -256,6 +258,9 @@ def run_evaluation(cfg: EvalConfig, log: Callable[[str], None] = print) -> Path:
     if not cfg.world.ideal:
         meta["world"] = ", ".join(f"{k}={v}" for k, v in vars(cfg.world).items()
                                   if v != getattr(WorldConfig(), k))
+    if not cfg.surveillance.exact:
+        meta["surveillance (every controller)"] = ", ".join(
+            f"{k}={v}" for k, v in vars(cfg.surveillance).items() if v)
     out.mkdir(parents=True, exist_ok=True)
     report.atomic_write_text(out / "runs.csv", report.runs_csv(rows))
     report.atomic_write_text(out / "summary.csv", report.summary_csv(summary))

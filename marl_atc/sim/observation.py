@@ -389,15 +389,23 @@ def dense_summary_features(sim, air: AirspaceConfig, blocks: PairBlocks,
 
 
 def summary_features(sim, air: AirspaceConfig, lookahead_s: float = CPA_LOOKAHEAD_S,
-                     names: tuple[str, ...] = SUMMARY_FEATURES) -> np.ndarray:
+                     names: tuple[str, ...] = SUMMARY_FEATURES,
+                     picture: SurveillancePicture | None = None) -> np.ndarray:
     """``[B, M, len(names)]`` own summaries over all present intruders (module docstring; zeros
     in empty slots; default all 3), computed on the present aircraft only (as
-    :func:`intruder_features`)."""
+    :func:`intruder_features`).  ``picture`` (optional): the surveillance noise drawn for this
+    state; the summaries are then those of the observed picture (:class:`ObservedPairs`, as in
+    a noisy observation).  None: the truth."""
     out = np.zeros(sim.present.shape + (len(names),))
     for group in present_groups(sim.present):
         view = PresentView(sim, group)
-        group.scatter_into(out, dense_summary_features(view, air,
-                                                       PairBlocks(view, air, lookahead_s), names))
+        if picture is None:
+            blocks = PairBlocks(view, air, lookahead_s)
+        else:
+            blocks = ObservedPairs(view, air, lookahead_s, group.gather(picture.error),
+                                   None if picture.dropped is None
+                                   else group.gather_pairs(picture.dropped))
+        group.scatter_into(out, dense_summary_features(view, air, blocks, names))
     return out
 
 
