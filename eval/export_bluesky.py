@@ -49,9 +49,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     area.add_argument("--delete-area", action="store_true",
                       help="define the sector as BlueSky deletion area, so BlueSky deletes an "
                            "aircraft once it leaves it (as our core does); off by default "
-                           "(aircraft fly on after leaving the sector) because BlueSky 1.1.1's "
-                           "AREA plugin fails on it with numpy 2.x unless BlueSky's settings "
-                           "say prefer_compiled = False")
+                           "(aircraft fly on after leaving the sector, as in the paper's "
+                           "comparison).  The area is a 360-sided polygon around the circle "
+                           "(docs/bluesky.md, 'The deletion area')")
     # The old opt-out, now the default; still accepted so that existing commands run.
     area.add_argument("--no-delete-area", action="store_true", help=argparse.SUPPRESS)
     return p.parse_args(argv)

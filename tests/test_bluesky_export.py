@@ -27,6 +27,7 @@ from marl_atc.evaluation.bluesky_export import (
     KT_MPS,
     LINE_RE,
     NM_M,
+    SECTOR_POLY_VERTICES,
     GeoReference,
     day_traffic,
     export_day,
@@ -174,15 +175,23 @@ def test_options_resolver_targets_reference(tmp_path):
                          actype="A320", dtlook_s=120.0)
     assert mvp[:2] == ["00:00:00.00>ASAS ON", "00:00:00.00>RESO MVP"]
     assert "00:00:00.00>DTLOOK 120.00" in mvp and not any(">AREA" in s for s in mvp)
-    # the opt-in deletion area: the sector circle (radius in nm) around the reference point
-    area = scenario_lines(day, ref=GeoReference(52.0, 4.0), delete_at_exit=True)
+    # the opt-in deletion area: the sector circle's circumscribed polygon around the reference
+    ref = GeoReference(52.0, 4.0)
+    area = scenario_lines(day, ref=ref, delete_at_exit=True)
     k = area.index("00:00:00.00>AREA SECTOR")
-    circle = area[k - 1].split(">")[1].split(" ")[1].split(",")
-    assert area[k - 1].startswith("00:00:00.00>CIRCLE SECTOR,52.0000000,4.0000000,")
-    assert abs(float(circle[3]) * NM_M - day.config.airspace.radius_m) < 1e-3
+    assert area[k - 1].startswith("00:00:00.00>POLY SECTOR,")
+    coords = np.array(area[k - 1].split(" ", 1)[1].split(",")[1:], float).reshape(-1, 2)
+    assert coords.shape == (SECTOR_POLY_VERTICES, 2)
+    x, y = ref.to_xy(coords[:, 0], coords[:, 1])
+    radius = day.config.airspace.radius_m
+    # plain reference: the vertex radius R / cos(pi / n), and every edge's midpoint (its point
+    # nearest the centre) at least R from the centre, at most 6 m beyond it (7 decimals ~ 1 cm)
+    assert np.allclose(np.hypot(x, y), radius / np.cos(np.pi / SECTOR_POLY_VERTICES), atol=0.05)
+    mid = np.hypot(0.5 * (x + np.roll(x, -1)), 0.5 * (y + np.roll(y, -1)))
+    assert mid.min() > radius - 0.05 and mid.max() < radius + 6.0
     assert area[k + 1] == "00:00:00.00>PAN 52.0000000,4.0000000"
-    assert [s for s in area if "CIRCLE" not in s and "AREA" not in s] == \
-        scenario_lines(day, ref=GeoReference(52.0, 4.0))
+    assert [s for s in area if ">POLY " not in s and ">AREA " not in s] == \
+        scenario_lines(day, ref=ref)
     assert "00:00:00.00>PAN 52.0000000,4.0000000" in mvp
     cre = [s for s in mvp if ">CRE " in s]
     assert len(cre) == day.table.shape[0] and all(",A320," in s for s in cre)
@@ -252,7 +261,9 @@ BLUESKY_DRIVER = textwrap.dedent("""
         prev = now
     print("RESULT " + json.dumps({"los": events, "created": len(created), "peak": peak,
                                   "simt": bs.sim.simt, "rpz_m": float(bs.traf.cd.rpz_def),
-                                  "hpz_m": float(bs.traf.cd.hpz_def)}))
+                                  "hpz_m": float(bs.traf.cd.hpz_def),
+                                  "final_latlon": [[float(a), float(o)] for a, o in
+                                                   zip(bs.traf.lat, bs.traf.lon)]}))
 """)
 
 
@@ -314,3 +325,36 @@ def test_bluesky_los_count_matches_noop(tmp_path):
           f"peak BlueSky traffic {out['peak']}")
     assert not missing
     assert abs(len(comparable) - run.los_events) <= max(2, 0.1 * run.los_events)
+
+
+@pytest.mark.slow
+def test_bluesky_deletion_area_flies_under_default_settings(tmp_path):
+    """The opt-in deletion area (a polygon) flies under BlueSky's default settings, compiled
+    geo functions included (a CIRCLE area stopped BlueSky 1.1.1 with a kwikdist SystemError
+    under numpy 2.x): BlueSky deletes the aircraft that left the sector and keeps the others,
+    every one of which is inside it."""
+    exe = bluesky_python()
+    if exe is None:
+        pytest.skip("bluesky-simulator not installed (set MARL_ATC_BLUESKY_PYTHON to an "
+                    "interpreter that has it)")
+    scn = tmp_path / "area.scn"
+    ref = GeoReference(0.0, 0.0)
+    day = export_day(scn, density=1.0, seed=0, duration_s=900.0, targets=False, ref=ref,
+                     delete_at_exit=True)
+    driver = tmp_path / "driver.py"
+    driver.write_text(BLUESKY_DRIVER)
+    # 25 minutes: the first aircraft have crossed (<= 300 km at ~230 m/s), the last have not
+    proc = subprocess.run([exe, str(driver), str(scn), "1500", "1.0", str(tmp_path / "bs")],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert "kwikdist" not in proc.stdout + proc.stderr
+    out = json.loads(next(s for s in proc.stdout.splitlines()
+                          if s.startswith("RESULT "))[len("RESULT "):])
+    assert out["simt"] >= 1500.0 - 1e-6 and out["created"] == day.table.shape[0]
+    final = np.array(out["final_latlon"]).reshape(-1, 2)
+    x, y = ref.to_xy(final[:, 0], final[:, 1])
+    # deleted within one 1 s step (< 260 m of flight) of leaving the polygon (< 6 m outside)
+    assert np.all(np.hypot(x, y) <= day.config.airspace.radius_m + 300.0)
+    print(f"\ndeletion area: {out['created']} aircraft created, {final.shape[0]} left after "
+          f"{out['simt']:.0f} s")
+    assert 0 < final.shape[0] < out["created"]

@@ -32,13 +32,20 @@ exit), so a comparison of the two simulators counts BlueSky's events up to each 
 from ours.
 
 Deletion area (opt-in, ``delete_at_exit=True``, ``eval/export_bluesky.py --delete-area``): two
-more header lines after ``DTLOOK``, ``CIRCLE SECTOR,<lat0>,<lon0>,<R nm>`` and ``AREA SECTOR``,
-make BlueSky's AREA plugin delete each aircraft once it leaves the sector, as our core does.
-It is not the default because it stops BlueSky 1.1.1 under numpy 2.x at its first step with
-BlueSky's default settings: the plugin's call of the compiled ``kwikdist`` fails ("returned a
-result with an exception set"; checked with numpy 2.4).  It works with ``prefer_compiled =
-False`` in BlueSky's ``settings.cfg`` (its Python geo functions) or with numpy 1.x.  The default
-export flies under BlueSky's default settings (``tests/test_bluesky_export.py``, slow).
+more header lines after ``DTLOOK``, ``POLY SECTOR,<lat,lon of 360 vertices>`` and ``AREA
+SECTOR``, make BlueSky's AREA plugin delete each aircraft once it leaves the sector, as our core
+does.  The polygon is the sector circle's circumscribed 360-gon in our projection (vertices at
+``R / cos 0.5°``), so an aircraft is deleted at most 6 m beyond our exit radius and never before
+it.  Why not ``CIRCLE SECTOR,<lat0>,<lon0>,<R nm>``: BlueSky 1.1.1 tests "inside a circle" with
+``kwikdist(centre_lat, centre_lon, lat_array, lon_array)``, and its compiled ``kwikdist`` (the
+default, ``prefer_compiled = True``) handles only a first point given as arrays or all four as
+scalars: with scalar first arguments it converts the aircraft arrays with ``PyFloat_AsDouble``,
+which numpy 2.x refuses for any array of one dimension (numpy 1.x accepted a one-element array,
+so a single aircraft flew), and it returns with that error set, so BlueSky stopped at the
+AREA plugin's first update with ``SystemError: <built-in function kwikdist> returned a result
+with an exception set``.  A polygon is tested with matplotlib's ``Path.contains_points``, no
+``kwikdist``, so the deletion area flies under BlueSky's default settings
+(``tests/test_bluesky_export.py``, slow).  It stays opt-in so that the default file is unchanged.
 
 Units and conventions (documented choices):
 
@@ -83,8 +90,9 @@ from .config import TRAFFIC_PRESETS
 from .protocol import DAY_S, day_config
 
 __all__ = ["ACID_DIGITS", "EARTH_RADIUS_M", "FT_M", "KNOWN_COMMANDS", "KT_MPS", "LINE_RE", "NM_M",
-           "RESOLVERS", "DayTraffic", "GeoReference", "aircraft_id", "day_traffic", "export_day",
-           "format_time", "scenario_lines", "tas_to_cas", "write_scenario"]
+           "RESOLVERS", "SECTOR_POLY_VERTICES", "DayTraffic", "GeoReference", "aircraft_id",
+           "day_traffic", "export_day", "format_time", "scenario_lines", "sector_polygon",
+           "tas_to_cas", "write_scenario"]
 
 FT_M = 0.3048                 # metres per foot
 NM_M = 1852.0                 # metres per nautical mile
@@ -98,11 +106,13 @@ RESOLVERS = {
     "off": ("ASAS OFF", "RESO OFF"),   # no conflict detection at all
 }
 #: Every command a written file uses.
-KNOWN_COMMANDS = ("ASAS", "RESO", "ZONER", "ZONEDH", "DTLOOK", "CIRCLE", "AREA", "PAN", "CRE",
+KNOWN_COMMANDS = ("ASAS", "RESO", "ZONER", "ZONEDH", "DTLOOK", "POLY", "AREA", "PAN", "CRE",
                   "ALT", "SPD", "HDG")
 #: One scenario line: ``HH:MM:SS.hh>COMMAND args``.
 LINE_RE = re.compile(r"^(\d{2,}):([0-5]\d):([0-5]\d\.\d{2})>([A-Z]+)(?: (\S.*))?$")
 SECTOR_AREA = "SECTOR"
+#: Vertices of the deletion area's polygon (the sector circle's circumscribed polygon).
+SECTOR_POLY_VERTICES = 360
 #: Digits of an aircraft id (``AC00042``; more when a day has more aircraft).
 ACID_DIGITS = 5
 
@@ -239,13 +249,25 @@ def _num(value: float, digits: int) -> str:
     return "0." + "0" * digits if text == "-0." + "0" * digits else text
 
 
+def sector_polygon(radius_m: float, ref: GeoReference,
+                   n_vertices: int = SECTOR_POLY_VERTICES) -> tuple[np.ndarray, np.ndarray]:
+    """``(lat, lon)`` degrees ``[n_vertices]`` of the polygon circumscribing the sector circle
+    of ``radius_m`` around ``ref`` in its projection: vertices at ``radius_m / cos(π / n)``,
+    the first due north, clockwise, so every point of the circle lies inside it."""
+    if n_vertices < 3:
+        raise ValueError(f"a polygon needs at least 3 vertices, got {n_vertices}")
+    bearing = np.radians(np.arange(n_vertices) * 360.0 / n_vertices)
+    r = radius_m / math.cos(math.pi / n_vertices)
+    return ref.to_latlon(r * np.sin(bearing), r * np.cos(bearing))
+
+
 def scenario_lines(day: DayTraffic, resolver: str = "none", targets: bool = True,
                    ref: GeoReference | None = None, actype: str = "B744",
                    dtlook_s: float = CPA_LOOKAHEAD_S, delete_at_exit: bool = False) -> list[str]:
     """The scenario's lines (no newlines): header at 00:00:00.00, then per aircraft, at its
     entry time, ``CRE`` followed (``targets``) by ``ALT``/``SPD``/``HDG`` to its desired
-    state.  ``delete_at_exit`` adds the sector deletion area (module docstring: it fails on
-    BlueSky 1.1.1 with numpy 2.x)."""
+    state.  ``delete_at_exit`` adds the sector deletion area (module docstring: a polygon, as
+    BlueSky 1.1.1's compiled geo functions fail on a ``CIRCLE`` area under numpy 2.x)."""
     if resolver not in RESOLVERS:
         raise ValueError(f"resolver must be one of {sorted(RESOLVERS)}, got {resolver!r}")
     if not re.fullmatch(r"[A-Z0-9]{2,8}", actype):
@@ -262,8 +284,9 @@ def scenario_lines(day: DayTraffic, resolver: str = "none", targets: bool = True
               f"ZONEDH {_num(air.c2_half_height_m / FT_M, 6)}",
               f"DTLOOK {_num(dtlook_s, 2)}"]
     if delete_at_exit:
-        header += [f"CIRCLE {SECTOR_AREA},{lat0},{lon0},{_num(air.radius_m / NM_M, 6)}",
-                   f"AREA {SECTOR_AREA}"]
+        lat_v, lon_v = sector_polygon(air.radius_m, ref)
+        coords = ",".join(f"{_num(a, 7)},{_num(o, 7)}" for a, o in zip(lat_v, lon_v, strict=True))
+        header += [f"POLY {SECTOR_AREA},{coords}", f"AREA {SECTOR_AREA}"]
     header.append(f"PAN {lat0},{lon0}")
     lines = [f"{t0}>{cmd}" for cmd in header]
 
