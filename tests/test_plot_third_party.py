@@ -38,3 +38,24 @@ def test_a_run_without_a_curve_is_refused_and_nothing_is_written(tmp_path):
     path.write_text("{not json")
     proc = run(path, "--out", out)
     assert proc.returncode == 2 and "cannot read" in proc.stderr and not out.exists()
+
+
+def test_plots_a_torchrl_or_skrl_run_under_its_learner_name(tmp_path):
+    """``train/torchrl_mappo.py`` and ``train/skrl_ippo.py`` name their learner in
+    ``learner`` (they have no ``--algo``): the plot takes it as the curve's label."""
+    point = {"solved_pct": 50.0, "los_per_h": 10.0, "return": 100.0}
+    metrics = {"args": {"policy": "mlp"}, "learner": "torchrl_ippo_mlp", "evaluation": {
+        "seeds": [1000], "methods": {"random": point},
+        "curve": [{"iteration": 0, **point}, {"iteration": 5, **point}]}}
+    path = tmp_path / "metrics.json"
+    path.write_text(json.dumps(metrics))
+    out = tmp_path / "curve.png"
+    proc = run(path, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    sys.path.insert(0, str(SCRIPT.parent))
+    try:
+        import plot_third_party
+    finally:
+        sys.path.remove(str(SCRIPT.parent))
+    assert plot_third_party.load_curve(path)[3] == "torchrl_ippo_mlp"

@@ -1,6 +1,6 @@
 """Third-party MARL libraries on the PettingZoo env: RLlib's multi-agent PPO (``[rllib]`` extra)
-on the dynamic env; TorchRL's multi-agent PPO and Stable-Baselines3 PPO through SuperSuit
-(``[sb3]`` extra) on the fixed-agent view.
+on the dynamic env; TorchRL's multi-agent PPO, Stable-Baselines3 PPO through SuperSuit
+(``[sb3]`` extra) and skrl's IPPO (``[skrl]`` extra) on the fixed-agent view.
 
 Each library's test skips where it is not installed.  The env's aircraft enter and leave
 mid-episode; RLlib sees it through ``marl_atc.env.rllib.RLlibAirspaceEnv``, TorchRL and SB3
@@ -10,6 +10,7 @@ through ``marl_atc.parallel_env(..., fixed_agents=True)``.  Run the slow ones wi
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -154,7 +155,57 @@ def test_sb3_ppo_through_supersuit_learns_on_the_fixed_agent_view(tmp_path):
     assert rows[-1]["entropy_loss"] > rows[1]["entropy_loss"]   # -entropy: the policy sharpens
 
 
-@pytest.mark.parametrize("script", ["torchrl_mappo.py", "sb3_ppo.py"])
+def test_torchrl_return_scale_divides_by_the_running_return_spread():
+    """``--normalize-reward``'s ``ReturnScale``: rewards divided by the spread of the occupied
+    slots' discounted returns (not centred), each slot's return restarting after its reset."""
+    torch = pytest.importorskip("torch")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("torchrl_mappo_under_test",
+                                                  ROOT / "train" / "torchrl_mappo.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    scale = script.ReturnScale(gamma=0.5, n_slots=2)
+    reward = torch.tensor([[1.0, 7.0], [1.0, 7.0], [1.0, 7.0]])
+    active = torch.tensor([[True, False], [True, False], [True, True]])
+    reset = torch.tensor([[False, False], [True, False], [False, False]])
+    out = scale(reward, active, reset)
+    # slot 0: returns 1, 1.5 (then reset), 1; slot 1 counted only at t=2: 7 + 3.5 + 1.75
+    seen = torch.tensor([1.0, 1.5, 1.0, 12.25], dtype=torch.float64)
+    var = seen.var(unbiased=False).item()
+    assert scale.var == pytest.approx(var, rel=1e-3)
+    torch.testing.assert_close(out, reward / var ** 0.5, rtol=1e-3, atol=0)
+
+
+@pytest.mark.slow
+def test_skrl_ippo_learns_on_the_fixed_agent_view(tmp_path):
+    """``train/skrl_ippo.py`` as a user runs it: skrl's IPPO (``wrap_env(env, "pettingzoo")``,
+    ``CategoricalMixin`` policy, ``RandomMemory``) on the fixed-agent view, one policy shared
+    by both slots.  Beyond the shared checks, the greedy policy's return on the held-out days
+    (the scenario under 3 seeds of observation noise) ends well above the untrained policy's
+    and above doing nothing and acting at random on the same days.  Seen (seed 0, skrl 2.1.1):
+    untrained -2.41, trained 2.24, no action 0.62, random 0.31 (nominal 26.8: far from
+    solved, but learning); 15-45 s on 2 busy cores."""
+    pytest.importorskip("skrl")
+    scenario = tmp_path / "off_goal.yaml"
+    scenario.write_text(OFF_GOAL_SCENARIO)
+    out = tmp_path / "run"
+    rows = _run_script("skrl_ippo.py", "--scenario", str(scenario), *FIXED_VIEW_ARGS,
+                       "--iterations", "20", "--rollouts", "48", "--mini-batches", "4",
+                       "--learning-epochs", "8", "--lmbda", "0.8", "--entropy-coef", "0",
+                       "--eval-days", "3", "--out", str(out), first=0)
+    assert len(rows) == 21
+    # --eval-every 0: the fixed episode is flown before training and after the last iteration
+    assert all(math.isnan(row["eval_return"]) for row in rows[1:-1])
+    _check_learns(rows, ("policy_loss", "value_loss"))
+    methods = json.loads((out / "metrics.json").read_text())["evaluation"]["methods"]
+    trained, untrained = methods["skrl_ippo_mlp"], methods["skrl_ippo_mlp (untrained)"]
+    assert trained["return"] > untrained["return"] + 2.0, methods
+    assert trained["return"] > max(methods["noop"]["return"], methods["random"]["return"]) + 0.5, \
+        methods
+
+
+@pytest.mark.parametrize("script", ["torchrl_mappo.py", "sb3_ppo.py", "skrl_ippo.py"])
 def test_fixed_view_scripts_help_and_bad_input(script):
     """``--help`` works without the extras; a bad flag value is a clear argparse error."""
     run = [sys.executable, str(ROOT / "train" / script)]

@@ -2,7 +2,8 @@
 
     python train/plot_third_party.py RUN_DIR/metrics.json --out results/third-party/sb3.png
 
-Reads the ``evaluation`` block that ``train/sb3_ppo.py --eval-every N --out DIR`` writes:
+Reads the ``evaluation`` block that ``train/sb3_ppo.py``, ``train/torchrl_mappo.py`` and
+``train/skrl_ippo.py`` write with ``--eval-every N --out DIR``:
 ``curve`` (the greedy policy on the held-out days at iteration 0, every N iterations and at the
 end) and ``methods`` (no action, random and MVP on those same days).  Three panels over the
 iterations: % potential conflicts solved, losses of separation per hour, and the return per
@@ -25,8 +26,9 @@ BASELINES = (("noop", "no action", ":"), ("random", "random", "--"), ("nominal",
 
 
 def load_curve(path: Path) -> tuple[list[dict], dict[str, dict], list[int], str]:
-    """``(curve, methods, seeds, algo)`` of a metrics.json; ``ValueError`` naming what is
-    missing when it has no held-out curve."""
+    """``(curve, methods, seeds, name)`` of a metrics.json (``name``: its ``learner``, else
+    SB3's ``args.algo``); ``ValueError`` naming what is missing when it has no held-out
+    curve."""
     try:
         metrics = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
@@ -36,8 +38,8 @@ def load_curve(path: Path) -> tuple[list[dict], dict[str, dict], list[int], str]
     if not curve:
         raise ValueError(f"{path} has no evaluation.curve (run with --eval-days > 0 and "
                          "--eval-every N)")
-    return curve, evaluation.get("methods", {}), evaluation.get("seeds", []), \
-        str(metrics.get("args", {}).get("algo", "learner"))
+    name = metrics.get("learner") or metrics.get("args", {}).get("algo", "learner")
+    return curve, evaluation.get("methods", {}), evaluation.get("seeds", []), str(name)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -63,26 +63,37 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import copy
 import json
 import math
 import random
 import time
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from marl_atc.atomic_io import atomic_write_text
-from marl_atc.env.train_scripts import (
+
+# score_policy is not used here: imported so that the tests (and users) keep reaching the
+# held-out evaluation through this module, where it used to live.
+from marl_atc.env.train_scripts import (  # noqa: F401
+    SlotPolicy,
     add_env_arguments,
+    add_eval_arguments,
     add_run_arguments,
+    check_eval_arguments,
     env_kwargs,
+    eval_seeds,
+    evaluate_baselines,
+    evaluation_config,
+    evaluation_json,
     fill_run_defaults,
+    format_evaluation,
     format_iteration,
     greedy_return,
     positive_int,
+    score_policy,
+    strict_json,
 )
 
 #: SB3 logger entries printed per iteration, under shorter names.
@@ -101,13 +112,6 @@ ALGO_DEFAULTS = {
     "maskable_ppo": {"n_steps": 256, "batch_size": 1024, "n_epochs": 10, "lr": 1e-3,
                      "ent_coef": 0.0, "gae_lambda": 0.5, "normalize_reward": True},
 }
-
-#: Baselines flown on the held-out days beside the learned policy (make_policy names).
-EVAL_BASELINES = ("noop", "random", "nominal", "mvp")
-
-#: The per-method entries of the held-out evaluation, in print order.
-EVAL_METRICS = ("solved_pct", "los_per_h", "return")
-
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows defaults, except ``None`` ones: those flags' help says what they default to."""
@@ -150,20 +154,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         "(VecNormalize, reward only)" + _per_algo("normalize_reward"))
     p.add_argument("--num-vec-envs", type=positive_int, default=1,
                    help="airspaces stepped side by side (in this process)")
-    p.add_argument("--eval-every", type=int, default=0,
-                   help="also fly the held-out days every this many iterations (the learning "
-                        "curve in metrics.json's 'curve'; 0: only before and after training)")
-    p.add_argument("--eval-days", type=int, default=5,
-                   help="held-out days (seeds --eval-seed onwards) flown before and after "
-                        "training beside the baselines; 0: none")
+    add_eval_arguments(p)
     p.add_argument("--out", type=Path, default=None,
                    help="write metrics.json, model.zip (and vecnormalize.pkl) here")
     add_run_arguments(p, seed_help="env and SB3 seed")
     args = fill_run_defaults(p.parse_args(argv))
-    if args.eval_days < 0:
-        p.error(f"--eval-days must be 0 or more, got {args.eval_days}")
-    if args.eval_every < 0:
-        p.error(f"--eval-every must be 0 or more, got {args.eval_every}")
+    check_eval_arguments(p, args)
     for key, value in ALGO_DEFAULTS[args.algo].items():
         if getattr(args, key) is None:
             setattr(args, key, value)
@@ -346,97 +342,20 @@ def greedy_actions(model, obs: np.ndarray, mask: np.ndarray, masked: bool) -> np
     return model.predict(obs, deterministic=True)[0]
 
 
-class SB3Policy:
-    """A trained SB3 model as a policy of the evaluation protocol (``marl_atc.baselines``'
-    interface: ``reset(sim, seeds)``, ``act(sim)``), acting on what the fixed-agent view shows
-    it: each live aircraft's observation (the task's, with its observation noise seeded per
-    day as the env seeds it) followed by ``active`` = 1, zeros for an empty slot, and the view's
-    mask (every action for a controllable aircraft, only no-op otherwise)."""
+class SB3Policy(SlotPolicy):
+    """A trained SB3 model as a policy of the evaluation protocol: :class:`SlotPolicy` with the
+    model's greedy actions (masked for ``masked``, i.e. MaskablePPO)."""
 
     def __init__(self, model, task_config, masked: bool, name: str):
-        from marl_atc.task import Task
+        self.model, self.masked = model, masked
 
-        self.model, self.masked, self.name = model, masked, name
-        self.task = Task(copy.deepcopy(task_config))
+        def act(obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+            # SB3 takes a flat batch of slot observations: [B, M, F + 1] -> [B * M, F + 1].
+            flat = greedy_actions(model, obs.reshape(-1, obs.shape[-1]),
+                                  mask.reshape(-1, mask.shape[-1]), masked)
+            return np.asarray(flat).reshape(obs.shape[:-1])
 
-    def reset(self, sim, seeds: Sequence[int]) -> None:
-        """Seed the observation noise of each day from its seed (as ``env.reset(seed=)``)."""
-        self.task.seed(sim.n_airspaces, seeds=[int(s) for s in seeds])
-
-    def act(self, sim, rng=None) -> np.ndarray:
-        """Greedy actions ``[B, M]`` (0 in empty slots)."""
-        from marl_atc.sim.dynamics import N_ACTIONS
-
-        live = sim.present & ~sim.done[:, None]
-        feats = self.task.observe(sim)
-        obs = np.concatenate([feats, np.ones(live.shape + (1,), np.float32)], axis=-1)
-        obs[~live] = 0.0
-        mask = np.zeros(live.shape + (N_ACTIONS,), bool)
-        mask[..., 0] = True
-        mask[..., 1:] = (live & sim.controllable)[..., None]
-        b, m = live.shape
-        actions = greedy_actions(self.model, obs.reshape(b * m, -1),
-                                 mask.reshape(b * m, -1), self.masked)
-        return np.where(live, np.asarray(actions).reshape(b, m), 0).astype(np.int64)
-
-
-def evaluation_config(env):
-    """The held-out days' ``SimConfig`` for the fixed-agent view ``env``: for Poisson traffic
-    the protocol's day (``day_config``) at the run's density and duration, otherwise the run's
-    own config."""
-    from marl_atc.evaluation import day_config
-
-    cfg = env.config
-    if cfg.traffic.mode == "poisson":
-        return day_config(cfg.traffic.density, cfg.traffic.duration_s, base=cfg)
-    return copy.deepcopy(cfg)
-
-
-def score_policy(policy, config, task_config, seeds: Sequence[int]) -> dict[str, float]:
-    """Fly ``policy`` on the days ``seeds`` of ``config`` (the protocol's ``fly``); the means
-    over days of the % of potential conflicts solved, the LoS events per hour and the return
-    (the task's reward summed over the aircraft present at each step's start and over steps,
-    as :func:`greedy_return` sums it)."""
-    from marl_atc.evaluation import fly
-    from marl_atc.evaluation.metrics import conflicts_solved_pct, los_per_hour
-    from marl_atc.task import Task
-
-    total = np.zeros(len(seeds))
-
-    def add(sim, res, reward) -> None:
-        total[:] += np.sum(reward, axis=1, where=res.was_present)
-
-    runs = fly(policy, config, seeds, compute_nominal=False, on_step=add,
-               task=Task(copy.deepcopy(task_config)))
-    with warnings.catch_warnings():
-        # nan when no day had a pair (nanmean warns about the empty mean)
-        warnings.simplefilter("ignore", RuntimeWarning)
-        solved = float(np.nanmean([conflicts_solved_pct(r) for r in runs]))
-    return {"solved_pct": solved, "los_per_h": float(np.mean([los_per_hour(r) for r in runs])),
-            "return": float(total.mean())}
-
-
-def format_evaluation(table: dict[str, dict[str, float]], seeds: Sequence[int]) -> str:
-    """The held-out evaluation as aligned text lines, one per method."""
-    lines = [f"held-out evaluation, {len(seeds)} days (seeds {seeds[0]}-{seeds[-1]}):",
-             f"  {'method':<26}" + "".join(f"{k:>12}" for k in EVAL_METRICS)]
-    for name, row in table.items():
-        lines.append(f"  {name:<26}" + "".join(f"{row[k]:>12.4g}" for k in EVAL_METRICS))
-    return "\n".join(lines)
-
-
-def eval_seeds(args: argparse.Namespace) -> list[int]:
-    """The held-out days: ``--eval-days`` seeds from ``--eval-seed`` on."""
-    return [args.eval_seed + k for k in range(args.eval_days)]
-
-
-def evaluate_baselines(env, seeds: Sequence[int]) -> dict[str, dict[str, float]]:
-    """:data:`EVAL_BASELINES` on the held-out days of ``env``'s settings."""
-    from marl_atc.baselines.registry import make_policy
-
-    config, task_config = evaluation_config(env), env.env.task.config
-    return {name: score_policy(make_policy(name), config, task_config, seeds)
-            for name in EVAL_BASELINES}
+        super().__init__(act, task_config, name)
 
 
 def evaluate_model(model, env, args: argparse.Namespace, seeds: Sequence[int],
@@ -512,11 +431,6 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
     return rows
 
 
-def _strict(value: float) -> float | None:
-    # nan (no aircraft in a rollout, no pair on a day) as null: metrics.json stays strict JSON.
-    return value if math.isfinite(value) else None
-
-
 def write_outputs(args, rows, table, seeds, model, env, wall_time_s: float,
                   curve: Sequence[dict[str, float]] = ()) -> None:
     """``args.out/metrics.json`` (the arguments, the printed rows, the held-out evaluation and
@@ -530,12 +444,8 @@ def write_outputs(args, rows, table, seeds, model, env, wall_time_s: float,
     plain = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     plain["normalize_reward"] = bool(args.normalize_reward)
     metrics = {"args": plain, "wall_time_s": wall_time_s,
-               "rows": [{k: _strict(v) for k, v in row.items()} for row in rows],
-               "evaluation": {"seeds": list(seeds),
-                              "methods": {name: {k: _strict(v) for k, v in row.items()}
-                                          for name, row in table.items()},
-                              "curve": [{k: _strict(v) for k, v in point.items()}
-                                        for point in curve]}}
+               "rows": [{k: strict_json(v) for k, v in row.items()} for row in rows],
+               "evaluation": evaluation_json(table, seeds, curve)}
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1) + "\n")
     model.save(out / "model.zip")
     if isinstance(env, VecNormalize):

@@ -17,9 +17,9 @@ package (torchrl is a dependency)::
 :mod:`marl_atc.rl.graph_policy`: the nets read the slot observations, rebuild the aircraft graph
 from the own positions, and skip empty slots; the critic is the project's graph critic (each
 aircraft's value from its own and its neighbours' observations), so ``--critic local`` is the
-MLP's option only.  ``--out DIR`` writes ``DIR/metrics.json`` (the arguments and the printed
-rows) and, for a graph policy, ``DIR/checkpoint.pt`` in the project's checkpoint format, which
-``marl_atc.baselines.checkpoint.load_actor`` (hence the project's evaluation) reads.
+MLP's option only.  A graph policy's ``DIR/checkpoint.pt`` is in the project's checkpoint
+format, which ``marl_atc.baselines.checkpoint.load_actor`` (hence the project's evaluation)
+reads.
 
 What the recipe adapts to this env (the env card's "Fixed-agent view"):
 
@@ -34,11 +34,28 @@ What the recipe adapts to this env (the env card's "Fixed-agent view"):
   next aircraft of the slot; at the step limit the wrapper's ``truncated`` bootstraps.
 
 The MLP critic is centralised (MAPPO, all slots' observations) unless ``--critic local`` (IPPO).
+``--normalize-reward`` divides the rewards by a running estimate of the discounted return's
+spread before GAE (SB3's ``VecNormalize`` on the reward only, as ``train/sb3_ppo.py --algo
+maskable_ppo`` does); the actor's and the critic's gradients are clipped apart.  On Poisson 1x
+days with ``--reward safety`` it learns with (results/third-party/README.md has the run)::
+
+    python train/torchrl_mappo.py --traffic poisson --density 1 --duration-s 3600 \
+        --reward safety --critic local --normalize-reward --lmbda 0.5 --lr 1e-3 \
+        --frames-per-batch 256 --minibatch-size 16 --num-epochs 10 --entropy-coef 0 \
+        --iterations 100 --eval-every 10 --out runs/torchrl_mappo_ref
+
 Each iteration prints one line: PPO's mean losses over the iteration's minibatches, the mean
-reward per aircraft-step of the batch it trained on (collected by the current policy), the mean
-return of episodes that ended in the batch (summed over slots; nan if none), the greedy
-policy's return on one fixed evaluation episode (``--eval-seed``; line 0: before training; the
-same traffic each time, so it moves with the policy only) and frames so far.
+reward per aircraft-step of the batch it trained on (collected by the current policy, the env's
+reward before any scaling), the mean return of episodes that ended in the batch (summed over
+slots; nan if none), the greedy policy's return on one fixed evaluation episode
+(``--eval-seed``; line 0: before training; the same traffic each time, so it moves with the
+policy only; flown every ``--eval-every`` iterations and after the last one, nan between: a
+Poisson hour costs as much as an iteration), frames so far and the update's seconds.  With
+``--eval-days`` (default 5) the greedy policy flies the held-out days before training, at those
+iterations and at the end, beside the no-action, random, nominal and MVP baselines on the same
+days (the evaluation of ``train/sb3_ppo.py``, shared through ``marl_atc.env.train_scripts``).
+``--out DIR`` writes ``DIR/metrics.json`` (the arguments, the printed rows and that evaluation,
+which ``train/plot_third_party.py`` plots) and, for a graph policy, ``DIR/checkpoint.pt``.
 """
 
 from __future__ import annotations
@@ -50,14 +67,26 @@ import math
 import time
 from pathlib import Path
 
+from marl_atc.atomic_io import atomic_write_text
 from marl_atc.env.train_scripts import (
+    SlotPolicy,
     add_env_arguments,
+    add_eval_arguments,
     add_run_arguments,
+    check_eval_arguments,
     env_kwargs,
+    eval_due,
+    eval_seeds,
+    evaluate_baselines,
+    evaluation_config,
+    evaluation_json,
     fill_run_defaults,
+    format_evaluation,
     format_iteration,
     greedy_return,
     positive_int,
+    score_policy,
+    strict_json,
 )
 
 GROUP = "slot"
@@ -86,17 +115,23 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--entropy-coef", type=float, default=0.01)
     p.add_argument("--gamma", type=float, default=0.99)
     p.add_argument("--lmbda", type=float, default=0.95, help="GAE lambda")
-    p.add_argument("--max-grad-norm", type=float, default=1.0)
+    p.add_argument("--max-grad-norm", type=float, default=1.0,
+                   help="clip the actor's and the critic's gradient norms (each on its own)")
+    p.add_argument("--normalize-reward", action="store_true",
+                   help="divide the rewards by a running estimate of the discounted return's "
+                        "spread (SB3's VecNormalize, reward only, unclipped) before GAE")
     p.add_argument("--policy", choices=POLICIES, default="mlp",
                    help="the MLP, or the project's graph actor-critic with this layer")
     p.add_argument("--hidden", type=positive_int, default=64,
                    help="MLP width (2 layers; --policy mlp)")
     p.add_argument("--critic", choices=["centralised", "local"], default="centralised",
                    help="--policy mlp: MAPPO (critic sees every slot) or IPPO (its own slot)")
+    add_eval_arguments(p)
     p.add_argument("--out", type=Path, default=None,
                    help="write metrics.json (and a graph policy's checkpoint.pt) here")
     add_run_arguments(p, seed_help="env and torch seed")
     args = fill_run_defaults(p.parse_args(argv))
+    check_eval_arguments(p, args)
     if args.policy != "mlp" and args.critic == "local":
         p.error(f"--critic local is the MLP's IPPO option; --policy {args.policy}'s critic is "
                 "the project's graph critic (each aircraft and its neighbours)")
@@ -209,10 +244,71 @@ def batch_returns(batch) -> tuple[float, float]:
     return per_step, float(torch.tensor(returns).mean()) if returns else math.nan
 
 
+class ReturnScale:
+    """SB3's ``VecNormalize`` reward scheme for a batch ``[T, N]`` of slot rewards: each slot's
+    discounted return is tracked across batches (reset at its aircraft's end and at episode
+    ends), a running variance is kept over the occupied slots' returns, and the rewards are
+    divided by its square root (not centred, not clipped: a crash stays five LoS' worth)."""
+
+    def __init__(self, gamma: float, n_slots: int, epsilon: float = 1e-8):
+        import torch
+
+        self.gamma, self.epsilon = gamma, epsilon
+        self.returns = torch.zeros(n_slots, dtype=torch.float64)
+        self.count, self.mean, self.var = 1e-4, 0.0, 1.0
+
+    def __call__(self, reward, active, reset):
+        """``reward / sqrt(var)`` after updating the statistics with this batch; ``active``
+        [T, N] marks occupied slots, ``reset`` [T, N] the steps after which a slot's return
+        restarts."""
+        import torch
+
+        seen = []
+        for t in range(reward.shape[0]):
+            self.returns = self.gamma * self.returns + reward[t].double()
+            seen.append(self.returns[active[t]])
+            self.returns = torch.where(reset[t], 0.0, self.returns)
+        values = torch.cat(seen)
+        if values.numel():
+            # parallel (Chan et al.) update of the running mean and variance
+            n, mean, var = values.numel(), float(values.mean()), float(values.var(False))
+            delta, total = mean - self.mean, self.count + n
+            m2 = self.var * self.count + var * n + delta ** 2 * self.count * n / total
+            self.mean, self.var, self.count = self.mean + delta * n / total, m2 / total, total
+        return reward / math.sqrt(self.var + self.epsilon)
+
+
+def learner_name(args: argparse.Namespace) -> str:
+    """The learner's name in the held-out table: ``torchrl_mappo_<policy>`` (centralised critic,
+    every graph policy) or ``torchrl_ippo_mlp`` (``--critic local``)."""
+    algo = "ippo" if args.policy == "mlp" and args.critic == "local" else "mappo"
+    return f"torchrl_{algo}_{args.policy}"
+
+
+def evaluate_net(logits_net, pz_env, seeds, name: str) -> dict[str, float]:
+    """The greedy ``logits_net`` (masked argmax) on the held-out days ``seeds`` of the
+    fixed-agent view ``pz_env``'s settings."""
+    task_config = pz_env.env.task.config
+    policy = SlotPolicy(greedy_act(logits_net), task_config, name)
+    return score_policy(policy, evaluation_config(pz_env), task_config, seeds)
+
+
+def _clip_each(loss, max_norm: float) -> None:
+    # The actor and the critic are clipped apart: one joint norm would let the critic's
+    # gradient (returns of hundreds under --reward safety) shrink the actor's step to nothing.
+    import torch
+
+    for params in (loss.actor_network_params, loss.critic_network_params):
+        torch.nn.utils.clip_grad_norm_(list(params.values(True, True)), max_norm)
+
+
 def train(args: argparse.Namespace) -> list[dict[str, float]]:
     """Run ``args.iterations`` rounds; returns the printed row of each (``eval_return``: the
-    greedy policy's return on the ``--eval-seed`` episode after the round's update; line 0 has
-    it before training)."""
+    greedy policy's return on the ``--eval-seed`` episode after the round's update, at the
+    :func:`eval_due` iterations only, nan between them; line 0 has it before training).  With
+    ``--eval-days`` the greedy policy also flies the held-out days before training, at those
+    iterations and at the end, beside the baselines (printed, and in ``--out``'s
+    metrics.json)."""
     import torch
     from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
@@ -223,6 +319,12 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
     env, policy, loss, logits_net, value_net = build(args)
     started = time.perf_counter()
     eval_env, act = marl_atc.parallel_env(**env_kwargs(args)), greedy_act(logits_net)
+    name, seeds = learner_name(args), eval_seeds(args)
+    table = evaluate_baselines(eval_env, seeds) if seeds else {}
+    curve = []
+    if seeds:
+        table[f"{name} (untrained)"] = evaluate_net(logits_net, eval_env, seeds, name)
+        curve.append({"iteration": 0, **table[f"{name} (untrained)"]})
     before = greedy_return(eval_env, act, args.eval_seed)
     print(f"iteration 0: eval_return={before:.4g}", flush=True)
     # The policy is feed-forward: no recurrent-state transforms to add to the env (False also
@@ -235,11 +337,21 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                           sampler=SamplerWithoutReplacement(), batch_size=args.minibatch_size,
                           generator=torch.Generator().manual_seed(args.seed))
     optim = torch.optim.Adam(loss.parameters(), lr=args.lr)
+    scale = ReturnScale(args.gamma, len(env.group_map[GROUP])) if args.normalize_reward \
+        else None
     n_minibatches = max(1, args.frames_per_batch // args.minibatch_size)
     rows, frames = [], 0
     counters = {"episodes": 0, "aircraft_steps": 0}
     for it, batch in enumerate(collector, start=1):
+        t0 = time.perf_counter()
         mark_aircraft_ends(batch)
+        per_step, episode_return = batch_returns(batch)     # the env's reward, before scaling
+        if scale is not None:
+            reward_key = ("next", GROUP, "reward")
+            reset = batch["next", GROUP, "done"].squeeze(-1) \
+                | batch["next", "done"].expand(batch[ACTIVE_KEY].shape)
+            batch[reward_key] = scale(batch[reward_key].squeeze(-1), batch[ACTIVE_KEY],
+                                      reset).unsqueeze(-1).to(batch[reward_key].dtype)
         with torch.no_grad():
             loss.value_estimator(batch, params=loss.critic_network_params,
                                  target_params=loss.target_critic_network_params)
@@ -253,7 +365,7 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                 terms = loss(buffer.sample())
                 total = sum(terms[k] for k in LOSS_TERMS)
                 total.backward()
-                torch.nn.utils.clip_grad_norm_(loss.parameters(), args.max_grad_norm)
+                _clip_each(loss, args.max_grad_norm)
                 optim.step()
                 optim.zero_grad()
                 for k in LOSS_TERMS:   # detached: float() of a graph tensor warns
@@ -262,35 +374,49 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
         frames += batch.numel()
         counters["episodes"] += int(batch["next", "done"].sum())
         counters["aircraft_steps"] += int(batch[ACTIVE_KEY].sum())
-        per_step, episode_return = batch_returns(batch)
+        due = eval_due(it, args)
         row = {k: v / (args.num_epochs * n_minibatches) for k, v in sums.items()}
         row.update(reward_per_aircraft_step=per_step, episode_return_mean=episode_return,
-                   eval_return=greedy_return(eval_env, act, args.eval_seed),
-                   frames=float(frames))
+                   eval_return=greedy_return(eval_env, act, args.eval_seed) if due else math.nan,
+                   frames=float(frames), update_s=time.perf_counter() - t0)
         rows.append(row)
         print(format_iteration(it, row), flush=True)
+        if seeds and due:
+            point = evaluate_net(logits_net, eval_env, seeds, name)
+            curve.append({"iteration": it, **point})
+            # not "iteration N:": that prefix is the one-line-per-iteration log's
+            print(f"held-out at iteration {it}: " + ", ".join(
+                f"{k}={v:.4g}" for k, v in point.items()), flush=True)
     collector.shutdown()
+    if seeds:
+        table[name] = {k: v for k, v in curve[-1].items() if k != "iteration"}
+        print(format_evaluation(table, seeds), flush=True)
     if args.out is not None:
         counters.update(frames=frames, updates=len(rows) * args.num_epochs * n_minibatches,
                         wall_time_s=time.perf_counter() - started)
         write_outputs(args, [{"eval_return": before}, *rows], eval_env, logits_net, value_net,
-                      optim, counters)
+                      optim, counters, evaluation_json(table, seeds, curve))
     return rows
 
 
-def write_outputs(args, rows, pz_env, logits_net, value_net, optim, counters) -> None:
-    """``args.out/metrics.json``: the arguments and the printed rows (row 0: the return before
-    training); for a graph policy also ``args.out/checkpoint.pt``, a ``marl_atc`` checkpoint
+def write_outputs(args, rows, pz_env, logits_net, value_net, optim, counters,
+                  evaluation=None) -> None:
+    """``args.out/metrics.json`` (written atomically): the arguments, the learner's name, the
+    wall time, the printed rows (row 0: the return before training) and the held-out
+    ``evaluation`` block (:func:`evaluation_json`, which ``train/plot_third_party.py``
+    plots); for a graph policy also ``args.out/checkpoint.pt``, a ``marl_atc`` checkpoint
     (format 1) of the trained nets, which ``load_actor`` and the project's evaluation read."""
     import torch
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plain = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
-    # nan (no episode ended in a batch) as null: metrics.json stays strict JSON.
-    metrics = {"args": plain, "rows": [{k: v if math.isfinite(v) else None
-                                        for k, v in row.items()} for row in rows]}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    metrics = {"args": plain, "learner": learner_name(args),
+               "wall_time_s": counters["wall_time_s"],
+               "rows": [{k: strict_json(v) for k, v in row.items()} for row in rows]}
+    if evaluation is not None:
+        metrics["evaluation"] = evaluation
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1) + "\n")
     if args.policy == "mlp":
         return
     from marl_atc.checkpoint import save_checkpoint, training_checkpoint

@@ -6,27 +6,41 @@ them and :func:`env_kwargs` turns them into the plain-data keyword arguments of
 :func:`marl_atc.parallel_env` (plain data so RLlib's ``env_config`` can carry them too).
 :func:`greedy_return` scores a policy on one seeded episode of the fixed-agent view, the same
 traffic every call, so the scripts can print a before/after return that the traffic draw
-does not blur.
+does not blur.  The held-out evaluation of the fixed-agent scripts is here too:
+:func:`add_eval_arguments` (``--eval-every``, ``--eval-days``), :class:`SlotPolicy` (a
+per-slot ``act(obs, mask)`` as a policy of the evaluation protocol), :func:`score_policy`
+(the protocol's ``fly`` on the held-out days) and :func:`evaluate_baselines`.
 """
 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import copy
+import math
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["REWARD_PRESETS", "ROOT_CONF_REWARD", "add_env_arguments", "add_run_arguments",
-           "env_kwargs", "existing_file",
-           "fill_run_defaults", "format_iteration", "greedy_return", "positive_int",
-           "reward_preset"]
+__all__ = ["EVAL_BASELINES", "EVAL_METRICS", "REWARD_PRESETS", "ROOT_CONF_REWARD",
+           "SlotPolicy", "add_env_arguments", "add_eval_arguments", "add_run_arguments",
+           "check_eval_arguments", "env_kwargs", "eval_due", "eval_seeds", "evaluate_baselines",
+           "evaluation_config", "existing_file", "fill_run_defaults", "format_evaluation",
+           "format_iteration", "greedy_return", "positive_int", "reward_preset",
+           "evaluation_json", "score_policy", "strict_json"]
 
 
 #: ``--reward`` choices: the paper's reward, or a preset file of ``conf/reward/``.
 REWARD_PRESETS = ("paper", "safety")
 ROOT_CONF_REWARD = Path(__file__).resolve().parents[2] / "conf" / "reward"
+
+#: Baselines flown on the held-out days beside the learned policy (``make_policy`` names).
+EVAL_BASELINES = ("noop", "random", "nominal", "mvp")
+
+#: The per-method entries of the held-out evaluation, in print order.
+EVAL_METRICS = ("solved_pct", "los_per_h", "return")
 
 
 def reward_preset(name: str) -> dict[str, float]:
@@ -149,3 +163,141 @@ def greedy_return(env, act: Callable[[np.ndarray, np.ndarray], np.ndarray], seed
                                                       strict=True)))
         total += float(sum(rewards.values()))
     return total
+
+
+# ------------------------------------------------------------------ held-out evaluation
+def add_eval_arguments(p: argparse.ArgumentParser, eval_days: int = 5) -> None:
+    """Add ``--eval-every`` and ``--eval-days`` (default ``eval_days``) to ``p``;
+    :func:`check_eval_arguments` rejects negative values after parsing."""
+    p.add_argument("--eval-every", type=int, default=0,
+                   help="also fly the held-out days every this many iterations (the learning "
+                        "curve in metrics.json's 'curve'; 0: only before and after training)")
+    p.add_argument("--eval-days", type=int, default=eval_days,
+                   help="held-out days (seeds --eval-seed onwards) flown before and after "
+                        "training beside the baselines; 0: none")
+
+
+def check_eval_arguments(p: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``p.error`` (exit 2) on a negative ``--eval-days`` or ``--eval-every``."""
+    if args.eval_days < 0:
+        p.error(f"--eval-days must be 0 or more, got {args.eval_days}")
+    if args.eval_every < 0:
+        p.error(f"--eval-every must be 0 or more, got {args.eval_every}")
+
+
+def eval_due(it: int, args: argparse.Namespace) -> bool:
+    """Whether iteration ``it`` (from 1) is an evaluation point: every ``--eval-every``
+    iterations and the last one."""
+    return it == args.iterations or bool(args.eval_every and it % args.eval_every == 0)
+
+
+def eval_seeds(args: argparse.Namespace) -> list[int]:
+    """The held-out days: ``--eval-days`` seeds from ``--eval-seed`` on."""
+    return [args.eval_seed + k for k in range(args.eval_days)]
+
+
+class SlotPolicy:
+    """A per-slot policy ``act(obs [B, M, F + 1], mask [B, M, 7]) -> [B, M]`` as a policy of the
+    evaluation protocol (``marl_atc.baselines``' interface: ``reset(sim, seeds)``,
+    ``act(sim)``), shown what the fixed-agent view shows it: each live aircraft's observation
+    (the task's, with its observation noise seeded per day as the env seeds it) followed by
+    ``active`` = 1, zeros for an empty slot, and the view's mask (every action for a
+    controllable aircraft, only no-op otherwise).  ``act`` sees all ``M`` slots of each of the
+    ``B`` days at once, so a graph policy sees each day's aircraft together."""
+
+    def __init__(self, act: Callable[[np.ndarray, np.ndarray], np.ndarray], task_config,
+                 name: str):
+        from marl_atc.task import Task
+
+        self.slot_act, self.name = act, name
+        self.task = Task(copy.deepcopy(task_config))
+
+    def reset(self, sim, seeds: Sequence[int]) -> None:
+        """Seed the observation noise of each day from its seed (as ``env.reset(seed=)``)."""
+        self.task.seed(sim.n_airspaces, seeds=[int(s) for s in seeds])
+
+    def act(self, sim, rng=None) -> np.ndarray:
+        """Greedy actions ``[B, M]`` (0 in empty slots)."""
+        from marl_atc.sim.dynamics import N_ACTIONS
+
+        live = sim.present & ~sim.done[:, None]
+        feats = self.task.observe(sim)
+        obs = np.concatenate([feats, np.ones(live.shape + (1,), np.float32)], axis=-1)
+        obs[~live] = 0.0
+        mask = np.zeros(live.shape + (N_ACTIONS,), bool)
+        mask[..., 0] = True
+        mask[..., 1:] = (live & sim.controllable)[..., None]
+        actions = np.asarray(self.slot_act(obs, mask)).reshape(live.shape)
+        return np.where(live, actions, 0).astype(np.int64)
+
+
+def evaluation_config(env):
+    """The held-out days' ``SimConfig`` for the fixed-agent view ``env``: for Poisson traffic
+    the protocol's day (``day_config``) at the run's density and duration, otherwise the run's
+    own config."""
+    from marl_atc.evaluation import day_config
+
+    cfg = env.config
+    if cfg.traffic.mode == "poisson":
+        return day_config(cfg.traffic.density, cfg.traffic.duration_s, base=cfg)
+    return copy.deepcopy(cfg)
+
+
+def score_policy(policy, config, task_config, seeds: Sequence[int]) -> dict[str, float]:
+    """Fly ``policy`` on the days ``seeds`` of ``config`` (the protocol's ``fly``); the means
+    over days of the % of potential conflicts solved, the LoS events per hour and the return
+    (the task's reward summed over the aircraft present at each step's start and over steps,
+    as :func:`greedy_return` sums it)."""
+    from marl_atc.evaluation import fly
+    from marl_atc.evaluation.metrics import conflicts_solved_pct, los_per_hour
+    from marl_atc.task import Task
+
+    total = np.zeros(len(seeds))
+
+    def add(sim, res, reward) -> None:
+        total[:] += np.sum(reward, axis=1, where=res.was_present)
+
+    runs = fly(policy, config, seeds, compute_nominal=False, on_step=add,
+               task=Task(copy.deepcopy(task_config)))
+    with warnings.catch_warnings():
+        # nan when no day had a pair (nanmean warns about the empty mean)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        solved = float(np.nanmean([conflicts_solved_pct(r) for r in runs]))
+    return {"solved_pct": solved, "los_per_h": float(np.mean([los_per_hour(r) for r in runs])),
+            "return": float(total.mean())}
+
+
+def evaluate_baselines(env, seeds: Sequence[int]) -> dict[str, dict[str, float]]:
+    """:data:`EVAL_BASELINES` on the held-out days of the fixed-agent view ``env``'s settings."""
+    from marl_atc.baselines.registry import make_policy
+
+    config, task_config = evaluation_config(env), env.env.task.config
+    return {name: score_policy(make_policy(name), config, task_config, seeds)
+            for name in EVAL_BASELINES}
+
+
+def format_evaluation(table: dict[str, dict[str, float]], seeds: Sequence[int]) -> str:
+    """The held-out evaluation as aligned text lines, one per method."""
+    width = max([26, *(len(name) + 1 for name in table)])
+    lines = [f"held-out evaluation, {len(seeds)} days (seeds {seeds[0]}-{seeds[-1]}):",
+             f"  {'method':<{width}}" + "".join(f"{k:>12}" for k in EVAL_METRICS)]
+    for name, row in table.items():
+        lines.append(f"  {name:<{width}}" + "".join(f"{row[k]:>12.4g}" for k in EVAL_METRICS))
+    return "\n".join(lines)
+
+
+def strict_json(value: float) -> float | None:
+    """``value``, or ``None`` for nan/inf (no aircraft in a batch, no pair on a day): the
+    metrics files stay strict JSON."""
+    return value if math.isfinite(value) else None
+
+
+def evaluation_json(table: dict[str, dict[str, float]], seeds: Sequence[int],
+                    curve: Sequence[dict[str, float]]) -> dict[str, Any]:
+    """The ``evaluation`` block of a metrics.json (``train/plot_third_party.py`` reads it): the
+    held-out ``seeds``, each method's row of ``table`` and the learner's ``curve``, strict
+    JSON."""
+    return {"seeds": list(seeds),
+            "methods": {name: {k: strict_json(v) for k, v in row.items()}
+                        for name, row in table.items()},
+            "curve": [{k: strict_json(v) for k, v in point.items()} for point in curve]}
