@@ -9,7 +9,7 @@ from pathlib import Path
 
 root = Path(sys.argv[1])
 worlds = ["ideal", "latency1", "latency2", "noncompliant5", "noncompliant10", "wind10", "wind20",
-          "response_bluesky", "response_double", "all"]
+          "response_bluesky", "response_double", "noise150", "noise500", "all", "all_noise"]
 rows = {}
 for w in worlds:
     for r in csv.DictReader(open(root / w / "summary.csv")):
