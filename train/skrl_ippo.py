@@ -48,6 +48,7 @@ import numpy as np
 
 from marl_atc.atomic_io import atomic_write_text
 from marl_atc.env.train_scripts import (
+    HeldOut,
     SlotPolicy,
     add_env_arguments,
     add_eval_arguments,
@@ -56,11 +57,8 @@ from marl_atc.env.train_scripts import (
     env_kwargs,
     eval_due,
     eval_seeds,
-    evaluate_baselines,
     evaluation_config,
-    evaluation_json,
     fill_run_defaults,
-    format_evaluation,
     format_iteration,
     greedy_return,
     positive_int,
@@ -209,12 +207,9 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
     env, agent, policy = build(args)
     slots = env.possible_agents
     eval_env, act = marl_atc.parallel_env(**env_kwargs(args)), greedy_act(policy)
-    seeds = eval_seeds(args)
-    table = evaluate_baselines(eval_env, seeds) if seeds else {}
-    curve = []
-    if seeds:
-        table[f"{NAME} (untrained)"] = evaluate_policy(policy, eval_env, seeds)
-        curve.append({"iteration": 0, **table[f"{NAME} (untrained)"]})
+    held_out = HeldOut(eval_env, eval_seeds(args), NAME,
+                       lambda: evaluate_policy(policy, eval_env, held_out.seeds))
+    held_out.start()
     before = greedy_return(eval_env, act, args.eval_seed)
     print(f"iteration 0: eval_return={before:.4g}", flush=True)
     total_steps = args.iterations * args.rollouts
@@ -260,15 +255,9 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                    frames=float(step), iteration_s=time.perf_counter() - t0)
         rows.append(row)
         print(format_iteration(it, row), flush=True)
-        if seeds and due:
-            point = evaluate_policy(policy, eval_env, seeds)
-            curve.append({"iteration": it, **point})
-            # not "iteration N:": that prefix is the one-line-per-iteration log's
-            print(f"held-out at iteration {it}: " + ", ".join(
-                f"{k}={v:.4g}" for k, v in point.items()), flush=True)
-    if seeds:
-        table[NAME] = {k: v for k, v in curve[-1].items() if k != "iteration"}
-        print(format_evaluation(table, seeds), flush=True)
+        if due:
+            held_out.point(it)
+    held_out.finish()
     if args.out is not None:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -276,7 +265,7 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
         metrics = {"args": plain, "learner": NAME, "wall_time_s": time.perf_counter() - started,
                    "rows": [{k: strict_json(v) for k, v in row.items()}
                             for row in [{"eval_return": before}, *rows]],
-                   "evaluation": evaluation_json(table, seeds, curve)}
+                   "evaluation": held_out.json()}
         atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1) + "\n")
     env.close()
     return rows

@@ -69,6 +69,7 @@ from pathlib import Path
 
 from marl_atc.atomic_io import atomic_write_text
 from marl_atc.env.train_scripts import (
+    HeldOut,
     SlotPolicy,
     add_env_arguments,
     add_eval_arguments,
@@ -77,11 +78,8 @@ from marl_atc.env.train_scripts import (
     env_kwargs,
     eval_due,
     eval_seeds,
-    evaluate_baselines,
     evaluation_config,
-    evaluation_json,
     fill_run_defaults,
-    format_evaluation,
     format_iteration,
     greedy_return,
     positive_int,
@@ -319,12 +317,10 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
     env, policy, loss, logits_net, value_net = build(args)
     started = time.perf_counter()
     eval_env, act = marl_atc.parallel_env(**env_kwargs(args)), greedy_act(logits_net)
-    name, seeds = learner_name(args), eval_seeds(args)
-    table = evaluate_baselines(eval_env, seeds) if seeds else {}
-    curve = []
-    if seeds:
-        table[f"{name} (untrained)"] = evaluate_net(logits_net, eval_env, seeds, name)
-        curve.append({"iteration": 0, **table[f"{name} (untrained)"]})
+    name = learner_name(args)
+    held_out = HeldOut(eval_env, eval_seeds(args), name,
+                       lambda: evaluate_net(logits_net, eval_env, held_out.seeds, name))
+    held_out.start()
     before = greedy_return(eval_env, act, args.eval_seed)
     print(f"iteration 0: eval_return={before:.4g}", flush=True)
     # The policy is feed-forward: no recurrent-state transforms to add to the env (False also
@@ -381,21 +377,15 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                    frames=float(frames), update_s=time.perf_counter() - t0)
         rows.append(row)
         print(format_iteration(it, row), flush=True)
-        if seeds and due:
-            point = evaluate_net(logits_net, eval_env, seeds, name)
-            curve.append({"iteration": it, **point})
-            # not "iteration N:": that prefix is the one-line-per-iteration log's
-            print(f"held-out at iteration {it}: " + ", ".join(
-                f"{k}={v:.4g}" for k, v in point.items()), flush=True)
+        if due:
+            held_out.point(it)
     collector.shutdown()
-    if seeds:
-        table[name] = {k: v for k, v in curve[-1].items() if k != "iteration"}
-        print(format_evaluation(table, seeds), flush=True)
+    held_out.finish()
     if args.out is not None:
         counters.update(frames=frames, updates=len(rows) * args.num_epochs * n_minibatches,
                         wall_time_s=time.perf_counter() - started)
         write_outputs(args, [{"eval_return": before}, *rows], eval_env, logits_net, value_net,
-                      optim, counters, evaluation_json(table, seeds, curve))
+                      optim, counters, held_out.json())
     return rows
 
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["EVAL_BASELINES", "EVAL_METRICS", "REWARD_PRESETS", "ROOT_CONF_REWARD",
-           "SlotPolicy", "add_env_arguments", "add_eval_arguments", "add_run_arguments",
+           "HeldOut", "SlotPolicy", "add_env_arguments", "add_eval_arguments", "add_run_arguments",
            "check_eval_arguments", "env_kwargs", "eval_due", "eval_seeds", "evaluate_baselines",
            "evaluation_config", "existing_file", "fill_run_defaults", "format_evaluation",
            "format_iteration", "greedy_return", "positive_int", "reward_preset",
@@ -284,6 +284,46 @@ def format_evaluation(table: dict[str, dict[str, float]], seeds: Sequence[int]) 
     for name, row in table.items():
         lines.append(f"  {name:<{width}}" + "".join(f"{row[k]:>12.4g}" for k in EVAL_METRICS))
     return "\n".join(lines)
+
+
+class HeldOut:
+    """The held-out evaluation of one training run: the baselines' rows, the learner's curve
+    (its points at iteration 0 and at every :func:`eval_due` iteration) and its final row.
+
+    ``score(): dict`` flies the learner on the held-out ``seeds`` (nothing is flown without
+    seeds).  Call :meth:`start` before training, :meth:`point` at each evaluation iteration and
+    :meth:`finish` after training; :meth:`json` is the metrics file's ``evaluation`` block."""
+
+    def __init__(self, env, seeds: Sequence[int], name: str,
+                 score: Callable[[], dict[str, float]]):
+        self.seeds, self.name, self.score = list(seeds), name, score
+        self.table = evaluate_baselines(env, self.seeds) if self.seeds else {}
+        self.curve: list[dict[str, float]] = []
+
+    def start(self) -> None:
+        """The untrained learner's row, the curve's first point."""
+        if self.seeds:
+            self.table[f"{self.name} (untrained)"] = self.score()
+            self.curve.append({"iteration": 0, **self.table[f"{self.name} (untrained)"]})
+
+    def point(self, it: int) -> None:
+        """The learner on the held-out days after iteration ``it``, printed on one line."""
+        if self.seeds:
+            point = self.score()
+            self.curve.append({"iteration": it, **point})
+            # not "iteration N:": that prefix is the one-line-per-iteration log's
+            print(f"held-out at iteration {it}: " + ", ".join(
+                f"{k}={v:.4g}" for k, v in point.items()), flush=True)
+
+    def finish(self) -> None:
+        """The learner's final row (the curve's last point) and the printed table."""
+        if self.seeds:
+            self.table[self.name] = {k: v for k, v in self.curve[-1].items() if k != "iteration"}
+            print(format_evaluation(self.table, self.seeds), flush=True)
+
+    def json(self) -> dict[str, Any]:
+        """:func:`evaluation_json` of the run."""
+        return evaluation_json(self.table, self.seeds, self.curve)
 
 
 def strict_json(value: float) -> float | None:
