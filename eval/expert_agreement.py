@@ -1,7 +1,8 @@
 """How often a learned policy takes the expert's action, in states the expert itself reaches.
 
     python eval/expert_agreement.py CHECKPOINT [--expert mvp] [--hours 1] [--airspaces 4]
-        [--density 1.0] [--seed 123]
+        [--density 1.0] [--seed 123] [--fit-epochs 30 [--fit-airspaces 4,8,16]
+        [--fresh-airspaces 8] [--save-fitted OUT.pt]]
 
 Flies ``--airspaces`` Poisson airspaces of ``--hours`` hours with the expert (the states are the
 expert's), and reports, over present and controllable aircraft: the share of steps where the
@@ -11,17 +12,24 @@ and the agreement on them; for a planner expert, its own choices (the steps wher
 base rule) and the agreement on them; the policy's deviations from nominal where the expert flies
 nominally; and the confusion matrix on resolution steps (rows: expert action, columns: policy).
 Used in docs/variants.md to explain why imitation students solve fewer conflicts than MVP.
+
+With ``--fit-epochs`` a copy of the policy is fine-tuned on the labels and scored again, on its
+own states and on a fresh day; ``--fit-airspaces`` repeats the fine-tuning on the labels of the
+first k airspaces only, for each k, which gives the agreement on the fresh day as a function of
+the amount of expert data (a learning curve of the expert's rare choices).
 """
 
 import argparse
 import copy
 import sys
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from marl_atc.baselines import make_policy
 from marl_atc.baselines.checkpoint import load_actor, obs_spec_from_config
+from marl_atc.checkpoint import load_checkpoint, save_checkpoint
 from marl_atc.rl import AirspaceGraphEnv
 from marl_atc.sim import SimConfig
 from marl_atc.training.imitation import (
@@ -48,9 +56,28 @@ def main() -> None:
                              "(can it fit them?) and on a fresh day (seed + 1: does it carry?)")
     parser.add_argument("--override-weight", type=float, default=10.0,
                         help="loss weight of a planner's own choices in the fine-tuning")
+    parser.add_argument("--fit-airspaces", default=None,
+                        help="comma-separated k: fine-tune on the first k airspaces' labels, "
+                             "for each k (default: all of them)")
+    parser.add_argument("--fresh-airspaces", type=int, default=None,
+                        help="airspaces of the fresh day (default: --airspaces)")
+    parser.add_argument("--save-fitted", type=Path, default=None,
+                        help="write the policy fine-tuned on the most labels as a checkpoint "
+                             "(the source checkpoint with its actor replaced, its variant "
+                             "renamed <variant>_fit<k>)")
     args = parser.parse_args()
     if args.fit_epochs < 0:
         parser.error(f"--fit-epochs must be >= 0, got {args.fit_epochs}")
+    try:
+        subsets = ([args.airspaces] if args.fit_airspaces is None else
+                   sorted({int(k) for k in args.fit_airspaces.split(",")}))
+    except ValueError:
+        parser.error(f"--fit-airspaces takes comma-separated integers, got {args.fit_airspaces!r}")
+    if not all(1 <= k <= args.airspaces for k in subsets):
+        parser.error(f"--fit-airspaces values must lie in 1..--airspaces ({args.airspaces}), "
+                     f"got {subsets}")
+    if (args.save_fitted or args.fit_airspaces) and not args.fit_epochs:
+        parser.error("--fit-airspaces and --save-fitted need --fit-epochs > 0")
     try:
         actor, conf = load_actor(args.checkpoint)
     except (FileNotFoundError, ValueError) as err:
@@ -61,8 +88,8 @@ def main() -> None:
     cfg.traffic.duration_s = args.hours * 3600.0
     steps = int(round(cfg.traffic.duration_s / cfg.airspace.decision_dt_s))
 
-    def collect(seed):
-        env = AirspaceGraphEnv(cfg, n_airspaces=args.airspaces, seed=seed,
+    def collect(seed, n_airspaces=args.airspaces):
+        env = AirspaceGraphEnv(cfg, n_airspaces=n_airspaces, seed=seed,
                                obs=obs_spec_from_config(conf))
         with torch.no_grad():
             return collect_round(env, make_policy(args.expert), None, steps, 0.0,
@@ -70,16 +97,33 @@ def main() -> None:
 
     d = collect(args.seed)
     report(actor, d, f"{args.checkpoint}", args.expert, confusion=True)
-    if args.fit_epochs:
-        fresh = collect(args.seed + 1)
-        report(actor, fresh, "the same policy on a fresh day (seed + 1)", args.expert)
+    if not args.fit_epochs:
+        return
+    fresh = collect(args.seed + 1, args.fresh_airspaces or args.airspaces)
+    report(actor, fresh, "the same policy on a fresh day (seed + 1)", args.expert)
+    # Rows are step-major (row = step * B + airspace): the first k airspaces are a k/B share.
+    airspace = torch.arange(d.shape[0]) % args.airspaces
+    for k in subsets:
         fitted = copy.deepcopy(actor).train()
-        fit_actor(fitted, d, args.fit_epochs, 64, 3e-4, 1.0, override_weight=args.override_weight,
+        part = d[airspace < k]
+        fit_actor(fitted, part, args.fit_epochs, 64, 3e-4, 1.0,
+                  override_weight=args.override_weight,
                   generator=torch.Generator().manual_seed(args.seed))
         fitted.eval()
-        report(fitted, d, f"fine-tuned {args.fit_epochs} epochs, on its training states",
-               args.expert)
-        report(fitted, fresh, "fine-tuned, on the fresh day", args.expert)
+        tag = f"fine-tuned {args.fit_epochs} epochs on {k} of {args.airspaces} airspaces"
+        report(fitted, part, f"{tag}, on its training states", args.expert)
+        report(fitted, fresh, f"{tag}, on the fresh day", args.expert)
+    if args.save_fitted:
+        state = load_checkpoint(args.checkpoint)
+        state["actor"] = fitted.state_dict()
+        # A row name of its own in evaluation tables, beside the policy it was fitted from.
+        state["config"] = {**state["config"],
+                           "variant": f"{state['config'].get('variant', 'policy')}_fit{k}"}
+        state["fitted_from"] = (f"{args.checkpoint}: {args.fit_epochs} epochs on {args.expert} "
+                                f"labels, {k} airspaces x {args.hours} h at {args.density}x, "
+                                f"seed {args.seed}")
+        save_checkpoint(args.save_fitted, state)
+        print(f"wrote {args.save_fitted}")
 
 
 def report(actor, d, title: str, expert: str, confusion: bool = False) -> None:
