@@ -290,6 +290,33 @@ def test_expert_agreement_script(tmp_path):
     assert bad.returncode == 2 and "not found" in bad.stderr
 
 
+def test_expert_agreement_learning_curve_and_saved_fit(tmp_path):
+    """--fit-airspaces fine-tunes once per k on the first k airspaces' labels and reports each
+    on the fresh day; --save-fitted writes a loadable checkpoint under a variant name of its
+    own; out-of-range k and --save-fitted without --fit-epochs are clear errors."""
+    from marl_atc.baselines.checkpoint import load_actor
+
+    ck = make_checkpoint(tmp_path / "ck.pt")
+    script = SCRIPT.parent / "expert_agreement.py"
+    out = tmp_path / "fit.pt"
+    base = [sys.executable, str(script), str(ck), "--hours", "0.05", "--airspaces", "2"]
+    proc = subprocess.run([*base, "--fit-epochs", "1", "--fit-airspaces", "1,2",
+                           "--fresh-airspaces", "1", "--save-fitted", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for k in (1, 2):
+        assert f"fine-tuned 1 epochs on {k} of 2 airspaces, on the fresh day" in proc.stdout
+    _, conf = load_actor(out)
+    _, src_conf = load_actor(ck)
+    assert conf["variant"] == f"{src_conf.get('variant', 'policy')}_fit2"
+    for extra, msg in ((["--fit-epochs", "1", "--fit-airspaces", "3"], "1..--airspaces"),
+                       (["--fit-epochs", "1", "--fit-airspaces", "a"], "comma-separated"),
+                       (["--save-fitted", str(tmp_path / "x.pt")], "need --fit-epochs")):
+        bad = subprocess.run([*base, *extra], capture_output=True, text=True, timeout=120)
+        assert bad.returncode == 2 and msg in bad.stderr, bad.stderr
+    assert not (tmp_path / "x.pt").exists()
+
+
 def test_summary_title_states_the_day_length_and_every_metric_has_a_plot_label():
     from marl_atc.evaluation.metrics import METRICS
     from marl_atc.evaluation.report import METRIC_LABELS, summary_markdown, summary_title
