@@ -19,6 +19,8 @@ A checkpoint is a ``torch.save``-d dict (format version 1)::
                    collection - the simulator mid-episode (:mod:`marl_atc.sim.snapshot`),
                    traffic queues, each airspace's generator, the collector's carrier,
       "exported_from": the source path of an evaluation-only copy (:func:`export_policy`),
+      "ensemble":  the actors of an ensemble, flown as one policy (:func:`export_ensemble`),
+      "ensemble_of": their source paths,
     }
 
 Only plain containers, numbers, strings and tensors are stored, so :func:`load_checkpoint` runs
@@ -41,7 +43,7 @@ import torch
 
 from marl_atc.atomic_io import atomic_write
 
-__all__ = ["FORMAT_VERSION", "REQUIRED_KEYS", "export_policy", "load_checkpoint",
+__all__ = ["FORMAT_VERSION", "REQUIRED_KEYS", "export_ensemble", "export_policy", "load_checkpoint",
            "save_checkpoint", "training_checkpoint"]
 
 FORMAT_VERSION = 1
@@ -138,4 +140,40 @@ def export_policy(src: str | os.PathLike, dst: str | os.PathLike, variant: str |
     small.update({"optimizer": {}, "rng": {}, "exported_from": str(src)})
     if variant is not None:
         small["config"] = {**state["config"], "variant": str(variant)}
+    return save_checkpoint(dst, small)
+
+
+#: What must agree between the members of an ensemble (:func:`export_ensemble`): one network
+#: shape, one observation of the world.
+_ENSEMBLE_MATCH = ("model", "obs", "sim")
+
+
+def export_ensemble(srcs: list[str | os.PathLike], dst: str | os.PathLike,
+                    variant: str | None = None) -> Path:
+    """Write one evaluation-only checkpoint that flies the actors of ``srcs`` together (the
+    mean of their logits, :class:`~marl_atc.models.ensemble.EnsembleActor`), atomically.
+
+    The file is the first source's evaluation-only copy (:func:`export_policy`) plus
+    ``"ensemble"``: every source's actor weights, in order, and ``"ensemble_of"``: their
+    paths.  ``variant`` names the method (default ``<first variant>_ens<K>``).
+
+    Raises:
+        ValueError: fewer than two sources, a corrupt source, or sources whose model,
+            observation or simulator settings differ (the message names the setting).
+    """
+    if len(srcs) < 2:
+        raise ValueError(f"an ensemble needs two or more checkpoints, got {len(srcs)}")
+    states = [load_checkpoint(s) for s in srcs]
+    first = states[0]["config"]
+    for src, st in zip(srcs[1:], states[1:], strict=True):
+        for key in _ENSEMBLE_MATCH:
+            if st["config"].get(key) != first.get(key):
+                raise ValueError(f"{src}: its {key!r} settings differ from {srcs[0]}'s; "
+                                 "an ensemble's members must share them")
+    small = {k: v for k, v in states[0].items() if k not in _TRAINING_ONLY}
+    name = variant or f"{first.get('variant') or 'paper'}_ens{len(srcs)}"
+    small.update({"optimizer": {}, "rng": {}, "exported_from": str(srcs[0]),
+                  "config": {**first, "variant": str(name)},
+                  "ensemble": [st["actor"] for st in states],
+                  "ensemble_of": [str(s) for s in srcs]})
     return save_checkpoint(dst, small)

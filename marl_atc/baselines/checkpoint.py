@@ -72,6 +72,9 @@ def load_actor(path: str | os.PathLike, device: str | torch.device = "cpu"
                ) -> tuple[torch.nn.Module, dict[str, Any]]:
     """Rebuild the trained actor ``GraphNet`` from a checkpoint.
 
+    An ensemble checkpoint (:func:`~marl_atc.checkpoint.export_ensemble`) gives an
+    :class:`~marl_atc.models.ensemble.EnsembleActor` of its members.
+
     Returns:
         ``(actor, config)``: the logits network with its weights loaded, on ``device``, in eval
         mode, and the stored training config dict (:func:`obs_spec_from_config` gives the
@@ -101,10 +104,19 @@ def load_actor(path: str | os.PathLike, device: str | torch.device = "cpu"
                          f"features per aircraft, but the actor takes {obs_dim}")
     # edge_gat's normalising constants are not weights: rebuild it in the run's own airspace.
     airspace = AirspaceConfig(**config.get("sim", {}).get("airspace", {}))
-    actor = build_net(obs_dim, n_actions, model_cfg, airspace)
-    try:
-        actor.load_state_dict(state["actor"])
-    except RuntimeError as err:
-        raise ValueError(f"{path}: actor weights do not match the stored model config: {err}"
-                         ) from err
-    return actor.to(device).eval(), config
+    members = state.get("ensemble") or [state["actor"]]
+    nets = []
+    for k, weights in enumerate(members):
+        net = build_net(obs_dim, n_actions, model_cfg, airspace)
+        try:
+            net.load_state_dict(weights)
+        except RuntimeError as err:
+            which = "actor" if len(members) == 1 else f"ensemble member {k}"
+            raise ValueError(f"{path}: {which} weights do not match the stored model config: "
+                             f"{err}") from err
+        nets.append(net.to(device).eval())
+    if len(nets) == 1:
+        return nets[0], config
+    from marl_atc.models import EnsembleActor
+
+    return EnsembleActor(nets).eval(), config

@@ -11,6 +11,7 @@ Outputs ``[..., M, out_dim]`` with absent slots exactly 0.
 
 from marl_atc.models.config import EDGE_GAT_LAYER, MODEL_LAYERS, GraphLayerConfig, ModelConfig
 from marl_atc.models.edge_net import EDGE_FEATURES, DenseEdgeGATLayer, EdgeGraphNet, edge_features
+from marl_atc.models.ensemble import EnsembleActor
 from marl_atc.models.factory import build_net
 from marl_atc.models.layers import (
     GRAPH_LAYERS,
@@ -32,6 +33,7 @@ __all__ = [
     "DenseGATLayer",
     "DenseGCNLayer",
     "EdgeGraphNet",
+    "EnsembleActor",
     "GraphLayerConfig",
     "GraphNet",
     "ModelConfig",
