@@ -69,16 +69,21 @@ def _run_script(script: str, *args: str, first: int = 1) -> list[dict[str, float
 
 
 @pytest.mark.slow
-def test_rllib_multi_agent_ppo_trains_on_short_episodes():
-    """``train/rllib_ppo.py`` as a user runs it: three PPO iterations, one shared policy, on
-    10-minute Poisson episodes (one pair at reset, more pairs entering all the time)."""
+def test_rllib_multi_agent_ppo_trains_on_short_episodes(tmp_path):
+    """``train/rllib_ppo.py`` as a user runs it: three PPO iterations, one shared policy (RLlib's
+    action-masking module), on 10-minute Poisson episodes (one pair at reset, more pairs
+    entering all the time), with the held-out evaluation on 2 days after iteration 2 and at the
+    end, written to metrics.json."""
     pytest.importorskip("ray.rllib")
+    out = tmp_path / "run"
     rows = _run_script("rllib_ppo.py", "--iterations", "3", "--traffic", "poisson",
                        "--density", "2",
                        "--duration-s", "600", "--train-batch-size", "256",
                        "--minibatch-size", "64", "--num-epochs", "2", "--seed", "0",
-                       "--num-cpus", "2")
-    assert len(rows) == 3
+                       "--num-cpus", "2", "--reward-scale", "0.1", "--eval-every", "2",
+                       "--eval-days", "2", "--out", str(out), first=0)
+    assert len(rows) == 4
+    before, rows = rows[0], rows[1:]
     for row in rows:
         for key in ("total_loss", "policy_loss", "vf_loss", "entropy"):
             assert math.isfinite(row[key]), (key, row)
@@ -91,6 +96,138 @@ def test_rllib_multi_agent_ppo_trains_on_short_episodes():
     # the pair present at reset were sampled: aircraft entering mid-episode were trained on.
     assert last["aircraft_steps"] > 3 * 256
     assert last["aircraft_names"] > 4
+    # the fixed evaluation episode: before training, at --eval-every and at the end only
+    assert math.isfinite(before["eval_return"])
+    assert [math.isfinite(row["eval_return"]) for row in rows] == [False, True, True]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["learner"] == "rllib_ppo_mlp" and len(metrics["rows"]) == 4
+    evaluation = metrics["evaluation"]
+    assert evaluation["seeds"] == [1000, 1001]
+    assert [p["iteration"] for p in evaluation["curve"]] == [0, 2, 3]
+    assert set(evaluation["methods"]) == {"noop", "random", "nominal", "mvp",
+                                          "rllib_ppo_mlp (untrained)", "rllib_ppo_mlp"}
+    final = evaluation["methods"]["rllib_ppo_mlp"]
+    assert final == {k: v for k, v in evaluation["curve"][-1].items() if k != "iteration"}
+
+
+def _load_script(name: str):
+    """``train/<name>.py`` as a module (the scripts are not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"{name}_under_test",
+                                                  ROOT / "train" / f"{name}.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    return script
+
+
+#: 10-minute Poisson days at 2x under the safety reward: the RLlib tests' traffic.
+RLLIB_TRAFFIC = ("--traffic", "poisson", "--density", "2", "--duration-s", "600",
+                 "--reward", "safety")
+
+
+def test_rllib_adapter_action_mask_and_reward_scale():
+    """``action_mask=True``: each observation is RLlib's action-masking dict (the env's
+    observation and its ``infos`` mask as float32), inside the observation space;
+    ``reward_scale``: the env's rewards times the scale, trajectories unchanged."""
+    pytest.importorskip("ray.rllib")
+    import numpy as np
+
+    from marl_atc.env.rllib import MASK_KEY, OBS_KEY, make_rllib_env
+
+    cfg = {"traffic": "poisson", "density": 2.0, "duration_s": 600.0, "los_penalty": -100.0}
+    plain = make_rllib_env(cfg)
+    masked = make_rllib_env({**cfg, "action_mask": True, "reward_scale": 0.01})
+    space = masked.get_observation_space(masked.possible_agents[-1])
+    assert set(space.spaces) == {MASK_KEY, OBS_KEY}
+    assert space[OBS_KEY] == plain.get_observation_space(plain.possible_agents[-1])
+    obs_p, _ = plain.reset(seed=5)
+    obs_m, infos = masked.reset(seed=5)
+    rng, steps, uncontrollable = np.random.default_rng(0), 0, 0
+    while plain.agents:
+        assert set(obs_m) == set(obs_p)
+        for a, o in obs_m.items():
+            assert o[MASK_KEY].dtype == np.float32 and space.contains(o)
+            np.testing.assert_array_equal(o[OBS_KEY], obs_p[a])
+            np.testing.assert_array_equal(o[MASK_KEY], infos[a]["action_mask"])
+            uncontrollable += int(o[MASK_KEY][1:].sum() == 0)
+        actions = {a: int(rng.integers(7)) for a in plain.agents}
+        obs_p, rew_p, *_ = plain.step(actions)
+        obs_m, rew_m, _, _, infos = masked.step(actions)
+        assert rew_m == pytest.approx({a: 0.01 * r for a, r in rew_p.items()})
+        steps += 1
+    assert not masked.agents and steps > 50
+    assert uncontrollable > 0, "no uncontrollable aircraft: the mask was never exercised"
+
+
+@pytest.mark.parametrize("action_mask", [True, False])
+def test_rllib_held_out_adapter_flies_the_module_as_the_env_does(action_mask):
+    """``train/rllib_ppo.py``'s evaluation: the RLModule's greedy (masked) action, flown through
+    the fixed-agent view (``greedy_return``) and through the protocol (``evaluate_module``,
+    what ``HeldOut`` calls), earns what the same module earns flown on the RLlib env itself;
+    no Ray instance needed (a few seconds)."""
+    pytest.importorskip("ray.rllib")
+    import dataclasses
+
+    import numpy as np
+    import torch
+    from ray.rllib.algorithms.ppo.torch.default_ppo_torch_rl_module import (
+        DefaultPPOTorchRLModule,
+    )
+    from ray.rllib.core.columns import Columns
+
+    import marl_atc
+    from marl_atc.env.rllib import MASK_KEY, OBS_KEY, make_rllib_env
+    from marl_atc.env.train_scripts import greedy_return
+
+    script = _load_script("rllib_ppo")
+    flags = [*RLLIB_TRAFFIC, "--hidden", "16", "--eval-days", "1"]
+    args = script.parse_args(flags + ([] if action_mask else ["--no-action-mask"]))
+    env = make_rllib_env(script.env_config(args))
+    agent = env.possible_agents[0]
+    spec = script.module_spec(args)
+    spec = dataclasses.replace(spec, module_class=spec.module_class or DefaultPPOTorchRLModule,
+                               observation_space=env.get_observation_space(agent),
+                               action_space=env.get_action_space(agent))
+    torch.manual_seed(0)
+    module = spec.build()
+    seed, total, actions_seen = 1000, 0.0, set()
+    obs, _ = env.reset(seed=seed)
+    while env.agents:
+        names = list(obs)
+        if action_mask:
+            batch = {OBS_KEY: torch.as_tensor(np.stack([obs[a][OBS_KEY] for a in names])),
+                     MASK_KEY: torch.as_tensor(np.stack([obs[a][MASK_KEY] for a in names]))}
+        else:
+            batch = torch.as_tensor(np.stack([obs[a] for a in names]))
+        with torch.no_grad():
+            logits = module.forward_inference({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
+        acts = logits.argmax(-1).tolist()
+        actions_seen |= set(acts)
+        obs, rewards, *_ = env.step({a: act for a, act in zip(names, acts, strict=True)
+                                     if a in env.agents})
+        total += sum(rewards.values())
+    eval_env = marl_atc.parallel_env(**script.env_kwargs(args), fixed_agents=True)
+    act = script.greedy_act(module, action_mask)
+    assert greedy_return(eval_env, act, seed) == pytest.approx(total, rel=1e-9, abs=1e-6)
+    row = script.evaluate_module(module, action_mask, eval_env, [seed])
+    assert set(row) == {"solved_pct", "los_per_h", "return"}
+    assert all(math.isfinite(v) for v in row.values()), row
+
+
+def test_rllib_script_help_and_bad_input_without_ray():
+    """``train/rllib_ppo.py --help`` and its argument errors need no Ray."""
+    run = [sys.executable, str(ROOT / "train" / "rllib_ppo.py")]
+    proc = subprocess.run([*run, "--help"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0
+    for flag in ("--reward", "--eval-every", "--eval-days", "--out", "--lmbda", "--action-mask",
+                 "--reward-scale"):
+        assert flag in proc.stdout, flag
+    for bad, message in ((["--iterations", "0"], "positive integer"),
+                         (["--reward-scale", "0"], "--reward-scale must be positive"),
+                         (["--eval-every", "-1"], "--eval-every must be 0 or more")):
+        proc = subprocess.run([*run, *bad], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2 and message in proc.stderr, (bad, proc.stderr[-500:])
 
 
 # ------------------------------------------------------------ fixed-agent view: TorchRL, SB3
