@@ -181,6 +181,19 @@ def test_research_warm_start_not_in_the_checkout_is_named_and_regenerable(monkey
         assert cfg.training.init_from in str(err.value) and "seed99" in str(err.value)
 
 
+def test_research_checkpoint_experts_are_regenerable():
+    """A research variant that distils a trained policy (training.imitation.expert = a .pt)
+    names a file in a results folder whose COMMANDS.md regenerates it, as warm starts do."""
+    experts = {name: compose_unchecked(f"variant={name}", "seed=0").training.imitation
+               for name in _names(EXPERIMENTS)}
+    paths = {n: im.expert for n, im in experts.items() if im.rounds and im.expert_is_checkpoint}
+    assert paths
+    for name, path in paths.items():
+        folder = ROOT / Path(path).parent
+        folder = folder.parent if folder.name == "checkpoints" else folder
+        assert (folder / "COMMANDS.md").is_file(), f"{name}: {path}: no COMMANDS.md in {folder}"
+
+
 def test_training_start_with_a_missing_warm_start_fails_with_one_line(tmp_path):
     """train/train.py of a research variant whose warm-start checkpoint is absent: exit status
     2, one ``error:`` line naming the file, no traceback, nothing written."""

@@ -683,6 +683,27 @@ def test_imitation_phase_then_critic_warmup_then_resume(tmp_path):
         ImitationConfig(rounds=1, expert="oracle").validate()
 
 
+def test_imitation_from_a_checkpoint_expert(tmp_path):
+    """A trained policy's checkpoint as the DAgger expert (policy distillation): the run
+    imitates it; a missing file is named by validation, after training.init_from; a name that
+    is neither a baseline nor a .pt path is refused."""
+    teacher = train(tiny_config(tmp_path / "teacher", max_updates=1))["final_checkpoint"]
+    cfg = tiny_config(tmp_path / "student", max_updates=1, critic_warmup_updates=1)
+    cfg.training.imitation = ImitationConfig(rounds=1, expert=str(teacher), steps_per_round=10,
+                                             epochs=2)
+    cfg.validate()
+    train(cfg)
+    assert [s for s, _ in csv_rows(tmp_path / "student", "imitation_accuracy")] == [0]
+    cfg.training.imitation.expert = str(tmp_path / "nope.pt")
+    with pytest.raises(ValueError, match="training.imitation.expert: checkpoint not found"):
+        cfg.validate()
+    cfg.training.init_from = str(tmp_path / "missing_start.pt")
+    with pytest.raises(ValueError, match="training.init_from: checkpoint not found"):
+        cfg.validate()
+    with pytest.raises(ValueError, match="or a checkpoint path ending in .pt"):
+        ImitationConfig(rounds=1, expert="teacher_checkpoint").validate()
+
+
 def test_finish_line_says_what_happened(tmp_path, caplog):
     """The quickstart's shape (DAgger, then one critic-only update, which ends no episode):
     the last line names the imitation rounds and samples and the update, and no episode count

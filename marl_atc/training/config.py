@@ -69,8 +69,9 @@ def _positive_int(value: Any) -> bool:
 
 @dataclass
 class ImitationConfig:
-    """DAgger warm start from a rule-based expert before RL (``marl_atc.training.imitation``);
-    ``rounds = 0`` (the default) skips it."""
+    """DAgger warm start from an expert before RL (``marl_atc.training.imitation``): a
+    baseline by name, or a trained policy's checkpoint (``.pt``); ``rounds = 0`` (the default)
+    skips it."""
 
     rounds: int = 0
     expert: str = "mvp"
@@ -92,6 +93,12 @@ class ImitationConfig:
     # Loss weight, on top, of the samples where a planner expert overrode its base rule
     # (``imitation.OVERRIDE_KEY``: well under 1 % of the samples, the ones that go beyond it).
     override_weight: float = 1.0
+
+    @property
+    def expert_is_checkpoint(self) -> bool:
+        """A trained policy as the expert (policy distillation, e.g. of an ensemble), flown
+        greedily through ``make_policy``; its file is checked with ``training.init_from``."""
+        return isinstance(self.expert, str) and self.expert.endswith(".pt")
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first invalid field."""
@@ -116,9 +123,9 @@ class ImitationConfig:
 
         _require(isinstance(self.rounds, int) and self.rounds >= 0,
                  f"training.imitation.rounds must be an integer >= 0, got {self.rounds!r}")
-        _require(self.expert in BASELINES,
-                 f"training.imitation.expert must be one of {sorted(BASELINES)}, got "
-                 f"{self.expert!r}")
+        _require(self.expert in BASELINES or self.expert_is_checkpoint,
+                 f"training.imitation.expert must be one of {sorted(BASELINES)} or a "
+                 f"checkpoint path ending in .pt, got {self.expert!r}")
         for name in ("steps_per_round", "epochs", "minibatch_steps"):
             _require(_positive_int(getattr(self, name)), f"training.imitation.{name} must be a "
                      f"positive integer, got {getattr(self, name)!r}")
@@ -227,6 +234,9 @@ class TrainingConfig:
                  f"{self.critic_warmup_updates!r}")
         _require(self.init_from is None or Path(self.init_from).is_file(),
                  f"training.init_from: checkpoint not found: {self.init_from!r}")
+        _require(self.imitation.rounds == 0 or not self.imitation.expert_is_checkpoint
+                 or Path(self.imitation.expert).is_file(),
+                 f"training.imitation.expert: checkpoint not found: {self.imitation.expert!r}")
         _require(self.algorithm in ALGORITHMS,
                  f"training.algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
         _require(self.collector_backend in COLLECTOR_BACKENDS,
