@@ -26,7 +26,7 @@ if [ ! -x .venv/bin/python ]; then
   .venv/bin/pip install -q -e '.[test]'
 fi
 run_dir=runs/quickstart
-shipped=results/beyond-teacher/checkpoints/gat-rl_planner_seed0.pt
+shipped=results/beyond-teacher/checkpoints/gat-rl_planner_ens5.pt
 rm -rf "$run_dir"
 .venv/bin/python train/train.py variant=dagger_k0 training=grid hydra.run.dir="$run_dir"
 .venv/bin/python eval/evaluate.py checkpoints="[$run_dir/final.pt,$shipped]" learned_density=all \
@@ -40,22 +40,24 @@ cat >> results/quickstart/summary.md <<'EOF'
   resolver with the paper's observation. It learns MVP's navigation (few extra maneuvers, high
   correct-exit rate) but not its avoidance: about the nominal controller's share of conflicts
   solved. That is the known limit of imitation with this observation (docs/variants.md).
-- **GAT-rl_planner** is the shipped learned policy (training seed 0 of 5; the recipe's four
-  stages are `variant=distil_goalhold_inside8 training=grid`, `variant=rl_goalhold_inside16m
-  training=avoid_fast`, `variant=distil_planner training=grid` and `variant=rl_planner
-  training=avoid_fast`: DAgger from the memoryless MVP that resolves only the conflicts inside
-  the sector, PPO under the safety reward with a cost per maneuver and per wrong exit, DAgger
-  from the look-ahead planner on the student's own states, PPO again): the best pure learned
-  row of `results/beyond-teacher/` (92.3 % of potential conflicts solved, 1.29 losses of
-  separation per hour, 95.9 % correct exits, 11.4 s delay and 2.5 extra maneuvers at 1x on
-  24-hour days, 25 runs; MVP 83.8 %, 2.96, 95.6 %, 8.5 s and 2.7; README "Results").
+- **GAT-rl_planner_ens5** is the shipped learned policy: the five training seeds of the best
+  recipe flown as one policy (the mean of their networks' logits; no rule or planner at run
+  time). Each network's recipe has four stages, `variant=distil_goalhold_inside8
+  training=grid`, `variant=rl_goalhold_inside16m training=avoid_fast`, `variant=distil_planner
+  training=grid` and `variant=rl_planner training=avoid_fast`: DAgger from the memoryless MVP
+  that resolves only the conflicts inside the sector, PPO under the safety reward with a cost
+  per maneuver and per wrong exit, DAgger from the look-ahead planner on the student's own
+  states, PPO again. It is the best pure learned row of `results/beyond-teacher/` (92.6 % of
+  potential conflicts solved, 1.21 losses of separation per hour, 96.1 % correct exits, 11.2 s
+  delay and 2.7 extra maneuvers at 1x on 24-hour days, 5 runs; one network of it: 92.3 %, 1.29
+  on 25 runs; MVP 83.8 %, 2.96, 95.6 %, 8.5 s and 2.7; README "Results").
 - **noop / nominal / mvp / mvp_goalhold_inside** are the rule-based baselines
   (`mvp_goalhold_inside`: MVP whose hold is decided from the present geometry and that leaves
   alone the conflicts beyond the sector's edge, the teacher the shipped policy was distilled
   from). Two 2-hour days are a demonstration,
   not the protocol: the first hour starts from an empty sky and each day holds only a few
   dozen potential conflicts, so a row here can differ from its 24-hour figure by several
-  points either way (on these days the shipped policy solves 93.5 % and MVP 88.4 %; on the
-  protocol's 25 runs the shipped policy solves 8.5 points more).
+  points either way (on these days the shipped policy solves 92.0 % and MVP 88.4 %; on the
+  protocol's 24-hour days the shipped policy solves 8.8 points more).
 EOF
 echo "results: results/quickstart/summary.csv, summary.md, plots/"
