@@ -55,20 +55,19 @@ beside the baselines; ``--out DIR`` writes ``DIR/metrics.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 
-from marl_atc.atomic_io import atomic_write_text
 from marl_atc.env.train_scripts import (
     HeldOut,
     SlotPolicy,
     add_env_arguments,
     add_eval_arguments,
     add_run_arguments,
+    args_json,
     check_eval_arguments,
     env_kwargs,
     eval_due,
@@ -79,7 +78,7 @@ from marl_atc.env.train_scripts import (
     greedy_return,
     positive_int,
     score_policy,
-    strict_json,
+    write_metrics,
 )
 
 #: The learner's name in the held-out table.
@@ -235,14 +234,8 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
             held_out.point(it)
     held_out.finish()
     if args.out is not None:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        plain = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
-        metrics = {"args": plain, "learner": NAME, "wall_time_s": time.perf_counter() - started,
-                   "rows": [{k: strict_json(v) for k, v in row.items()}
-                            for row in [{"eval_return": before}, *rows]],
-                   "evaluation": held_out.json()}
-        atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1) + "\n")
+        write_metrics(args.out, args_json(args), [{"eval_return": before}, *rows],
+                      time.perf_counter() - started, NAME, held_out.json())
     env.close()
     return rows
 

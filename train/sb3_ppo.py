@@ -63,7 +63,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import random
 import time
@@ -72,8 +71,6 @@ from pathlib import Path
 
 import numpy as np
 
-from marl_atc.atomic_io import atomic_write_text
-
 # score_policy is not used here: imported so that the tests (and users) keep reaching the
 # held-out evaluation through this module, where it used to live.
 from marl_atc.env.train_scripts import (  # noqa: F401
@@ -81,6 +78,7 @@ from marl_atc.env.train_scripts import (  # noqa: F401
     add_env_arguments,
     add_eval_arguments,
     add_run_arguments,
+    args_json,
     check_eval_arguments,
     env_kwargs,
     eval_seeds,
@@ -93,7 +91,7 @@ from marl_atc.env.train_scripts import (  # noqa: F401
     greedy_return,
     positive_int,
     score_policy,
-    strict_json,
+    write_metrics,
 )
 
 #: SB3 logger entries printed per iteration, under shorter names.
@@ -440,13 +438,8 @@ def write_outputs(args, rows, table, seeds, model, env, wall_time_s: float,
     from stable_baselines3.common.vec_env import VecNormalize
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    plain = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
-    plain["normalize_reward"] = bool(args.normalize_reward)
-    metrics = {"args": plain, "wall_time_s": wall_time_s,
-               "rows": [{k: strict_json(v) for k, v in row.items()} for row in rows],
-               "evaluation": evaluation_json(table, seeds, curve)}
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1) + "\n")
+    plain = {**args_json(args), "normalize_reward": bool(args.normalize_reward)}
+    write_metrics(out, plain, rows, wall_time_s, evaluation=evaluation_json(table, seeds, curve))
     model.save(out / "model.zip")
     if isinstance(env, VecNormalize):
         env.save(str(out / "vecnormalize.pkl"))

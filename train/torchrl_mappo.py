@@ -62,18 +62,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import time
 from pathlib import Path
 
-from marl_atc.atomic_io import atomic_write_text
 from marl_atc.env.train_scripts import (
     HeldOut,
     SlotPolicy,
     add_env_arguments,
     add_eval_arguments,
     add_run_arguments,
+    args_json,
     check_eval_arguments,
     env_kwargs,
     eval_due,
@@ -84,7 +83,7 @@ from marl_atc.env.train_scripts import (
     greedy_return,
     positive_int,
     score_policy,
-    strict_json,
+    write_metrics,
 )
 
 GROUP = "slot"
@@ -399,14 +398,8 @@ def write_outputs(args, rows, pz_env, logits_net, value_net, optim, counters,
     import torch
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    plain = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
-    metrics = {"args": plain, "learner": learner_name(args),
-               "wall_time_s": counters["wall_time_s"],
-               "rows": [{k: strict_json(v) for k, v in row.items()} for row in rows]}
-    if evaluation is not None:
-        metrics["evaluation"] = evaluation
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1) + "\n")
+    plain = args_json(args)
+    write_metrics(out, plain, rows, counters["wall_time_s"], learner_name(args), evaluation)
     if args.policy == "mlp":
         return
     from marl_atc.checkpoint import save_checkpoint, training_checkpoint

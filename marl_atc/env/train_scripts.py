@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import math
 import warnings
 from collections.abc import Callable, Sequence
@@ -330,6 +331,32 @@ def strict_json(value: float) -> float | None:
     """``value``, or ``None`` for nan/inf (no aircraft in a batch, no pair on a day): the
     metrics files stay strict JSON."""
     return value if math.isfinite(value) else None
+
+
+def args_json(args: argparse.Namespace) -> dict[str, Any]:
+    """The command line of a run as plain JSON data (paths as strings)."""
+    return {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+
+
+def write_metrics(out: str | Path, args_data: dict[str, Any], rows: Sequence[dict[str, float]],
+                  wall_time_s: float, learner: str | None = None,
+                  evaluation: dict[str, Any] | None = None) -> Path:
+    """Write ``out/metrics.json`` atomically (creating ``out``): the run's arguments
+    (:func:`args_json`), the ``learner`` name, the wall time, the printed ``rows`` (strict
+    JSON) and the held-out ``evaluation`` block (:func:`evaluation_json`), each key only when
+    given; ``train/plot_third_party.py`` reads it.  Returns the file's path."""
+    from marl_atc.atomic_io import atomic_write_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics: dict[str, Any] = {"args": args_data}
+    if learner is not None:
+        metrics["learner"] = learner
+    metrics["wall_time_s"] = wall_time_s
+    metrics["rows"] = [{k: strict_json(v) for k, v in row.items()} for row in rows]
+    if evaluation is not None:
+        metrics["evaluation"] = evaluation
+    return atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=1) + "\n")
 
 
 def evaluation_json(table: dict[str, dict[str, float]], seeds: Sequence[int],
