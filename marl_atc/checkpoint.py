@@ -136,11 +136,18 @@ def export_policy(src: str | os.PathLike, dst: str | os.PathLike, variant: str |
     rather than a ``variant=`` config.
     """
     state = load_checkpoint(src)
-    small = {k: v for k, v in state.items() if k not in _TRAINING_ONLY}
-    small.update({"optimizer": {}, "rng": {}, "exported_from": str(src)})
+    small = _evaluation_copy(state, src)
     if variant is not None:
         small["config"] = {**state["config"], "variant": str(variant)}
     return save_checkpoint(dst, small)
+
+
+def _evaluation_copy(state: dict[str, Any], src: str | os.PathLike) -> dict[str, Any]:
+    """``state`` without what only training needs (:data:`_TRAINING_ONLY`, the optimiser and
+    RNG states), marked as exported from ``src``."""
+    small = {k: v for k, v in state.items() if k not in _TRAINING_ONLY}
+    small.update({"optimizer": {}, "rng": {}, "exported_from": str(src)})
+    return small
 
 
 #: What must agree between the members of an ensemble (:func:`export_ensemble`): one network
@@ -170,10 +177,9 @@ def export_ensemble(srcs: list[str | os.PathLike], dst: str | os.PathLike,
             if st["config"].get(key) != first.get(key):
                 raise ValueError(f"{src}: its {key!r} settings differ from {srcs[0]}'s; "
                                  "an ensemble's members must share them")
-    small = {k: v for k, v in states[0].items() if k not in _TRAINING_ONLY}
+    small = _evaluation_copy(states[0], srcs[0])
     name = variant or f"{first.get('variant') or 'paper'}_ens{len(srcs)}"
-    small.update({"optimizer": {}, "rng": {}, "exported_from": str(srcs[0]),
-                  "config": {**first, "variant": str(name)},
+    small.update({"config": {**first, "variant": str(name)},
                   "ensemble": [st["actor"] for st in states],
                   "ensemble_of": [str(s) for s in srcs]})
     return save_checkpoint(dst, small)

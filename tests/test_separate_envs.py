@@ -126,19 +126,6 @@ def test_benchmarl_mappo_learns_on_the_fixed_agent_view(tmp_path):
     assert rows[-1]["eval_return"] > rows[0]["eval_return"] + 1.0, (rows[0], rows[-1])
 
 
-@pytest.mark.parametrize("script", ["agilerl_ippo.py", "benchmarl_mappo.py"])
-def test_separate_env_scripts_help_without_the_library(script):
-    """``--help`` and argparse's errors need neither library."""
-    from test_third_party import ROOT
-
-    run = [sys.executable, str(ROOT / "train" / script)]
-    proc = subprocess.run([*run, "--help"], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0 and "--scenario" in proc.stdout and "--n-slots" in proc.stdout
-    proc = subprocess.run([*run, "--iterations", "0"], capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 2 and "positive integer" in proc.stderr
-
-
 def test_make_without_pettingzoo_registry(monkeypatch):
     """PettingZoo < 1.27 (AgileRL's pin) has no registry: register() is a no-op and make()
     calls the entry point itself; an unknown id is a clear error."""

@@ -342,9 +342,11 @@ def test_skrl_ippo_learns_on_the_fixed_agent_view(tmp_path):
         methods
 
 
-@pytest.mark.parametrize("script", ["torchrl_mappo.py", "sb3_ppo.py", "skrl_ippo.py"])
+@pytest.mark.parametrize("script", ["torchrl_mappo.py", "sb3_ppo.py", "skrl_ippo.py",
+                                    "agilerl_ippo.py", "benchmarl_mappo.py"])
 def test_fixed_view_scripts_help_and_bad_input(script):
-    """``--help`` works without the extras; a bad flag value is a clear argparse error."""
+    """``--help`` works without the extras (AgileRL and BenchMARL, which live in venvs of
+    their own, included); a bad flag value is a clear argparse error."""
     run = [sys.executable, str(ROOT / "train" / script)]
     proc = subprocess.run([*run, "--help"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and "--scenario" in proc.stdout and "--n-slots" in proc.stdout
