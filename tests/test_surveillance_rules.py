@@ -5,6 +5,7 @@ the one setting, and bad settings are refused before anything flies."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -155,9 +156,16 @@ def test_every_controller_gets_the_setting():
     assert learned.obs.noise_pos_m == 50.0 and learned.obs.dropout == 0.05
     assert learned.obs.n_intruders == trained.n_intruders    # only the noise changed
     assert hybrid.mvp.surveillance == mvp.surveillance
-    # zeros leave everything as it was
+    # zeros are the truth: an untrained-for-noise policy is left as it was, and a policy
+    # trained under noise (its checkpoint's obs.noise_*) observes exactly, as the rules do
     fresh = make_policy(ROOT_CKPT)
     assert with_surveillance(fresh, SurveillanceConfig()).obs == trained
+    noisy = make_policy(ROOT_CKPT)
+    noisy.obs = dataclasses.replace(trained, noise_pos_m=500.0, noise_vel_mps=8.0, dropout=0.1)
+    assert with_surveillance(GroupedPolicy([noisy], [[0]]), SurveillanceConfig()) is not None
+    assert noisy.obs == trained
+    assert with_surveillance(make_policy("mvp"), SurveillanceConfig()).surveillance is None
+    assert with_surveillance(make_policy("planner"), SurveillanceConfig()) is not None
     with pytest.raises(ValueError, match="planner"):
         with_surveillance(make_policy("planner"), s)
     with pytest.raises(TypeError, match="object"):

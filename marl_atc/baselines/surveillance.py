@@ -9,7 +9,8 @@ exact.  For a robustness table to compare like with like, the rules must see the
 
 * **learned** (:class:`~.learned.LearnedPolicy`, and the members of a
   :class:`~.learned.GroupedPolicy`): its observation settings with these noise fields (the ones
-  it was trained with, if any, are replaced);
+  it was trained with, if any, are replaced, by zeros too: without ``surveillance.*`` a policy
+  trained under noise observes the truth, as every other controller does);
 * **MVP and every hold rule** (:class:`~.mvp.MVPPolicy` and subclasses): each aircraft's
   conflict detection and resolution read the picture, its own state exact and the intruder's
   broadcast (:func:`~.mvp.detect_conflicts` with ``picture``), and the hold rules read the
@@ -84,13 +85,13 @@ class SurveillanceConfig:
 
 def with_surveillance(policy, surveillance: SurveillanceConfig):
     """``policy`` (changed in place, and returned) seeing the others through ``surveillance``
-    (module docstring).  A setting of all zeros leaves every policy as it is.
+    (module docstring).  A setting of all zeros is the truth for every controller: a learned
+    policy trained under surveillance noise (``obs.noise_*`` in its checkpoint) then observes
+    exactly, so the ideal column of a robustness table is the same world for every row.
 
     Raises ``ValueError`` for the planner and ``TypeError`` for a policy class it does not
-    know (rather than let it read the truth unnoticed)."""
+    know (rather than let it read the truth unnoticed), both only for a noisy setting."""
     surveillance.validate()
-    if surveillance.exact:
-        return policy
     if isinstance(policy, GroupedPolicy):
         for member in policy.policies:
             with_surveillance(member, surveillance)
@@ -101,7 +102,9 @@ def with_surveillance(policy, surveillance: SurveillanceConfig):
         noise = dataclasses.asdict(surveillance)
         policy.obs = dataclasses.replace(policy.obs, **noise)
     elif isinstance(policy, MVPPolicy):
-        policy.surveillance = surveillance.noise
+        policy.surveillance = None if surveillance.exact else surveillance.noise
+    elif surveillance.exact:
+        pass
     elif isinstance(policy, PlannerPolicy):
         raise ValueError("surveillance noise is not defined for the planner: its look-ahead "
                          "flies copies of the true airspace; evaluate it without surveillance.*")
