@@ -10,7 +10,9 @@
 set -u
 B=results/beyond-teacher/checkpoints
 MEMBERS="$B/gat-rl_planner_seed0.pt,$B/gat-rl_planner_seed1.pt,$B/gat-rl_planner_seed2.pt,$B/gat-rl_planner_seed3.pt,$B/gat-rl_planner_seed4.pt"
-C="$B/gat-rl_planner_ens5.pt,$MEMBERS,results/robustness/checkpoints/gat-rl_response_cmd_seed0.pt"
+# WITH_MEMBERS=0 leaves the five members out (about half of a column's compute).
+if [ "${WITH_MEMBERS:-1}" = 1 ]; then M="$MEMBERS,"; else M=""; fi
+C="$B/gat-rl_planner_ens5.pt,${M}results/robustness/checkpoints/gat-rl_response_cmd_seed0.pt"
 OUT=${OUT:-results/robustness/table24h}
 source results/robustness/worlds.sh
 mkdir -p /tmp/runs
