@@ -51,18 +51,17 @@ from marl_atc.env.train_scripts import (
     add_env_arguments,
     add_eval_arguments,
     add_run_arguments,
-    args_json,
     check_eval_arguments,
     env_kwargs,
     eval_due,
     eval_seeds,
     evaluation_config,
     fill_run_defaults,
-    format_iteration,
+    finish_run,
     greedy_return,
+    log_iteration,
     positive_int,
     score_policy,
-    write_metrics,
 )
 
 #: The learner's name in the held-out table.
@@ -252,14 +251,8 @@ def train(args: argparse.Namespace) -> list[dict[str, float]]:
                    else math.nan,
                    eval_return=greedy_return(eval_env, act, args.eval_seed) if due else math.nan,
                    frames=float(step), iteration_s=time.perf_counter() - t0)
-        rows.append(row)
-        print(format_iteration(it, row), flush=True)
-        if due:
-            held_out.point(it)
-    held_out.finish()
-    if args.out is not None:
-        write_metrics(args.out, args_json(args), [{"eval_return": before}, *rows],
-                      time.perf_counter() - started, NAME, held_out.json())
+        log_iteration(it, row, rows, held_out, due)
+    finish_run(args, held_out, before, rows, time.perf_counter() - started, NAME)
     env.close()
     return rows
 

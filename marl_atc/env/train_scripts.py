@@ -327,6 +327,26 @@ class HeldOut:
         return evaluation_json(self.table, self.seeds, self.curve)
 
 
+def log_iteration(it: int, row: dict[str, float], rows: list[dict[str, float]],
+                  held_out: HeldOut, due: bool) -> None:
+    """Append iteration ``it``'s ``row`` to ``rows``, print it on one line and, when ``due``
+    (:func:`eval_due`), add the held-out evaluation's point."""
+    rows.append(row)
+    print(format_iteration(it, row), flush=True)
+    if due:
+        held_out.point(it)
+
+
+def finish_run(args: argparse.Namespace, held_out: HeldOut, before: float,
+               rows: Sequence[dict[str, float]], wall_time_s: float, learner: str) -> None:
+    """After the last iteration: the held-out table, then (with ``--out``) the metrics.json
+    whose first row is the untrained policy's greedy return ``before``."""
+    held_out.finish()
+    if args.out is not None:
+        write_metrics(args.out, args_json(args), [{"eval_return": before}, *rows], wall_time_s,
+                      learner, held_out.json())
+
+
 def strict_json(value: float) -> float | None:
     """``value``, or ``None`` for nan/inf (no aircraft in a batch, no pair on a day): the
     metrics files stay strict JSON."""

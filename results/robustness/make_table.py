@@ -78,7 +78,8 @@ def main() -> None:
                 if r is None:
                     cells.append("–")
                     continue
-                s, base = med(r, "conflicts_solved_pct"), med(rows[("ideal", m, d)], "conflicts_solved_pct")
+                s = med(r, "conflicts_solved_pct")
+                base = med(rows[("ideal", m, d)], "conflicts_solved_pct")
                 delta = "" if w == "ideal" else f" ({s - base:+.1f})"
                 cells.append(f"{s:.1f}{delta} / {med(r, 'los_per_hour'):.2f} / "
                              f"{med(r, 'correct_exit_pct'):.1f} / {med(r, 'crashes'):g}")
@@ -99,7 +100,8 @@ def main() -> None:
                 dl = med(r, "los_per_hour") - med(mvp, "los_per_hour")
                 mark = "yes" if ds > 0 and dl < 0 else "no"
                 crashes = med(r, "crashes")
-                cells.append(f"{mark} ({ds:+.1f} / {dl:+.2f})" + (f" [{crashes:g}]" if crashes else ""))
+                crash_note = f" [{crashes:g}]" if crashes else ""
+                cells.append(f"{mark} ({ds:+.1f} / {dl:+.2f}){crash_note}")
         print(f"| {w} | " + " | ".join(cells) + " |")
     if args.csv is not None:
         first = next(iter(rows.values()))
