@@ -2,7 +2,7 @@
 
     python eval/expert_agreement.py CHECKPOINT [--expert mvp] [--hours 1] [--airspaces 4]
         [--density 1.0] [--seed 123] [--fit-epochs 30 [--fit-airspaces 4,8,16]
-        [--fresh-airspaces 8] [--save-fitted OUT.pt]]
+        [--fresh-airspaces 8] [--save-fitted OUT.pt] [--prev-action]]
 
 Flies ``--airspaces`` Poisson airspaces of ``--hours`` hours with the expert (the states are the
 expert's), and reports, over present and controllable aircraft: the share of steps where the
@@ -17,10 +17,20 @@ With ``--fit-epochs`` a copy of the policy is fine-tuned on the labels and score
 own states and on a fresh day; ``--fit-airspaces`` repeats the fine-tuning on the labels of the
 first k airspaces only, for each k, which gives the agreement on the fresh day as a function of
 the amount of expert data (a learning curve of the expert's rare choices).
+
+``--prev-action`` is the memory probe (docs/variants.md round 15): the labels are collected with
+the previous step's action in the observation (``ObsSpec.prev_action``), the actor gets 7 more
+input columns (zero weights, so it starts as the same function), and every fine-tuning is run
+twice on the same labels - once with those columns zeroed (no memory) and once with them - so
+the two arms differ only in what the student remembers.  The planner's own choices are split
+into *continuations* (the aircraft flew the same action at the previous step) and *onsets*.
+For a planner expert it first checks that the expert's choice depends on the present state only:
+at sampled steps, a fresh planner on a copy of the simulator (no history) must choose the same.
 """
 
 import argparse
 import copy
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -31,6 +41,7 @@ from marl_atc.baselines import make_policy
 from marl_atc.baselines.checkpoint import load_actor, obs_spec_from_config
 from marl_atc.checkpoint import load_checkpoint, save_checkpoint
 from marl_atc.rl import AirspaceGraphEnv
+from marl_atc.rl.keys import ACTION_KEY
 from marl_atc.sim import SimConfig
 from marl_atc.training.imitation import (
     LABEL_KEY,
@@ -65,6 +76,9 @@ def main() -> None:
                         help="write the policy fine-tuned on the most labels as a checkpoint "
                              "(the source checkpoint with its actor replaced, its variant "
                              "renamed <variant>_fit<k>)")
+    parser.add_argument("--prev-action", action="store_true",
+                        help="the memory probe (module docstring): fit with and without the "
+                             "previous action in the observation, on the same labels")
     args = parser.parse_args()
     if args.fit_epochs < 0:
         parser.error(f"--fit-epochs must be >= 0, got {args.fit_epochs}")
@@ -76,8 +90,8 @@ def main() -> None:
     if not all(1 <= k <= args.airspaces for k in subsets):
         parser.error(f"--fit-airspaces values must lie in 1..--airspaces ({args.airspaces}), "
                      f"got {subsets}")
-    if (args.save_fitted or args.fit_airspaces) and not args.fit_epochs:
-        parser.error("--fit-airspaces and --save-fitted need --fit-epochs > 0")
+    if (args.save_fitted or args.fit_airspaces or args.prev_action) and not args.fit_epochs:
+        parser.error("--fit-airspaces, --save-fitted and --prev-action need --fit-epochs > 0")
     try:
         actor, conf = load_actor(args.checkpoint)
     except (FileNotFoundError, ValueError) as err:
@@ -87,14 +101,28 @@ def main() -> None:
     cfg.traffic.mode, cfg.traffic.density = "poisson", args.density
     cfg.traffic.duration_s = args.hours * 3600.0
     steps = int(round(cfg.traffic.duration_s / cfg.airspace.decision_dt_s))
+    spec = obs_spec_from_config(conf)
+    arms = {"": None}
+    if args.prev_action:
+        if spec.prev_action:
+            sys.exit("error: --prev-action needs a checkpoint trained without obs.prev_action")
+        if args.save_fitted:
+            sys.exit("error: --prev-action writes no checkpoint (--save-fitted)")
+        old = spec.feature_names
+        spec = dataclasses.replace(spec, prev_action=True)
+        actor = widen_input(actor, old, spec.feature_names)
+        prev = [spec.feature_names.index(f"prev_action_{a}") for a in range(7)]
+        arms = {"no memory (previous action zeroed)": prev, "previous action": None}
+        if args.expert == "planner":
+            check_history(cfg, args.seed, steps)
 
     def collect(seed, n_airspaces=args.airspaces):
-        env = AirspaceGraphEnv(cfg, n_airspaces=n_airspaces, seed=seed,
-                               obs=obs_spec_from_config(conf))
+        env = AirspaceGraphEnv(cfg, n_airspaces=n_airspaces, seed=seed, obs=spec)
         with torch.no_grad():
             return collect_round(env, make_policy(args.expert), None, steps, 0.0,
                                  np.random.default_rng(seed))
 
+    prev_cols = arms.get("no memory (previous action zeroed)")
     d = collect(args.seed)
     report(actor, d, f"{args.checkpoint}", args.expert, confusion=True)
     if not args.fit_epochs:
@@ -104,15 +132,17 @@ def main() -> None:
     # Rows are step-major (row = step * B + airspace): the first k airspaces are a k/B share.
     airspace = torch.arange(d.shape[0]) % args.airspaces
     for k in subsets:
-        fitted = copy.deepcopy(actor).train()
-        part = d[airspace < k]
-        fit_actor(fitted, part, args.fit_epochs, 64, 3e-4, 1.0,
-                  override_weight=args.override_weight,
-                  generator=torch.Generator().manual_seed(args.seed))
-        fitted.eval()
-        tag = f"fine-tuned {args.fit_epochs} epochs on {k} of {args.airspaces} airspaces"
-        report(fitted, part, f"{tag}, on its training states", args.expert)
-        report(fitted, fresh, f"{tag}, on the fresh day", args.expert)
+        for arm, zeroed in arms.items():
+            fitted = copy.deepcopy(actor).train()
+            part, test = zero_columns(d[airspace < k], zeroed), zero_columns(fresh, zeroed)
+            fit_actor(fitted, part, args.fit_epochs, 64, 3e-4, 1.0,
+                      override_weight=args.override_weight,
+                      generator=torch.Generator().manual_seed(args.seed))
+            fitted.eval()
+            tag = (f"fine-tuned {args.fit_epochs} epochs on {k} of {args.airspaces} airspaces"
+                   + (f", {arm}" if arm else ""))
+            report(fitted, part, f"{tag}, on its training states", args.expert, prev=prev_cols)
+            report(fitted, test, f"{tag}, on the fresh day", args.expert, prev=prev_cols)
     if args.save_fitted:
         state = load_checkpoint(args.checkpoint)
         state["actor"] = fitted.state_dict()
@@ -126,8 +156,65 @@ def main() -> None:
         print(f"wrote {args.save_fitted}")
 
 
-def report(actor, d, title: str, expert: str, confusion: bool = False) -> None:
-    """Print the agreement of ``actor`` with the expert labels of the collection ``d``."""
+def widen_input(actor: torch.nn.Module, old: tuple[str, ...], new: tuple[str, ...]
+                ) -> torch.nn.Module:
+    """A copy of the ``GraphNet`` ``actor`` whose first layer reads the features ``new`` (a
+    superset of ``old``): the added columns get zero weights, so it computes the same logits."""
+    net = copy.deepcopy(actor)
+    first = getattr(net, "embed", [None])[0]
+    if not isinstance(first, torch.nn.Linear) or first.in_features != len(old):
+        raise ValueError("--prev-action needs a single GraphNet actor (not an ensemble)")
+    wide = torch.nn.Linear(len(new), first.out_features)
+    with torch.no_grad():
+        wide.weight.zero_()
+        wide.weight[:, [new.index(f) for f in old]] = first.weight
+        wide.bias.copy_(first.bias)
+    net.embed[0] = wide
+    net.obs_dim = len(new)
+    return net
+
+
+def zero_columns(d, cols):
+    """``d`` with the observation columns ``cols`` set to 0 (``d`` itself when ``cols`` is
+    None)."""
+    if cols is None:
+        return d
+    d = d.clone()
+    d["observation"][..., cols] = 0.0
+    return d
+
+
+def check_history(cfg: SimConfig, seed: int, steps: int, every: int = 10) -> None:
+    """Fly the planner on a 2-airspace day and, every ``every`` steps and at every step where it
+    overrides its base, let a fresh planner (no history) choose on a copy of the simulator;
+    print how often the two choices agree."""
+    env = AirspaceGraphEnv(cfg, n_airspaces=2, seed=seed)
+    sim, planner = env.sim, make_policy("planner")
+    planner.reset(sim, [0, 1])
+    td = env.reset()
+    same = total = own = sampled = 0
+    for t in range(steps):
+        acts = planner.act(sim)
+        if t % every == 0 or planner.last_overridden.any():
+            sampled += 1
+            fresh = make_policy("planner")
+            fresh.reset(sim, [0, 1])
+            again = fresh.act(copy.deepcopy(sim))
+            live = sim.present & sim.controllable
+            same += int(((again == acts) & live).sum())
+            total += int(live.sum())
+            own += int((planner.last_overridden & live).sum())
+        td.set(ACTION_KEY, torch.from_numpy(np.where(sim.controllable, acts, 0)))
+        _, td = env.step_and_maybe_reset(td)
+    print(f"history check: a fresh planner on a copy of the state chooses as the live one in "
+          f"{same} of {total} aircraft-steps ({own} of them the planner's own choices), "
+          f"{sampled} sampled steps")
+
+
+def report(actor, d, title: str, expert: str, confusion: bool = False, prev=None) -> None:
+    """Print the agreement of ``actor`` with the expert labels of the collection ``d``
+    (``prev``: the previous-action columns of the observation, to split the planner's own
+    choices into continuations and onsets)."""
     with torch.no_grad():
         logits = actor(d["observation"], d["mask"], d["adj_all"], d["adj_c1"], d["adj_c2"])
         logits = logits.masked_fill(~d["action_mask"], torch.finfo(logits.dtype).min)
@@ -149,6 +236,14 @@ def report(actor, d, title: str, expert: str, confusion: bool = False) -> None:
         print(f"  planner's own choices:           {int(own.sum())} aircraft-steps "
               f"({share(own, weight):.4f} of all)")
         print(f"  agreement on them:               {share((pred == label) & own, own):.3f}")
+        if prev is not None:
+            onehot = d["observation"][..., prev]
+            cont = own & (onehot.sum(-1) > 0) & (onehot.argmax(-1) == label)
+            onset = own & ~cont
+            print(f"    continuations (same action at the previous step): {int(cont.sum())}, "
+                  f"agreement {share((pred == label) & cont, cont):.3f}")
+            print(f"    onsets: {int(onset.sum())}, "
+                  f"agreement {share((pred == label) & onset, onset):.3f}")
     if not confusion:
         return
     cm = torch.zeros(7, 7, dtype=torch.long)
