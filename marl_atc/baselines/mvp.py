@@ -93,6 +93,10 @@ class MVPConfig:
     headon_miss_m: float = 10.0
     # Who climbs in a level pair (TIE_BREAKS).
     tie_break: str = "slot"
+    # Detection's vertical buffer (m): a conflict needs |Δz| < H_C2 + this at the predicted
+    # loss of separation (0: the C2 box itself, BlueSky's).  On the 100 m altitude grid a pair
+    # exactly H_C2 apart is no conflict yet is one altitude step from a loss of separation.
+    detect_buffer_z_m: float = 0.0
     # Resolve only conflicts that begin while both aircraft are still inside the sector (each
     # flying straight on); off in the MVP of the paper's comparison.  A loss of separation
     # counts only between aircraft in the airspace, so resolving a conflict predicted to start
@@ -109,6 +113,9 @@ class MVPConfig:
             raise ValueError(f"mvp.lookahead_s must be positive, got {self.lookahead_s!r}")
         if not self.margin >= 1.0:
             raise ValueError(f"mvp.margin must be >= 1, got {self.margin!r}")
+        if not (np.isfinite(self.detect_buffer_z_m) and self.detect_buffer_z_m >= 0):
+            raise ValueError(f"mvp.detect_buffer_z_m must be a finite number >= 0, got "
+                             f"{self.detect_buffer_z_m!r}")
 
 
 @dataclass
@@ -177,8 +184,8 @@ def seen_pairs(sim: BatchedAirspace, picture: SurveillancePicture
 
 
 def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S,
-                     inside_only: bool = False, picture: SurveillancePicture | None = None
-                     ) -> PairGeometry:
+                     inside_only: bool = False, picture: SurveillancePicture | None = None,
+                     buffer_z_m: float = 0.0) -> PairGeometry:
     """BlueSky-style state-based conflict detection over all present pairs (module docstring).
 
     ``inside_only``: a conflict also needs its predicted loss of separation to begin before
@@ -190,9 +197,12 @@ def detect_conflicts(sim: BatchedAirspace, lookahead_s: float = CPA_LOOKAHEAD_S,
     (true + ``picture.error``), and not at all where it misses the broadcast; the pairs are
     ordered (``PairGeometry.ordered``), one per observer.  None: the truth, unordered pairs.
 
+    ``buffer_z_m``: the vertical extent of the predicted intrusion is H_C2 + this
+    (``MVPConfig.detect_buffer_z_m``).
+
     Vectorised over the K present pairs (not the M² slot pairs)."""
     air = sim.config.airspace
-    r, hh = air.c2_radius_m, air.c2_half_height_m
+    r, hh = air.c2_radius_m, air.c2_half_height_m + buffer_z_m
     vx, vy, vz = velocities(sim)
     true = (sim.x_m, sim.y_m, sim.z_m, vx, vy, vz)
     if picture is None:
@@ -347,6 +357,8 @@ class MVPPolicy:
         self.config.validate()
         if self.config.inside_only:
             self.name = "mvp_inside"
+        if self.config.detect_buffer_z_m > 0:
+            self.name += "_vbuf"
         self._reso: np.ndarray | None = None
         self._ids: np.ndarray | None = None
         #: What the resolver sees of the other aircraft: None (the truth, the default) or a
@@ -411,7 +423,7 @@ class MVPPolicy:
         # one picture per step, read by the detection and (MVPHoldPolicy) the hold rule alike
         self._picture = self._draw_picture(sim)
         geo = detect_conflicts(sim, self.config.lookahead_s, self.config.inside_only,
-                               self._picture)
+                               self._picture, self.config.detect_buffer_z_m)
         c = geo.conflict
         in_conflict = np.zeros((sim.n_airspaces, sim.n_slots), bool)
         in_conflict[geo.b[c], geo.i[c]] = True

@@ -131,7 +131,8 @@ class MVPHoldPolicy(MVPPolicy):
         base = _RULES[rule][1]
         self.name = (base if self.hold_factor == DEFAULT_HOLD_FACTOR
                      else f"{base}_f{self.hold_factor:g}") \
-            + ("_inside" if self.config.inside_only else "")
+            + ("_inside" if self.config.inside_only else "") \
+            + ("_vbuf" if self.config.detect_buffer_z_m > 0 else "")
 
     def _holding(self, sim: BatchedAirspace, geo: PairGeometry, in_conflict: np.ndarray
                  ) -> np.ndarray:

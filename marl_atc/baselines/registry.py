@@ -45,6 +45,16 @@ def _inside(mvp: MVPConfig | None) -> MVPConfig:
     return dataclasses.replace(mvp if mvp is not None else MVPConfig(), inside_only=True)
 
 
+#: ``MVPConfig.detect_buffer_z_m`` of the ``*_vbuf`` rules: two altitude steps, chosen on the
+#: validation days (docs/variants.md round 15).
+VBUF_Z_M = 200.0
+
+
+def _vbuf(mvp: MVPConfig | None) -> MVPConfig:
+    return dataclasses.replace(mvp if mvp is not None else MVPConfig(),
+                               detect_buffer_z_m=VBUF_Z_M)
+
+
 #: Baseline name → factory(**options).
 BASELINES = {
     "noop": lambda **kw: NoopPolicy(),
@@ -62,6 +72,12 @@ BASELINES = {
     # (MVPConfig.inside_only)
     "mvp_inside": lambda mvp=None, **kw: MVPPolicy(_inside(mvp)),
     "mvp_goalhold_inside": lambda mvp=None, **kw: MVPHoldPolicy(_inside(mvp), 1.5, "goal"),
+    # ...detecting conflicts with a vertical buffer (MVPConfig.detect_buffer_z_m): on the 100 m
+    # altitude grid a pair exactly H_C2 apart is no conflict for the C2 box, yet one altitude
+    # step from a loss of separation (docs/model.md §9)
+    "mvp_vbuf": lambda mvp=None, **kw: MVPPolicy(_vbuf(mvp)),
+    "mvp_goalhold_inside_vbuf": lambda mvp=None, **kw: MVPHoldPolicy(_inside(_vbuf(mvp)), 1.5,
+                                                                     "goal"),
     # The look-ahead planner over a base rule (baselines/planner.py): a search teacher, far
     # costlier than a policy, reported in rows of its own.
     "planner": lambda mvp=None, planner=None, **kw: make_planner(planner, mvp),
