@@ -116,7 +116,11 @@ Per aircraft, from :mod:`marl_atc.sim.observation` (float32), as the ``obs`` arg
   its desired state before it exits;
 * with ``obs.command=True``, 3 more at the end: the altitude, speed and heading command minus
   the state (the pending command, in [-1, 1]) - what a policy needs when a command takes several
-  steps (the response world option).
+  steps (the response world option);
+* with ``obs.vertical_edge=True``, 2 more at the end: over the intruders horizontally inside
+  C2's radius, the clearance above and below in altitude steps before the two C2 boxes meet
+  (clipped to 4 steps, / 4; 1 when there is none) - on the 100 m altitude grid a pair exactly
+  600 m apart is one step from a loss of separation.
 
 The observation returned together with ``terminated=True`` is the aircraft's final own state
 (outside the circle after an exit) with an all-zero intruder block; its value is 0, so learners
@@ -268,6 +272,7 @@ and the task's observation noise (``SeedSequence([s, OBS_NOISE_STREAM, 0])``, on
   default observation is unchanged).
 * v0, observation option ``exit_time`` (opt-in; the default observation is unchanged).
 * v0, observation option ``command`` (opt-in; the default observation is unchanged).
+* v0, observation option ``vertical_edge`` (opt-in; the default observation is unchanged).
 * v0, fixed-agent view (``fixed_agents=True``, ``n_slots``; "Fixed-agent view" above): an
   opt-in face with constant slot agents for fixed-agent libraries; the dynamic-agent env, its
   defaults and trajectories are unchanged, so the id stays v0.

@@ -75,6 +75,9 @@ class ObsSpec:
         command: append the 3 pending-command gaps (altitude, speed and heading command minus
             the state), what a policy needs when commands take several steps (the response
             world option).
+        vertical_edge: append the 2 clearances above and below, in altitude steps, to the C2
+            box of an intruder horizontally inside R_C2 (pairs exactly H_C2 apart on the 100 m
+            grid are one step from a loss of separation).
         noise_pos_m: σ of each horizontal position component (east, north) of every observed
             intruder, m (0 = exact; module docstring).
         noise_alt_m: σ of every observed intruder's altitude, m.
@@ -95,6 +98,7 @@ class ObsSpec:
     prev_action: bool = False
     exit_time: bool = False
     command: bool = False
+    vertical_edge: bool = False
     noise_pos_m: float = 0.0
     noise_alt_m: float = 0.0
     noise_vel_mps: float = 0.0
@@ -135,12 +139,12 @@ class ObsSpec:
     @property
     def dim(self) -> int:
         """Length of one aircraft's observation vector: ``9 + F·K`` (+ 3 summaries, + 7 for
-        the previous action, + 2 exit times, + 3 pending commands)."""
+        the previous action, + 2 exit times, + 3 pending commands, + 2 vertical clearances)."""
         return obs_dim(self.n_intruders, self.intruder_features, *self._flags)
 
     @property
-    def _flags(self) -> tuple[bool, bool, bool, bool]:
-        return self.summary, self.prev_action, self.exit_time, self.command
+    def _flags(self) -> tuple[bool, bool, bool, bool, bool]:
+        return self.summary, self.prev_action, self.exit_time, self.command, self.vertical_edge
 
     @property
     def feature_names(self) -> tuple[str, ...]:
@@ -197,7 +201,8 @@ class ObsSpec:
     # ------------------------------------------------------------------ plain data
     def to_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (what a checkpoint stores as ``config["obs"]``).  The
-        opt-in flags (``summary``, ``prev_action``, ``exit_time``, ``command``) and noise
+        opt-in flags (``summary``, ``prev_action``, ``exit_time``, ``command``,
+        ``vertical_edge``) and noise
         settings
         (``noise_pos_m``, ``noise_alt_m``, ``noise_vel_mps``, ``dropout``) appear only when set,
         so a spec without them writes the same dict as before they existed."""
@@ -233,5 +238,5 @@ class ObsSpec:
 
 
 _FIELD_NAMES = tuple(f.name for f in fields(ObsSpec))
-_OPT_IN = ("summary", "prev_action", "exit_time", "command")
+_OPT_IN = ("summary", "prev_action", "exit_time", "command", "vertical_edge")
 _NOISE = ("noise_pos_m", "noise_alt_m", "noise_vel_mps", "dropout")

@@ -55,6 +55,14 @@ within a step and these stay near 0; under the response world option a command t
 steps, and without them a policy cannot tell an aircraft already climbing to its goal from one
 that was never told to, so it commands again every step (results/robustness/).
 
+Vertical edge (``ObsSpec.vertical_edge``, ``EDGE_FEATURES``, 2, last): over the intruders
+horizontally inside R_C2, the clearance above and below the aircraft before their C2 boxes meet,
+in altitude steps: ((Δz − H_C2) / alt_step, Δz ≥ 0 above, −Δz ≥ 0 below), clipped to [0, 4] and
+/ 4 (1 when no such intruder; a level intruder counts on both sides).  Altitudes sit on the
+actions' 100 m grid, so pairs exactly H_C2 apart are common, and from there one altitude step
+toward the other is a loss of separation at once (docs/variants.md round 15); the intruder
+features hold the same geometry only for the K shown, and divided by the C1 size.
+
 Bounds (:func:`observation_bounds`, the faces' ``observation_space`` / ``observation_spec``):
 every feature is bounded by the geometry, for any valid ``AirspaceConfig``; R = radius, v_max =
 speed_max, dt = decision step.
@@ -124,6 +132,9 @@ RULE_SUMMARY_FEATURES = ("home_closeness_in_sector",)
 PREV_ACTION_FEATURES = tuple(f"prev_action_{a}" for a in range(7))
 EXIT_FEATURES = ("t_exit", "t_exit_goal")
 COMMAND_FEATURES = ("alt_cmd_gap", "spd_cmd_gap", "hdg_cmd_gap")
+EDGE_FEATURES = ("clear_up", "clear_down")
+#: Clip bound of the vertical-edge clearances, in altitude steps.
+EDGE_CLIP_STEPS = 4.0
 
 
 def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
@@ -136,18 +147,21 @@ def intruder_feature_names(kind: str = "basic") -> tuple[str, ...]:
 
 
 def extra_feature_names(summary: bool = False, prev_action: bool = False,
-                        exit_time: bool = False, command: bool = False) -> tuple[str, ...]:
+                        exit_time: bool = False, command: bool = False,
+                        vertical_edge: bool = False) -> tuple[str, ...]:
     """Names of the columns after the intruders: the own summaries, the previous action, the
-    exit times, then the pending commands (each only when set)."""
+    exit times, the pending commands, then the vertical edge (each only when set)."""
     return ((SUMMARY_FEATURES if summary else ()) + (PREV_ACTION_FEATURES if prev_action else ())
-            + (EXIT_FEATURES if exit_time else ()) + (COMMAND_FEATURES if command else ()))
+            + (EXIT_FEATURES if exit_time else ()) + (COMMAND_FEATURES if command else ())
+            + (EDGE_FEATURES if vertical_edge else ()))
 
 
 def obs_dim(n_intruders: int, kind: str = "basic", summary: bool = False,
-            prev_action: bool = False, exit_time: bool = False, command: bool = False) -> int:
+            prev_action: bool = False, exit_time: bool = False, command: bool = False,
+            vertical_edge: bool = False) -> int:
     """Length of one aircraft's observation vector for K = ``n_intruders``."""
     return (len(OWN_FEATURES) + len(intruder_feature_names(kind)) * n_intruders
-            + len(extra_feature_names(summary, prev_action, exit_time, command)))
+            + len(extra_feature_names(summary, prev_action, exit_time, command, vertical_edge)))
 
 
 #: Clip bound of the CPA miss features (``miss_h``, ``miss_z`` and the ``goal_`` ones), in C2
@@ -181,13 +195,13 @@ def intruder_feature_bounds(air: AirspaceConfig, kind: str = "basic"
 
 def observation_bounds(air: AirspaceConfig, n_intruders: int, kind: str = "basic",
                        summary: bool = False, prev_action: bool = False,
-                       exit_time: bool = False, command: bool = False
-                       ) -> tuple[np.ndarray, np.ndarray]:
+                       exit_time: bool = False, command: bool = False,
+                       vertical_edge: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(low, high)`` float32 ``[obs_dim(...)]`` bounds that every observation of
     :func:`observations` lies in (see the module docstring)."""
     own_lo, own_hi = own_feature_bounds(air)
     in_lo, in_hi = intruder_feature_bounds(air, kind)
-    extra = extra_feature_names(summary, prev_action, exit_time, command)
+    extra = extra_feature_names(summary, prev_action, exit_time, command, vertical_edge)
     hi_extra = {"home_closeness": CPA_MISS_CLIP, "converging_miss_h": CPA_MISS_CLIP}
     ex_hi = np.array([hi_extra.get(n, 1.0) for n in extra], np.float32)
     ex_lo = np.array([-1.0 if n in COMMAND_FEATURES else 0.0 for n in extra], np.float32)
@@ -278,6 +292,30 @@ def prev_action_features(sim) -> np.ndarray:
     """``[B, M, 7]`` one-hot of ``sim.last_action`` (zeros in empty slots)."""
     out = np.zeros(sim.present.shape + (len(PREV_ACTION_FEATURES),))
     np.put_along_axis(out, sim.last_action[..., None], 1.0, axis=-1)
+    return np.where(sim.present[..., None], out, 0.0)
+
+
+def vertical_edge_features(sim, air: AirspaceConfig,
+                           picture: SurveillancePicture | None = None) -> np.ndarray:
+    """``[B, M, 2]`` clearances above and below (``EDGE_FEATURES``, module docstring), 0 in
+    empty slots; with a ``picture`` the intruders as broadcast (true + error), and not at all
+    where the aircraft misses their broadcast."""
+    xs, ys, zs = sim.x_m, sim.y_m, sim.z_m
+    seen = sim.present[:, :, None] & sim.present[:, None, :]
+    np.einsum("bii->bi", seen)[...] = False
+    if picture is not None:
+        xs, ys, zs = (q + picture.error[..., c] for c, q in enumerate((xs, ys, zs)))
+        if picture.dropped is not None:
+            seen &= ~picture.dropped
+    dx = pairwise_delta(xs, sim.x_m)
+    dy = pairwise_delta(ys, sim.y_m)
+    dz = pairwise_delta(zs, sim.z_m)
+    near = seen & (dx * dx + dy * dy < air.c2_radius_m ** 2)
+    out = np.empty(sim.present.shape + (2,))
+    for c, (side, gap) in enumerate((((dz >= 0), dz), ((dz <= 0), -dz))):
+        steps = (gap - air.c2_half_height_m) / air.alt_step_m
+        out[..., c] = np.where(near & side, steps, np.inf).min(axis=2, initial=np.inf)
+    out = np.clip(out, 0.0, EDGE_CLIP_STEPS) / EDGE_CLIP_STEPS
     return np.where(sim.present[..., None], out, 0.0)
 
 
@@ -573,11 +611,10 @@ def _heading_frame(ex: np.ndarray, ey: np.ndarray, ux: np.ndarray, uy: np.ndarra
 def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
                  lookahead_s: float = CPA_LOOKAHEAD_S, departed: np.ndarray | None = None,
                  summary: bool = False, prev_action: bool = False, exit_time: bool = False,
-                 command: bool = False, picture: SurveillancePicture | None = None
-                 ) -> np.ndarray:
-    """``[B, M, obs_dim(k, kind, summary, prev_action, exit_time, command)]`` float32
-    observations of
-    every slot (zeros in empty slots).
+                 command: bool = False, vertical_edge: bool = False,
+                 picture: SurveillancePicture | None = None) -> np.ndarray:
+    """``[B, M, obs_dim(k, kind, summary, prev_action, exit_time, command, vertical_edge)]``
+    float32 observations of every slot (zeros in empty slots).
 
     ``picture`` (optional): the surveillance noise drawn for this state
     (:func:`draw_surveillance`); the intruder features and summaries are then those of the
@@ -590,8 +627,8 @@ def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
     b, m = sim.present.shape
     # Written into the float32 result directly (the same rounding as a float64 concatenation
     # cast afterwards, without two [B, M, F] float64 copies of mostly empty slots).
-    obs = np.zeros((b, m, obs_dim(k, kind, summary, prev_action, exit_time, command)),
-                   np.float32)
+    obs = np.zeros((b, m, obs_dim(k, kind, summary, prev_action, exit_time, command,
+                                  vertical_edge)), np.float32)
     n_own = len(OWN_FEATURES)
     obs[..., :n_own] = own_features(sim, air, None if departed is None
                                     else sim.present | departed)
@@ -612,7 +649,10 @@ def observations(sim, air: AirspaceConfig, k: int, kind: str = "basic",
         obs[..., end:end + len(EXIT_FEATURES)] = exit_time_features(sim, air, lookahead_s)
         end += len(EXIT_FEATURES)
     if command:
-        obs[..., end:] = command_features(sim, air)
+        obs[..., end:end + len(COMMAND_FEATURES)] = command_features(sim, air)
+        end += len(COMMAND_FEATURES)
+    if vertical_edge:
+        obs[..., end:] = vertical_edge_features(sim, air, picture)
     return obs
 
 
