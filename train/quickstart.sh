@@ -14,9 +14,10 @@
 #                      sector (mvp_goalhold_inside), then PPO under the safety reward, then
 #                      distilled from the look-ahead planner and PPO again. The full 24-hour,
 #                      25-run figures are in README "Results".
-#   noop, nominal, mvp, mvp_goalhold_inside  the rule-based baselines (no action / greedy to the
-#                      goal / MVP resolver / the memoryless MVP the shipped policy was distilled
-#                      from).
+#   noop, nominal, mvp, mvp_vbuf, mvp_goalhold_inside  the rule-based baselines (no action /
+#                      greedy to the goal / MVP resolver / MVP detecting with a 200 m vertical
+#                      buffer, the best rule / the memoryless MVP the shipped policy was
+#                      distilled from).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ ! -x .venv/bin/python ]; then
@@ -30,7 +31,7 @@ shipped=results/beyond-teacher/checkpoints/gat-rl_planner_ens5.pt
 rm -rf "$run_dir"
 .venv/bin/python train/train.py variant=dagger_k0 training=grid hydra.run.dir="$run_dir"
 .venv/bin/python eval/evaluate.py checkpoints="[$run_dir/final.pt,$shipped]" learned_density=all \
-    baselines="[noop,nominal,mvp,mvp_goalhold_inside]" densities="[1.0]" seeds="[0,1]" duration_s=7200 \
+    baselines="[noop,nominal,mvp,mvp_vbuf,mvp_goalhold_inside]" densities="[1.0]" seeds="[0,1]" duration_s=7200 \
     out_dir=results/quickstart overwrite=true
 cat >> results/quickstart/summary.md <<'EOF'
 
@@ -51,8 +52,11 @@ cat >> results/quickstart/summary.md <<'EOF'
   potential conflicts solved, 1.21 losses of separation per hour, 96.1 % correct exits, 11.2 s
   delay and 2.7 extra maneuvers at 1x on 24-hour days, 5 runs; one network of it: 92.3 %, 1.29
   on 25 runs; MVP 83.8 %, 2.96, 95.6 %, 8.5 s and 2.7; README "Results").
-- **noop / nominal / mvp / mvp_goalhold_inside** are the rule-based baselines
-  (`mvp_goalhold_inside`: MVP whose hold is decided from the present geometry and that leaves
+- **noop / nominal / mvp / mvp_vbuf / mvp_goalhold_inside** are the rule-based baselines
+  (`mvp_vbuf`: MVP detecting conflicts with a 200 m vertical buffer, since on the 100 m
+  altitude grid many pairs sit exactly at the separation zone's edge; the best rule, ahead of
+  the shipped policy on the protocol: 94.1 % and 0.92 losses of separation per hour at 1x;
+  `mvp_goalhold_inside`: MVP whose hold is decided from the present geometry and that leaves
   alone the conflicts beyond the sector's edge, the teacher the shipped policy was distilled
   from). Two 2-hour days are a demonstration,
   not the protocol: the first hour starts from an empty sky and each day holds only a few
