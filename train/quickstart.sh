@@ -61,7 +61,7 @@ cat >> results/quickstart/summary.md <<'EOF'
   from). Two 2-hour days are a demonstration,
   not the protocol: the first hour starts from an empty sky and each day holds only a few
   dozen potential conflicts, so a row here can differ from its 24-hour figure by several
-  points either way (on these days the shipped policy solves 92.0 % and MVP 88.4 %; on the
+  points either way (on these days the shipped policy solves 92.0 %, MVP 88.4 % and mvp_vbuf 93.2 %; on the
   protocol's 24-hour days the shipped policy solves 8.8 points more).
 EOF
 echo "results: results/quickstart/summary.csv, summary.md, plots/"
