@@ -659,6 +659,30 @@ def test_expert_round_labels_are_the_expert_trajectory():
         _, td = twin.step_and_maybe_reset(td)
 
 
+def test_collect_round_stores_extra_per_aircraft_arrays_with_its_aircraft():
+    """``extra(sim)`` arrays are compacted like the observation: each row keeps its aircraft."""
+    from marl_atc.baselines import make_policy
+    from marl_atc.training.builders import build_env
+    from marl_atc.training.imitation import collect_round
+
+    cfg = tiny_config(Path("/nonexistent"))
+    env = build_env(cfg, seed=5)
+
+    def extra(sim):     # each present aircraft's own x, and a per-action flag
+        flags = np.zeros(sim.present.shape + (7,), bool)
+        flags[..., 3] = sim.present
+        return {"own_x": np.where(sim.present, sim.x_m, 0.0), "flag": flags}
+
+    data = collect_round(env, make_policy("nominal"), None, 20, 0.0, np.random.default_rng(0),
+                         extra=extra)
+    radius = env.sim.config.airspace.radius_m
+    present = data.get("mask")
+    np.testing.assert_allclose(data.get("own_x")[present].numpy() / radius,
+                               data.get("observation")[..., 0][present].numpy(), atol=1e-5)
+    assert torch.equal(data.get("flag")[..., 3], present)
+    assert not data.get("flag")[..., :3].any()
+
+
 def test_imitation_phase_then_critic_warmup_then_resume(tmp_path):
     """DAgger rows are logged at steps <= 0 and survive a resume, which does not redo the
     phase; during the critic warm-up only the critic moves."""

@@ -112,7 +112,8 @@ def concat_records(records: list[TensorDict]) -> TensorDict:
 
 
 def collect_round(env, expert, student, steps: int, explore_eps: float,
-                  rng: np.random.Generator, progress: bool = False) -> TensorDict:
+                  rng: np.random.Generator, progress: bool = False,
+                  extra=None) -> TensorDict:
     """``steps`` decision steps of ``env`` (an ``AirspaceGraphEnv``); returns ``[steps·B, P]``
     with each step's present aircraft first (``_compact``; P = the largest count seen).
 
@@ -120,7 +121,9 @@ def collect_round(env, expert, student, steps: int, explore_eps: float,
     ``explore_eps`` of actions replaced at random; stores the network inputs, the action mask,
     the expert's action as the label, the nominal controller's action, the expert's internal
     flags where it has them (:data:`EXPERT_FLAGS_KEY`), and a weight (1 where the aircraft is
-    present and controllable).
+    present and controllable).  ``extra`` (optional): ``fn(sim) -> {name: [B, M, ...] array}``
+    called before each step, its arrays stored under their names (per-aircraft targets of a
+    loss other than the labels, e.g. actions a constraint forbids).
     """
     from tqdm.auto import tqdm
 
@@ -146,6 +149,8 @@ def collect_round(env, expert, student, steps: int, explore_eps: float,
             rec.set(EXPERT_FLAGS_KEY[1], torch.from_numpy(flags.astype(np.float32)))
         if getattr(expert, "last_overridden", None) is not None:
             rec.set(OVERRIDE_KEY[1], torch.from_numpy(expert.last_overridden & sim.controllable))
+        for name, value in (extra(sim) if extra is not None else {}).items():
+            rec.set(name, torch.from_numpy(np.ascontiguousarray(value)))
         out.append(_compact(rec, sim.present))
         td.set(K.ACTION_KEY, torch.from_numpy(acts.astype(np.int64)))
         _, td = env.step_and_maybe_reset(td)
