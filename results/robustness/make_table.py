@@ -23,7 +23,7 @@ from pathlib import Path
 from marl_atc.atomic_io import atomic_write
 
 HERE = Path(__file__).parent
-RULES = ("nominal", "mvp", "mvp_goalhold_inside")
+RULES = ("nominal", "mvp", "mvp_vbuf", "mvp_goalhold_inside")
 
 
 def worlds_sh() -> tuple[list[str], dict[str, str]]:
