@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The robustness table on the test days: 24-hour days, evaluation seeds 0-4, 1x and 2x, every
-# column of worlds.sh.  Rows: nominal, MVP and the teacher mvp_goalhold_inside (1 x 5 runs each);
+# column of worlds.sh.  Rows: nominal, MVP, mvp_vbuf and the teacher mvp_goalhold_inside (1 x 5 runs each);
 # the shipped learned row GAT-rl_planner_ens5 (one policy, 1 x 5); its five members
 # GAT-rl_planner, training seeds 0-4 (5 x 5); and the response-world student GAT-rl_response_cmd
 # (training seed 0, 1 x 5; the only seed of that chain trained to the end, README.md).
@@ -17,7 +17,7 @@ OUT=${OUT:-results/robustness/table24h}
 source results/robustness/worlds.sh
 mkdir -p /tmp/runs
 for name in ${ONLY:-$COLUMNS}; do
-  .venv/bin/python eval/evaluate.py "checkpoints=[$C]" learned_density=all "baselines=[nominal,mvp,mvp_goalhold_inside]" \
+  .venv/bin/python eval/evaluate.py "checkpoints=[$C]" learned_density=all "baselines=[nominal,mvp,mvp_vbuf,mvp_goalhold_inside]" \
       "densities=[1.0,2.0]" "seeds=[0,1,2,3,4]" duration_s=86400 plots=false progress=false ${W[$name]} \
       out_dir=$OUT/$name > /tmp/runs/robust24_$name.log 2>&1
   echo "$name rc=$?"
