@@ -317,6 +317,30 @@ def test_expert_agreement_learning_curve_and_saved_fit(tmp_path):
     assert not (tmp_path / "x.pt").exists()
 
 
+def test_expert_agreement_memory_probe(tmp_path):
+    """--prev-action checks the planner's history, then fits the same labels with and without
+    the previous action; it refuses --save-fitted and needs --fit-epochs."""
+    ck = make_checkpoint(tmp_path / "ck.pt")
+    script = SCRIPT.parent / "expert_agreement.py"
+    base = [sys.executable, str(script), str(ck), "--hours", "0.05", "--airspaces", "2",
+            "--expert", "planner", "--prev-action"]
+    proc = subprocess.run([*base, "--fit-epochs", "1"], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "history check: a fresh planner" in proc.stdout
+    checked = proc.stdout.split("chooses as the live one in ")[1].split()
+    assert checked[0] == checked[2]                         # n of n aircraft-steps
+    for arm in ("no memory (previous action zeroed)", "previous action"):
+        assert f"fine-tuned 1 epochs on 2 of 2 airspaces, {arm}, on the fresh day" in proc.stdout
+    assert "onsets:" in proc.stdout
+    for extra, msg in (([], "need --fit-epochs"),
+                       (["--fit-epochs", "1", "--save-fitted", str(tmp_path / "x.pt")],
+                        "writes no checkpoint")):
+        bad = subprocess.run([*base, *extra], capture_output=True, text=True, timeout=120)
+        assert bad.returncode != 0 and msg in bad.stderr, bad.stderr
+    assert not (tmp_path / "x.pt").exists()
+
+
 def test_summary_title_states_the_day_length_and_every_metric_has_a_plot_label():
     from marl_atc.evaluation.metrics import METRICS
     from marl_atc.evaluation.report import METRIC_LABELS, summary_markdown, summary_title
