@@ -39,7 +39,7 @@ import torch
 
 from marl_atc.baselines import make_policy
 from marl_atc.baselines.checkpoint import load_actor, obs_spec_from_config
-from marl_atc.checkpoint import load_checkpoint, save_checkpoint
+from marl_atc.checkpoint import export_fitted_actor
 from marl_atc.rl import AirspaceGraphEnv
 from marl_atc.rl.keys import ACTION_KEY
 from marl_atc.sim import SimConfig
@@ -103,6 +103,7 @@ def main() -> None:
     steps = int(round(cfg.traffic.duration_s / cfg.airspace.decision_dt_s))
     spec = obs_spec_from_config(conf)
     arms = {"": None}
+    prev_cols = None            # the previous-action columns, with --prev-action
     if args.prev_action:
         if spec.prev_action:
             sys.exit("error: --prev-action needs a checkpoint trained without obs.prev_action")
@@ -111,8 +112,8 @@ def main() -> None:
         old = spec.feature_names
         spec = dataclasses.replace(spec, prev_action=True)
         actor = widen_input(actor, old, spec.feature_names)
-        prev = [spec.feature_names.index(f"prev_action_{a}") for a in range(7)]
-        arms = {"no memory (previous action zeroed)": prev, "previous action": None}
+        prev_cols = [spec.feature_names.index(f"prev_action_{a}") for a in range(7)]
+        arms = {"no memory (previous action zeroed)": prev_cols, "previous action": None}
         if args.expert == "planner":
             check_history(cfg, args.seed, steps)
 
@@ -122,7 +123,6 @@ def main() -> None:
             return collect_round(env, make_policy(args.expert), None, steps, 0.0,
                                  np.random.default_rng(seed))
 
-    prev_cols = arms.get("no memory (previous action zeroed)")
     d = collect(args.seed)
     report(actor, d, f"{args.checkpoint}", args.expert, confusion=True)
     if not args.fit_epochs:
@@ -144,15 +144,9 @@ def main() -> None:
             report(fitted, part, f"{tag}, on its training states", args.expert, prev=prev_cols)
             report(fitted, test, f"{tag}, on the fresh day", args.expert, prev=prev_cols)
     if args.save_fitted:
-        state = load_checkpoint(args.checkpoint)
-        state["actor"] = fitted.state_dict()
-        # A row name of its own in evaluation tables, beside the policy it was fitted from.
-        state["config"] = {**state["config"],
-                           "variant": f"{state['config'].get('variant', 'policy')}_fit{k}"}
-        state["fitted_from"] = (f"{args.checkpoint}: {args.fit_epochs} epochs on {args.expert} "
-                                f"labels, {k} airspaces x {args.hours} h at {args.density}x, "
-                                f"seed {args.seed}")
-        save_checkpoint(args.save_fitted, state)
+        export_fitted_actor(args.checkpoint, args.save_fitted, fitted.state_dict(), f"fit{k}",
+                            f"{args.fit_epochs} epochs on {args.expert} labels, {k} airspaces "
+                            f"x {args.hours} h at {args.density}x, seed {args.seed}")
         print(f"wrote {args.save_fitted}")
 
 

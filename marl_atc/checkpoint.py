@@ -43,7 +43,8 @@ import torch
 
 from marl_atc.atomic_io import atomic_write
 
-__all__ = ["FORMAT_VERSION", "REQUIRED_KEYS", "export_ensemble", "export_policy", "load_checkpoint",
+__all__ = ["FORMAT_VERSION", "REQUIRED_KEYS", "export_ensemble", "export_fitted_actor",
+           "export_policy", "load_checkpoint",
            "save_checkpoint", "training_checkpoint"]
 
 FORMAT_VERSION = 1
@@ -140,6 +141,20 @@ def export_policy(src: str | os.PathLike, dst: str | os.PathLike, variant: str |
     if variant is not None:
         small["config"] = {**state["config"], "variant": str(variant)}
     return save_checkpoint(dst, small)
+
+
+def export_fitted_actor(src: str | os.PathLike, dst: str | os.PathLike,
+                        actor: Mapping[str, torch.Tensor], suffix: str, fitted_from: str) -> Path:
+    """Write checkpoint ``src`` with its actor replaced by ``actor`` (a state dict fitted from
+    it) to ``dst`` (atomically): its variant becomes ``<variant>_<suffix>``, a row name of its
+    own in evaluation tables beside the policy it was fitted from, and ``fitted_from`` records
+    how."""
+    state = load_checkpoint(src)
+    state["actor"] = dict(actor)
+    state["config"] = {**state["config"],
+                       "variant": f"{state['config'].get('variant', 'policy')}_{suffix}"}
+    state["fitted_from"] = f"{src}: {fitted_from}"
+    return save_checkpoint(dst, state)
 
 
 def _evaluation_copy(state: dict[str, Any], src: str | os.PathLike) -> dict[str, Any]:

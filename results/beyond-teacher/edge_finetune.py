@@ -24,7 +24,7 @@ import torch
 
 from marl_atc.baselines import make_policy
 from marl_atc.baselines.checkpoint import load_actor, obs_spec_from_config
-from marl_atc.checkpoint import load_checkpoint, save_checkpoint
+from marl_atc.checkpoint import export_fitted_actor
 from marl_atc.rl import AirspaceGraphEnv
 from marl_atc.rl import keys as K
 from marl_atc.sim import SimConfig
@@ -128,14 +128,10 @@ def main() -> None:
     same = (greedy == data.get(LABEL_KEY[1])) & weight
     print(f"after: greedy forbidden in {int(still.sum())}; agrees with the start's action in "
           f"{float(same.sum()) / float(weight.sum()):.4f} of aircraft-steps")
-    state = load_checkpoint(args.checkpoint)
-    state["actor"] = actor.state_dict()
-    state["config"] = {**state["config"],
-                       "variant": f"{state['config'].get('variant', 'policy')}_edge"}
-    state["fitted_from"] = (f"{args.checkpoint}: edge_finetune.py {args.epochs} epochs, weight "
-                            f"{args.weight}, {args.airspaces} airspaces x {args.hours} h at "
-                            f"{args.densities}x, seed {args.seed}")
-    save_checkpoint(args.out, state)
+    export_fitted_actor(args.checkpoint, args.out, actor.state_dict(), "edge",
+                        f"edge_finetune.py {args.epochs} epochs, weight {args.weight}, "
+                        f"{args.airspaces} airspaces x {args.hours} h at {args.densities}x, "
+                        f"seed {args.seed}")
     print(f"wrote {args.out}")
 
 
