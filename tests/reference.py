@@ -41,9 +41,10 @@ def reference_fly(x, y, z, heading, speed, alt_cmd, speed_cmd, heading_cmd, dura
     return out
 
 
-def loop_predicted_depth(sim, b, i, margin=1.0):
+def loop_predicted_depth(sim, b, i, margin=1.0, buffer_z_m=0.0):
     """Deepest predicted C2 intrusion of aircraft i: straight-line horizontal CPA within 300 s of
-    every other present aircraft still approaching, written out per pair."""
+    every other present aircraft still approaching, written out per pair (the C2 box grown by
+    ``buffer_z_m`` vertically)."""
     air = sim.config.airspace
     worst = 0.0
     for j in range(sim.n_slots):
@@ -60,7 +61,7 @@ def loop_predicted_depth(sim, b, i, margin=1.0):
         if t <= 0:
             continue
         close = max(math.hypot(dx + t * dvx, dy + t * dvy) / air.c2_radius_m,
-                    abs(dz + t * dvz) / air.c2_half_height_m)
+                    abs(dz + t * dvz) / (air.c2_half_height_m + buffer_z_m))
         worst = max(worst, min(max(1.0 - close / margin, 0.0), 1.0))
     return worst
 

@@ -39,16 +39,24 @@ def test_predicted_threat_and_safety_cost_against_loops():
     mh = rng.uniform(0, 30_000, (b, m, m))
     mz = rng.uniform(-1500, 1500, (b, m, m))
     valid = rng.random((b, m, m)) > 0.3
-    for margin in (1.0, 2.0):
-        got = predicted_threat(t, mh, mz, valid, air, margin)
+    for margin, buffer_z_m in ((1.0, 0.0), (2.0, 0.0), (1.0, 200.0)):
+        got = predicted_threat(t, mh, mz, valid, air, margin, buffer_z_m)
         for bb in range(b):
             for i in range(m):
                 ref = 0.0
                 for j in range(m):
                     if valid[bb, i, j] and t[bb, i, j] > 0:
-                        close = max(mh[bb, i, j] / 10_000.0, abs(mz[bb, i, j]) / 600.0)
+                        close = max(mh[bb, i, j] / 10_000.0,
+                                    abs(mz[bb, i, j]) / (600.0 + buffer_z_m))
                         ref = max(ref, min(max(1 - close / margin, 0.0), 1.0))
                 assert got[bb, i] == pytest.approx(ref, abs=1e-12)
+    # a converging pair predicted exactly H_C2 apart: no threat for the C2 box, one buffered
+    edge = predicted_threat(np.full((1, 1, 1), 60.0), np.zeros((1, 1, 1)),
+                            np.full((1, 1, 1), 600.0), np.ones((1, 1, 1), bool), air)
+    buffered = predicted_threat(np.full((1, 1, 1), 60.0), np.zeros((1, 1, 1)),
+                                np.full((1, 1, 1), 600.0), np.ones((1, 1, 1), bool), air,
+                                buffer_z_m=200.0)
+    assert edge[0, 0] == 0.0 and buffered[0, 0] == pytest.approx(0.25)
     rew = RewardConfig(**SAFETY)
     new = rng.integers(0, 3, (b, m))
     near = np.where(rng.random((b, m)) < 0.5, rng.uniform(0, 2, (b, m)), np.inf)
@@ -65,18 +73,24 @@ def test_predicted_threat_and_safety_cost_against_loops():
         RewardConfig(intrusion_penalty=1.0).validate()
     with pytest.raises(ValueError, match="predicted_penalty"):
         RewardConfig(predicted_penalty=math.nan).validate()
+    for bad in (-1.0, math.nan):
+        with pytest.raises(ValueError, match="predicted_buffer_z_m"):
+            RewardConfig(predicted_buffer_z_m=bad).validate()
 
 
-@pytest.mark.parametrize("permanent, grow", [(False, False), (True, False), (False, True)])
-def test_core_safety_reward_against_loop(permanent, grow):
+@pytest.mark.parametrize("permanent, grow, buffer_z_m",
+                         [(False, False, 0.0), (True, False, 0.0), (False, True, 0.0),
+                          (False, False, 200.0)])
+def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m):
     """Two sims fly the same seeded traffic and actions, one with the paper's reward and one with
     the safety terms: the difference of their rewards, per aircraft present at the step's start
     (controllable or not) and not crashed, is the safety cost written out per pair; a crash
     pays the crash penalty alone; ``reward.compute`` gives the same rewards.  ``grow``:
-    dense Poisson traffic from 2 slots, so the slots grow during steps."""
+    dense Poisson traffic from 2 slots, so the slots grow during steps; ``buffer_z_m``: the
+    predicted-intrusion term's vertical buffer (``predicted_buffer_z_m``)."""
     rew_kw = dict(crash_penalty=-500.0)
     sims = []
-    for extra in ({}, SAFETY):
+    for extra in ({}, dict(SAFETY, predicted_buffer_z_m=buffer_z_m)):
         cfg = SimConfig()
         cfg.airspace.uncontrollable_permanent = permanent
         if grow:
@@ -118,7 +132,8 @@ def test_core_safety_reward_against_loop(permanent, grow):
                 new = sum(1 for j in range(safe.n_slots)
                           if safe.in_c2[b, i, j] and not in_c2_before[b, i, j])
                 depth = loop_intrusion_depth(safe, b, i) if safe.present[b, i] else 0.0
-                pred = loop_predicted_depth(safe, b, i) if safe.present[b, i] else 0.0
+                pred = (loop_predicted_depth(safe, b, i, buffer_z_m=buffer_z_m)
+                        if safe.present[b, i] else 0.0)
                 cost[b, i] = -100.0 * new - 10.0 * depth - 3.0 * pred
                 assert r1.reward[b, i] - r0.reward[b, i] == pytest.approx(cost[b, i], abs=1e-9)
                 seen["los"] += new

@@ -65,6 +65,12 @@ class RewardConfig:
     # SimConfig.cpa_lookahead_s, computed as the "cpa" observation features are) of the
     # neighbours j still approaching (t_cpa > 0); nonzero exactly when that CPA lies inside C2.
     predicted_penalty: float = 0.0
+    # Vertical buffer of the predicted-intrusion term, m (0 = the C2 box): its depth is measured
+    # in a box of half-height H_C2 + predicted_buffer_z_m.  Why: altitudes sit on the 100 m
+    # grid, so many converging pairs are predicted exactly H_C2 apart, no intrusion for the C2
+    # box, yet one altitude step from a loss of separation; the buffered MVP rule (mvp_vbuf,
+    # MVPConfig.detect_buffer_z_m) resolves them and the students do not (docs/variants.md).
+    predicted_buffer_z_m: float = 0.0
     # Efficiency terms of R (each <= 0, 0 = off), added like the safety terms (a crash replaces
     # them).  Each step a controllable aircraft flies an action other than "no action":
     # maneuver_penalty (the extra-maneuvers metric counts exactly these actions).
@@ -91,6 +97,9 @@ class RewardConfig:
                  f"{self.los_penalty_ref_aircraft!r}")
         _require(math.isfinite(self.los_penalty_scale_max) and self.los_penalty_scale_max >= 1,
                  f"reward.los_penalty_scale_max must be >= 1, got {self.los_penalty_scale_max!r}")
+        _require(math.isfinite(self.predicted_buffer_z_m) and self.predicted_buffer_z_m >= 0,
+                 f"reward.predicted_buffer_z_m must be >= 0 (0 = the C2 box), got "
+                 f"{self.predicted_buffer_z_m!r}")
         for name in COST_TERMS:
             _require(getattr(self, name) <= 0,
                      f"reward.{name} is a cost and must be <= 0, got {getattr(self, name)!r}")

@@ -76,14 +76,17 @@ def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray | None, any_c1
 
 
 def predicted_threat(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np.ndarray,
-                     valid_pair: np.ndarray, air: AirspaceConfig, margin: float = 1.0
-                     ) -> np.ndarray:
+                     valid_pair: np.ndarray, air: AirspaceConfig, margin: float = 1.0,
+                     buffer_z_m: float = 0.0) -> np.ndarray:
     """``[B, M]`` from pairwise ``[B, M, M]`` CPA arrays (row = own aircraft, as
-    ``observation.cpa_blocks``): ``max_j clip(1 − max(miss_h/R_C2, |miss_z|/H_C2)/margin, 0, 1)``
-    over valid pairs still approaching (``t_cpa > 0``); 0 without any.  With ``margin = 1`` it
-    is the depth of the deepest predicted C2 intrusion (> 0 exactly when the CPA lies in C2).
+    ``observation.cpa_blocks``): ``max_j clip(1 − max(miss_h/R_C2, |miss_z|/H)/margin, 0, 1)``
+    over valid pairs still approaching (``t_cpa > 0``); 0 without any, where H = H_C2 +
+    ``buffer_z_m``.  With ``margin = 1`` and no buffer it is the depth of the deepest predicted
+    C2 intrusion (> 0 exactly when the CPA lies in C2); a buffer makes a pair predicted exactly
+    H_C2 apart (one altitude step from a loss of separation) a threat too.
     """
-    closeness = np.maximum(miss_h_m / air.c2_radius_m, np.abs(miss_z_m) / air.c2_half_height_m)
+    half_height_m = air.c2_half_height_m + buffer_z_m
+    closeness = np.maximum(miss_h_m / air.c2_radius_m, np.abs(miss_z_m) / half_height_m)
     threat = np.clip(1.0 - closeness / margin, 0.0, 1.0)
     threat = np.where(valid_pair & (t_cpa_s > 0.0), threat, 0.0)
     if threat.shape[-1] == 0:
@@ -113,7 +116,8 @@ def safety_cost(new_los: np.ndarray, nearest_c2_norm: np.ndarray, predicted_dept
 
     ``new_los``: how many pairs of the aircraft entered C2 during the step;
     ``nearest_c2_norm``: min over neighbours of max(d_h/R_C2, d_z/H_C2) (≥ 1, or +inf, outside
-    C2: no intrusion cost); ``predicted_depth``: :func:`predicted_threat` with margin 1;
+    C2: no intrusion cost); ``predicted_depth``: :func:`predicted_threat` with margin 1 (and
+    ``RewardConfig.predicted_buffer_z_m``);
     ``maneuvered``: the aircraft was controllable and flew an action other than 0;
     ``bad_exit``: it exited during the step away from its desired state (not :func:`at_goal`).
     """

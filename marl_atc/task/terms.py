@@ -86,7 +86,8 @@ def safety(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
             new_los = new_los * los_scale(s.present, rew)
     if c.rew.predicted_cost:
         def term(t, miss_h, miss_z, valid):
-            return predicted_threat(t, miss_h, miss_z, valid, sim_cfg.airspace)
+            return predicted_threat(t, miss_h, miss_z, valid, sim_cfg.airspace,
+                                    buffer_z_m=rew.predicted_buffer_z_m)
 
         depth = present_pair_term(s, sim_cfg, term)   # an empty slot has no pair: depth 0
     else:
