@@ -30,13 +30,6 @@ INTRUDER_KINDS = ("basic", "cpa", "cpa_goal", "cpa_goal_body")
 CPA_LOOKAHEAD_S = 300.0
 
 
-#: ``ObsSpec.intruder_features`` choices (see ``marl_atc.sim.observation``).
-INTRUDER_KINDS = ("basic", "cpa", "cpa_goal", "cpa_goal_body")
-#: Default straight-line CPA horizon, seconds: the core's (``SimConfig.cpa_lookahead_s``) and
-#: the observation's (``ObsSpec.cpa_lookahead_s``).
-CPA_LOOKAHEAD_S = 300.0
-
-
 class _ModeLookup:
     """Where ``TrafficConfig.validate`` finds the traffic modes: ``marl_atc.sim.traffic``
     installs its ``traffic_mode`` here when it is imported."""
