@@ -51,11 +51,9 @@ def test_predicted_threat_and_safety_cost_against_loops():
                         ref = max(ref, min(max(1 - close / margin, 0.0), 1.0))
                 assert got[bb, i] == pytest.approx(ref, abs=1e-12)
     # a converging pair predicted exactly H_C2 apart: no threat for the C2 box, one buffered
-    edge = predicted_threat(np.full((1, 1, 1), 60.0), np.zeros((1, 1, 1)),
-                            np.full((1, 1, 1), 600.0), np.ones((1, 1, 1), bool), air)
-    buffered = predicted_threat(np.full((1, 1, 1), 60.0), np.zeros((1, 1, 1)),
-                                np.full((1, 1, 1), 600.0), np.ones((1, 1, 1), bool), air,
-                                buffer_z_m=200.0)
+    pair = (np.full((1, 1, 1), 60.0), np.zeros((1, 1, 1)), np.full((1, 1, 1), 600.0),
+            np.ones((1, 1, 1), bool), air)
+    edge, buffered = predicted_threat(*pair), predicted_threat(*pair, buffer_z_m=200.0)
     assert edge[0, 0] == 0.0 and buffered[0, 0] == pytest.approx(0.25)
     rew = RewardConfig(**SAFETY)
     new = rng.integers(0, 3, (b, m))

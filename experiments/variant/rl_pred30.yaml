@@ -1,12 +1,9 @@
 # @package _global_
-# Control (round 16, issue 27): rl_predbuf30's weight (predicted-intrusion cost 30 per step)
-# without its buffer (the C2 box).  Is rl_predbuf30's gain the buffer, or only a heavier cost
-# on predicted intrusions?
+# Control (round 16, issue 27): rl_predbuf30 without its buffer (the predicted-intrusion cost
+# 30 per step, measured in the C2 box).  Is rl_predbuf30's gain the buffer, or only a heavier
+# cost on predicted intrusions?
 defaults:
-  - rl_planner
+  - rl_predbuf30
 variant: rl_pred30
-training:
-  init_from: results/beyond-teacher/checkpoints/gat-rl_planner_seed${seed}.pt
-  max_updates: 80
 reward:
-  predicted_penalty: -30.0
+  predicted_buffer_z_m: 0.0
