@@ -41,9 +41,10 @@ def reference_fly(x, y, z, heading, speed, alt_cmd, speed_cmd, heading_cmd, dura
     return out
 
 
-def loop_predicted_depth(sim, b, i, margin=1.0, buffer_z_m=0.0):
+def loop_predicted_depth(sim, b, i, margin=1.0, buffer_z_m=0.0, opening=False):
     """Deepest predicted C2 intrusion of aircraft i: straight-line horizontal CPA within 300 s of
-    every other present aircraft still approaching, written out per pair (the C2 box grown by
+    every other present aircraft still approaching (every one with ``opening``: the CPA of a
+    pair that no longer approaches is now), written out per pair (the C2 box grown by
     ``buffer_z_m`` vertically)."""
     air = sim.config.airspace
     worst = 0.0
@@ -58,7 +59,7 @@ def loop_predicted_depth(sim, b, i, margin=1.0, buffer_z_m=0.0):
         dvz = sim.vz_mps[b, j] - sim.vz_mps[b, i]
         vv = dvx ** 2 + dvy ** 2
         t = 0.0 if vv == 0 else min(max(-(dx * dvx + dy * dvy) / vv, 0.0), 300.0)
-        if t <= 0:
+        if t <= 0 and not opening:
             continue
         close = max(math.hypot(dx + t * dvx, dy + t * dvy) / air.c2_radius_m,
                     abs(dz + t * dvz) / (air.c2_half_height_m + buffer_z_m))

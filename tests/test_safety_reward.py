@@ -39,13 +39,14 @@ def test_predicted_threat_and_safety_cost_against_loops():
     mh = rng.uniform(0, 30_000, (b, m, m))
     mz = rng.uniform(-1500, 1500, (b, m, m))
     valid = rng.random((b, m, m)) > 0.3
-    for margin, buffer_z_m in ((1.0, 0.0), (2.0, 0.0), (1.0, 200.0)):
-        got = predicted_threat(t, mh, mz, valid, air, margin, buffer_z_m)
+    for margin, buffer_z_m, opening in ((1.0, 0.0, False), (2.0, 0.0, False),
+                                        (1.0, 200.0, False), (1.0, 200.0, True)):
+        got = predicted_threat(t, mh, mz, valid, air, margin, buffer_z_m, opening)
         for bb in range(b):
             for i in range(m):
                 ref = 0.0
                 for j in range(m):
-                    if valid[bb, i, j] and t[bb, i, j] > 0:
+                    if valid[bb, i, j] and (t[bb, i, j] > 0 or opening):
                         close = max(mh[bb, i, j] / 10_000.0,
                                     abs(mz[bb, i, j]) / (600.0 + buffer_z_m))
                         ref = max(ref, min(max(1 - close / margin, 0.0), 1.0))
@@ -55,6 +56,10 @@ def test_predicted_threat_and_safety_cost_against_loops():
             np.ones((1, 1, 1), bool), air)
     edge, buffered = predicted_threat(*pair), predicted_threat(*pair, buffer_z_m=200.0)
     assert edge[0, 0] == 0.0 and buffered[0, 0] == pytest.approx(0.25)
+    # the same pair once it opens (CPA now): no threat, unless opening pairs count
+    opened = (np.zeros((1, 1, 1)),) + pair[1:]
+    assert predicted_threat(*opened, buffer_z_m=200.0)[0, 0] == 0.0
+    assert predicted_threat(*opened, buffer_z_m=200.0, opening=True)[0, 0] == pytest.approx(0.25)
     rew = RewardConfig(**SAFETY)
     new = rng.integers(0, 3, (b, m))
     near = np.where(rng.random((b, m)) < 0.5, rng.uniform(0, 2, (b, m)), np.inf)
@@ -76,19 +81,21 @@ def test_predicted_threat_and_safety_cost_against_loops():
             RewardConfig(predicted_buffer_z_m=bad).validate()
 
 
-@pytest.mark.parametrize("permanent, grow, buffer_z_m",
-                         [(False, False, 0.0), (True, False, 0.0), (False, True, 0.0),
-                          (False, False, 200.0)])
-def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m):
+@pytest.mark.parametrize("permanent, grow, buffer_z_m, opening",
+                         [(False, False, 0.0, False), (True, False, 0.0, False),
+                          (False, True, 0.0, False), (False, False, 200.0, False),
+                          (False, False, 200.0, True)])
+def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
     """Two sims fly the same seeded traffic and actions, one with the paper's reward and one with
     the safety terms: the difference of their rewards, per aircraft present at the step's start
     (controllable or not) and not crashed, is the safety cost written out per pair; a crash
     pays the crash penalty alone; ``reward.compute`` gives the same rewards.  ``grow``:
     dense Poisson traffic from 2 slots, so the slots grow during steps; ``buffer_z_m``: the
-    predicted-intrusion term's vertical buffer (``predicted_buffer_z_m``)."""
+    predicted-intrusion term's vertical buffer (``predicted_buffer_z_m``); ``opening``: whether
+    it counts the pairs no longer approaching (``predicted_opening``)."""
     rew_kw = dict(crash_penalty=-500.0)
     sims = []
-    for extra in ({}, dict(SAFETY, predicted_buffer_z_m=buffer_z_m)):
+    for extra in ({}, dict(SAFETY, predicted_buffer_z_m=buffer_z_m, predicted_opening=opening)):
         cfg = SimConfig()
         cfg.airspace.uncontrollable_permanent = permanent
         if grow:
@@ -130,13 +137,16 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m):
                 new = sum(1 for j in range(safe.n_slots)
                           if safe.in_c2[b, i, j] and not in_c2_before[b, i, j])
                 depth = loop_intrusion_depth(safe, b, i) if safe.present[b, i] else 0.0
-                pred = (loop_predicted_depth(safe, b, i, buffer_z_m=buffer_z_m)
+                pred = (loop_predicted_depth(safe, b, i, buffer_z_m=buffer_z_m, opening=opening)
                         if safe.present[b, i] else 0.0)
                 cost[b, i] = -100.0 * new - 10.0 * depth - 3.0 * pred
                 assert r1.reward[b, i] - r0.reward[b, i] == pytest.approx(cost[b, i], abs=1e-9)
                 seen["los"] += new
                 seen["depth"] += depth > 0
                 seen["pred"] += pred > 0
+                if opening and safe.present[b, i]:     # an opening pair changed the cost
+                    seen["opening"] = seen.get("opening", 0) + (
+                        pred != loop_predicted_depth(safe, b, i, buffer_z_m=buffer_z_m))
                 seen["uncontrollable"] += (not r1.was_controllable[b, i]) and cost[b, i] < 0
         in_c2 = safe.nearest_c2_norm < 1.0
         ref = compute(goal, in_c2, r1.was_controllable, phi_before, safe.phi,
@@ -148,6 +158,7 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m):
                 s.reset(mask=safe.done.copy())
     assert min(seen["los"], seen["depth"], seen["pred"], seen["uncontrollable"]) > 0, seen
     assert (seen["grown"] > 0) == grow
+    assert (seen.get("opening", 0) > 0) == opening, seen
 
 
 def test_los_penalty_once_per_entry_for_both_aircraft():

@@ -179,7 +179,9 @@ Per aircraft per step (docs/model.md §5; paper eq. 6–9): ``r = R(s, a, s') + 
   intrusion: 0 on the boundary, 1 when coinciding); ``predicted_penalty·max_j clip(1 −
   max(miss_h/R_C2, |miss_z|/H_C2), 0, 1)`` each step, over neighbours still approaching whose
   straight-line CPA within ``cpa_lookahead_s`` (300 s) lies inside C2 (with
-  ``predicted_buffer_z_m`` > 0, inside C2 grown by that much vertically).  ``safety.yaml``:
+  ``predicted_buffer_z_m`` > 0, inside C2 grown by that much vertically; with
+  ``predicted_opening``, also over the neighbours no longer approaching, at their current
+  separation).  ``safety.yaml``:
   ``los_penalty=-100``, ``intrusion_penalty=-10``, ``predicted_penalty=-3``,
   ``crash_penalty=-500``, paper goal terms; under it MVP out-scores nominal, and nominal a
   conflict-free policy that never reaches its goal (``eval/reward_ranking.py``).
@@ -275,6 +277,7 @@ and the task's observation noise (``SeedSequence([s, OBS_NOISE_STREAM, 0])``, on
 * v0, observation option ``command`` (opt-in; the default observation is unchanged).
 * v0, observation option ``vertical_edge`` (opt-in; the default observation is unchanged).
 * v0, reward option ``predicted_buffer_z_m`` (opt-in; the default reward is unchanged).
+* v0, reward option ``predicted_opening`` (opt-in; the default reward is unchanged).
 * v0, fixed-agent view (``fixed_agents=True``, ``n_slots``; "Fixed-agent view" above): an
   opt-in face with constant slot agents for fixed-agent libraries; the dynamic-agent env, its
   defaults and trajectories are unchanged, so the id stays v0.

@@ -71,6 +71,12 @@ class RewardConfig:
     # box, yet one altitude step from a loss of separation; the buffered MVP rule (mvp_vbuf,
     # MVPConfig.detect_buffer_z_m) resolves them and the students do not (docs/variants.md).
     predicted_buffer_z_m: float = 0.0
+    # The predicted-intrusion term also counts the pairs no longer approaching (t_cpa = 0: the
+    # CPA is now), at their current separation.  Why: with the buffer, a pair horizontally inside
+    # R_C2 and exactly H_C2 apart costs while it converges and nothing once it opens, so a policy
+    # returns to its level while still over the other aircraft; 15 of rl_predbuf30's 18 edge
+    # steps on three 2x validation days were such opening pairs (docs/variants.md round 17).
+    predicted_opening: bool = False
     # Efficiency terms of R (each <= 0, 0 = off), added like the safety terms (a crash replaces
     # them).  Each step a controllable aircraft flies an action other than "no action":
     # maneuver_penalty (the extra-maneuvers metric counts exactly these actions).

@@ -77,10 +77,11 @@ def potential(goal_steps: np.ndarray, nearest_c2_norm: np.ndarray | None, any_c1
 
 def predicted_threat(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np.ndarray,
                      valid_pair: np.ndarray, air: AirspaceConfig, margin: float = 1.0,
-                     buffer_z_m: float = 0.0) -> np.ndarray:
+                     buffer_z_m: float = 0.0, opening: bool = False) -> np.ndarray:
     """``[B, M]`` from pairwise ``[B, M, M]`` CPA arrays (row = own aircraft, as
     ``observation.cpa_blocks``): ``max_j clip(1 − max(miss_h/R_C2, |miss_z|/H)/margin, 0, 1)``
-    over valid pairs still approaching (``t_cpa > 0``); 0 without any, where H = H_C2 +
+    over valid pairs still approaching (``t_cpa > 0``; every valid pair with ``opening``, whose
+    CPA, clipped to now, is their current separation); 0 without any, where H = H_C2 +
     ``buffer_z_m``.  With ``margin = 1`` and no buffer it is the depth of the deepest predicted
     C2 intrusion (> 0 exactly when the CPA lies in C2); a buffer makes a pair predicted exactly
     H_C2 apart (one altitude step from a loss of separation) a threat too.
@@ -88,7 +89,8 @@ def predicted_threat(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np.nda
     half_height_m = air.c2_half_height_m + buffer_z_m
     closeness = np.maximum(miss_h_m / air.c2_radius_m, np.abs(miss_z_m) / half_height_m)
     threat = np.clip(1.0 - closeness / margin, 0.0, 1.0)
-    threat = np.where(valid_pair & (t_cpa_s > 0.0), threat, 0.0)
+    counted = valid_pair if opening else valid_pair & (t_cpa_s > 0.0)
+    threat = np.where(counted, threat, 0.0)
     if threat.shape[-1] == 0:
         return np.zeros(threat.shape[:-1])
     return threat.max(axis=-1)

@@ -87,7 +87,8 @@ def safety(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
     if c.rew.predicted_cost:
         def term(t, miss_h, miss_z, valid):
             return predicted_threat(t, miss_h, miss_z, valid, sim_cfg.airspace,
-                                    buffer_z_m=rew.predicted_buffer_z_m)
+                                    buffer_z_m=rew.predicted_buffer_z_m,
+                                    opening=rew.predicted_opening)
 
         depth = present_pair_term(s, sim_cfg, term)   # an empty slot has no pair: depth 0
     else:
