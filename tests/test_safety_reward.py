@@ -107,7 +107,7 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
     for s in sims:
         s.reset(seed=5)
     rng = np.random.default_rng(1)
-    seen = dict(los=0, depth=0, pred=0, uncontrollable=0, crash=0)
+    seen = dict(los=0, depth=0, pred=0, uncontrollable=0, crash=0, opening=0)
     for _ in range(300):
         acts = np.where(rng.random((2, paper.n_slots)) < 0.7, 0,
                         rng.integers(0, 7, (2, paper.n_slots)))
@@ -145,8 +145,8 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
                 seen["depth"] += depth > 0
                 seen["pred"] += pred > 0
                 if opening and safe.present[b, i]:     # an opening pair changed the cost
-                    seen["opening"] = seen.get("opening", 0) + (
-                        pred != loop_predicted_depth(safe, b, i, buffer_z_m=buffer_z_m))
+                    seen["opening"] += pred != loop_predicted_depth(safe, b, i,
+                                                                    buffer_z_m=buffer_z_m)
                 seen["uncontrollable"] += (not r1.was_controllable[b, i]) and cost[b, i] < 0
         in_c2 = safe.nearest_c2_norm < 1.0
         ref = compute(goal, in_c2, r1.was_controllable, phi_before, safe.phi,
@@ -158,7 +158,7 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
                 s.reset(mask=safe.done.copy())
     assert min(seen["los"], seen["depth"], seen["pred"], seen["uncontrollable"]) > 0, seen
     assert (seen["grown"] > 0) == grow
-    assert (seen.get("opening", 0) > 0) == opening, seen
+    assert (seen["opening"] > 0) == opening, seen
 
 
 def test_los_penalty_once_per_entry_for_both_aircraft():

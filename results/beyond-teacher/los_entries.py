@@ -39,7 +39,7 @@ class EntryLog:
     def _pad(self, m: int) -> None:
         # the simulator's slots grew: the new slots were empty at the previous step
         grow = m - self.prev["ids"].shape[1]
-        for key in ("ids", "x", "y", "z", "present", "goal_z"):
+        for key in self.prev.keys() - {"c2"}:       # every per-slot [B, M] array
             fill = -1 if key == "ids" else 0
             self.prev[key] = np.pad(self.prev[key], ((0, 0), (0, grow)), constant_values=fill)
         self.prev["c2"] = np.pad(self.prev["c2"], ((0, 0), (0, grow), (0, grow)))
@@ -56,12 +56,14 @@ class EntryLog:
             upper = np.triu(np.ones(now["c2"].shape[1:], bool), 1)
             onset = now["c2"] & ~p["c2"] & same[:, :, None] & same[:, None, :] & upper
             b, i, j = np.nonzero(onset)
+            def horizontal_m(st):
+                return np.hypot(st["x"][b, j] - st["x"][b, i], st["y"][b, j] - st["y"][b, i])
+
             dz = np.abs(p["z"][b, j] - p["z"][b, i])
-            dh = np.hypot(p["x"][b, j] - p["x"][b, i], p["y"][b, j] - p["y"][b, i])
+            dh = horizontal_m(p)
             air = sim.config.airspace
             v_in, h_in = dz < air.c2_half_height_m, dh < air.c2_radius_m
             at_edge = np.abs(dz - air.c2_half_height_m) < 1.0
-            dh_now = np.hypot(now["x"][b, j] - now["x"][b, i], now["y"][b, j] - now["y"][b, i])
             # the aircraft whose level changed (i unless only j moved), towards its goal?
             mover = np.where(np.abs(now["z"][b, i] - p["z"][b, i]) > 1.0, i, j)
             to_level = (np.abs(now["z"][b, mover] - p["goal_z"][b, mover])
@@ -71,7 +73,7 @@ class EntryLog:
                                ("vertical", ~v_in & h_in & ~at_edge),
                                ("horizontal", v_in & ~h_in), ("both", ~v_in & ~h_in),
                                ("new", v_in & h_in),
-                               ("boundary opening", boundary & (dh_now > dh)),
+                               ("boundary opening", boundary & (horizontal_m(now) > dh)),
                                ("boundary to level", boundary & to_level)):
                 self.counts[name] += int(mask.sum())
         self.prev = now
