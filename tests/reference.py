@@ -67,6 +67,25 @@ def loop_predicted_depth(sim, b, i, margin=1.0, buffer_z_m=0.0, opening=False):
     return worst
 
 
+def loop_vertical_closing(sim, z_before, flew, b, i, buffer_z_m=100.0):
+    """1.0 if aircraft i's own altitude change during the step (``z_before``: the altitudes at
+    its start; ``flew``: the same aircraft at both ends) brought it vertically closer to another
+    present aircraft that is now horizontally inside R_C2 and within H_C2 + ``buffer_z_m``
+    vertically, written out per pair; else 0.0."""
+    air = sim.config.airspace
+    if not flew[b, i] or sim.z_m[b, i] == z_before[b, i]:
+        return 0.0
+    for j in range(sim.n_slots):
+        if j == i or not sim.present[b, j]:
+            continue
+        d = math.hypot(sim.x_m[b, j] - sim.x_m[b, i], sim.y_m[b, j] - sim.y_m[b, i])
+        now = abs(sim.z_m[b, j] - sim.z_m[b, i])
+        unmoved = abs(sim.z_m[b, j] - z_before[b, i])      # had i stayed at its altitude
+        if d < air.c2_radius_m and now <= air.c2_half_height_m + buffer_z_m and unmoved > now:
+            return 1.0
+    return 0.0
+
+
 # ---------------------------------------------------------------------------- separation
 # LoS severity and NMAC events (marl_atc.evaluation.severity / .nmac), written out per pair and
 # per step.  The track of a step is the core's closed-form motion (plan_step + position_at, each

@@ -1,18 +1,19 @@
 """The safety terms of the reward (RewardConfig.los_penalty, intrusion_penalty,
-predicted_penalty; conf/reward/safety.yaml) against plain per-aircraft loops."""
+predicted_penalty, vertical_closing_penalty; conf/reward/safety.yaml) against plain
+per-aircraft loops."""
 
 import math
 
 import numpy as np
 import pytest
-from reference import loop_predicted_depth
+from reference import loop_predicted_depth, loop_vertical_closing
 from tasked import TaskedSim
 
 from marl_atc.baselines.simple import sim_nominal_actions
 from marl_atc.sim import BatchedAirspace, SimConfig
 from marl_atc.sim.goal import at_goal
 from marl_atc.task import RewardConfig, terms
-from marl_atc.task.reward import compute, predicted_threat, safety_cost
+from marl_atc.task.reward import compute, predicted_threat, safety_cost, vertical_closing
 
 SAFETY = dict(los_penalty=-100.0, intrusion_penalty=-10.0, predicted_penalty=-3.0)
 
@@ -81,21 +82,25 @@ def test_predicted_threat_and_safety_cost_against_loops():
             RewardConfig(predicted_buffer_z_m=bad).validate()
 
 
-@pytest.mark.parametrize("permanent, grow, buffer_z_m, opening",
-                         [(False, False, 0.0, False), (True, False, 0.0, False),
-                          (False, True, 0.0, False), (False, False, 200.0, False),
-                          (False, False, 200.0, True)])
-def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
+@pytest.mark.parametrize("permanent, grow, buffer_z_m, opening, closing",
+                         [(False, False, 0.0, False, False), (True, False, 0.0, False, False),
+                          (False, True, 0.0, False, False), (False, False, 200.0, False, False),
+                          (False, False, 200.0, True, False), (False, False, 0.0, False, True),
+                          (False, True, 0.0, False, True)])
+def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening, closing):
     """Two sims fly the same seeded traffic and actions, one with the paper's reward and one with
     the safety terms: the difference of their rewards, per aircraft present at the step's start
     (controllable or not) and not crashed, is the safety cost written out per pair; a crash
     pays the crash penalty alone; ``reward.compute`` gives the same rewards.  ``grow``:
     dense Poisson traffic from 2 slots, so the slots grow during steps; ``buffer_z_m``: the
     predicted-intrusion term's vertical buffer (``predicted_buffer_z_m``); ``opening``: whether
-    it counts the pairs no longer approaching (``predicted_opening``)."""
+    it counts the pairs no longer approaching (``predicted_opening``); ``closing``: the
+    vertical-closing cost is on (``vertical_closing_penalty``, its default 100 m buffer)."""
     rew_kw = dict(crash_penalty=-500.0)
+    closing_penalty = -20.0 if closing else 0.0
     sims = []
-    for extra in ({}, dict(SAFETY, predicted_buffer_z_m=buffer_z_m, predicted_opening=opening)):
+    for extra in ({}, dict(SAFETY, predicted_buffer_z_m=buffer_z_m, predicted_opening=opening,
+                           vertical_closing_penalty=closing_penalty)):
         cfg = SimConfig()
         cfg.airspace.uncontrollable_permanent = permanent
         if grow:
@@ -107,12 +112,13 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
     for s in sims:
         s.reset(seed=5)
     rng = np.random.default_rng(1)
-    seen = dict(los=0, depth=0, pred=0, uncontrollable=0, crash=0, opening=0)
+    seen = dict(los=0, depth=0, pred=0, uncontrollable=0, crash=0, opening=0, closing=0)
     for _ in range(300):
         acts = np.where(rng.random((2, paper.n_slots)) < 0.7, 0,
                         rng.integers(0, 7, (2, paper.n_slots)))
         in_c2_before = safe.in_c2.copy()
         phi_before = safe.phi.copy()
+        z_before = safe.z_m.copy()
         m0 = safe.n_slots
         r0, r1 = paper.step(acts), safe.step(acts)
         seen["grown"] = seen.get("grown", 0) + (safe.n_slots > m0)
@@ -120,6 +126,9 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
             in_c2_before = np.pad(in_c2_before, ((0, 0), (0, safe.n_slots - m0),
                                                  (0, safe.n_slots - m0)))
             phi_before = np.pad(phi_before, ((0, 0), (0, safe.n_slots - m0)))
+            z_before = np.pad(z_before, ((0, 0), (0, safe.n_slots - m0)),
+                              constant_values=np.nan)
+        flew = r1.was_present & safe.present & ~r1.spawned
         assert np.array_equal(paper.x_m, safe.x_m) and np.array_equal(r0.crashed, r1.crashed)
         air = safe.config.airspace
         z, s_, h = safe.diffs()
@@ -139,7 +148,9 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
                 depth = loop_intrusion_depth(safe, b, i) if safe.present[b, i] else 0.0
                 pred = (loop_predicted_depth(safe, b, i, buffer_z_m=buffer_z_m, opening=opening)
                         if safe.present[b, i] else 0.0)
-                cost[b, i] = -100.0 * new - 10.0 * depth - 3.0 * pred
+                closed = loop_vertical_closing(safe, z_before, flew, b, i) if closing else 0.0
+                cost[b, i] = -100.0 * new - 10.0 * depth - 3.0 * pred + closing_penalty * closed
+                seen["closing"] += closed
                 assert r1.reward[b, i] - r0.reward[b, i] == pytest.approx(cost[b, i], abs=1e-9)
                 seen["los"] += new
                 seen["depth"] += depth > 0
@@ -159,6 +170,41 @@ def test_core_safety_reward_against_loop(permanent, grow, buffer_z_m, opening):
     assert min(seen["los"], seen["depth"], seen["pred"], seen["uncontrollable"]) > 0, seen
     assert (seen["grown"] > 0) == grow
     assert (seen["opening"] > 0) == opening, seen
+    assert (seen["closing"] > 0) == closing, seen
+
+
+def test_vertical_closing_cases():
+    """One aircraft 5 km from another at 8 000 m (the other one level): stepping down to 8 500
+    (inside C2) and to 8 700 (the box 100 m taller) closes on it; to 8 800 does not; climbing
+    away does not; the same step 12 km away (outside R_C2) does not; a step that passes the
+    other's level and ends nearer closes; no move, or a slot whose aircraft changed, never."""
+    from marl_atc.sim.config import AirspaceConfig
+
+    air = AirspaceConfig()
+    hd = np.array([[[np.inf, 5_000.0], [5_000.0, np.inf]]])
+    far = np.array([[[np.inf, 12_000.0], [12_000.0, np.inf]]])
+    both = np.ones((1, 2), bool)
+
+    def own(z0, z1, hdist=hd, flew=both, buffer_z_m=100.0):
+        got = vertical_closing(np.array([[z0, 8000.0]]), np.array([[z1, 8000.0]]), hdist, flew,
+                               air, buffer_z_m)
+        assert got[0, 1] == 0.0        # the other aircraft did not move
+        return got[0, 0]
+
+    assert own(8600.0, 8500.0) == 1.0
+    assert own(8800.0, 8700.0) == 1.0
+    assert own(8800.0, 8700.0, buffer_z_m=0.0) == 0.0
+    assert own(8900.0, 8800.0) == 0.0
+    assert own(8600.0, 8700.0) == 0.0
+    assert own(8600.0, 8500.0, hdist=far) == 0.0
+    assert own(8050.0, 7980.0) == 1.0
+    assert own(8600.0, 8600.0) == 0.0
+    assert own(8600.0, 8500.0, flew=np.array([[False, True]])) == 0.0
+    for bad in (-1.0, math.nan):
+        with pytest.raises(ValueError, match="vertical_closing_buffer_z_m"):
+            RewardConfig(vertical_closing_buffer_z_m=bad).validate()
+    with pytest.raises(ValueError, match="vertical_closing_penalty"):
+        RewardConfig(vertical_closing_penalty=5.0).validate()
 
 
 def test_los_penalty_once_per_entry_for_both_aircraft():

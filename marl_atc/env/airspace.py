@@ -181,7 +181,9 @@ Per aircraft per step (docs/model.md §5; paper eq. 6–9): ``r = R(s, a, s') + 
   straight-line CPA within ``cpa_lookahead_s`` (300 s) lies inside C2 (with
   ``predicted_buffer_z_m`` > 0, inside C2 grown by that much vertically; with
   ``predicted_opening``, also over the neighbours no longer approaching, at their current
-  separation).  ``safety.yaml``:
+  separation); ``vertical_closing_penalty`` once per step in which the aircraft's own
+  altitude change brought it vertically closer to a neighbour horizontally inside R_C2 and
+  within H_C2 + ``vertical_closing_buffer_z_m`` (100 m) vertically.  ``safety.yaml``:
   ``los_penalty=-100``, ``intrusion_penalty=-10``, ``predicted_penalty=-3``,
   ``crash_penalty=-500``, paper goal terms; under it MVP out-scores nominal, and nominal a
   conflict-free policy that never reaches its goal (``eval/reward_ranking.py``).
@@ -278,6 +280,7 @@ and the task's observation noise (``SeedSequence([s, OBS_NOISE_STREAM, 0])``, on
 * v0, observation option ``vertical_edge`` (opt-in; the default observation is unchanged).
 * v0, reward option ``predicted_buffer_z_m`` (opt-in; the default reward is unchanged).
 * v0, reward option ``predicted_opening`` (opt-in; the default reward is unchanged).
+* v0, reward option ``vertical_closing_penalty`` (opt-in; the default reward is unchanged).
 * v0, fixed-agent view (``fixed_agents=True``, ``n_slots``; "Fixed-agent view" above): an
   opt-in face with constant slot agents for fixed-agent libraries; the dynamic-agent env, its
   defaults and trajectories are unchanged, so the id stays v0.

@@ -77,6 +77,15 @@ class RewardConfig:
     # returns to its level while still over the other aircraft; 15 of rl_predbuf30's 18 edge
     # steps on three 2x validation days were such opening pairs (docs/variants.md round 17).
     predicted_opening: bool = False
+    # Each step an aircraft's own altitude change closed on a neighbour (their vertical distance
+    # would be larger had it not moved) that is, at s', horizontally inside R_C2 and within
+    # H_C2 + vertical_closing_buffer_z_m vertically: vertical_closing_penalty, once whatever the
+    # number of such neighbours.  Why: the students' remaining losses of separation beyond the
+    # buffered rule's begin with one step back to the aircraft's level over a neighbour exactly
+    # H_C2 away (docs/variants.md round 17); the LoS penalty prices the last of those steps only,
+    # this prices every step that closes into the buffered box, the one before it included.
+    vertical_closing_penalty: float = 0.0
+    vertical_closing_buffer_z_m: float = 100.0
     # Efficiency terms of R (each <= 0, 0 = off), added like the safety terms (a crash replaces
     # them).  Each step a controllable aircraft flies an action other than "no action":
     # maneuver_penalty (the extra-maneuvers metric counts exactly these actions).
@@ -106,6 +115,10 @@ class RewardConfig:
         _require(math.isfinite(self.predicted_buffer_z_m) and self.predicted_buffer_z_m >= 0,
                  f"reward.predicted_buffer_z_m must be >= 0 (0 = the C2 box), got "
                  f"{self.predicted_buffer_z_m!r}")
+        _require(math.isfinite(self.vertical_closing_buffer_z_m)
+                 and self.vertical_closing_buffer_z_m >= 0,
+                 f"reward.vertical_closing_buffer_z_m must be >= 0, got "
+                 f"{self.vertical_closing_buffer_z_m!r}")
         for name in COST_TERMS:
             _require(getattr(self, name) <= 0,
                      f"reward.{name} is a cost and must be <= 0, got {getattr(self, name)!r}")
@@ -122,7 +135,8 @@ class RewardConfig:
 
 
 #: The safety terms of ``RewardConfig`` (0 = off).
-SAFETY_TERMS = ("los_penalty", "intrusion_penalty", "predicted_penalty")
+SAFETY_TERMS = ("los_penalty", "intrusion_penalty", "predicted_penalty",
+                "vertical_closing_penalty")
 #: The efficiency terms of ``RewardConfig`` (0 = off).
 EFFICIENCY_TERMS = ("maneuver_penalty", "exit_penalty")
 #: Every cost term of R: each must be <= 0.

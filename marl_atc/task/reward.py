@@ -1,7 +1,7 @@
 """Reward of eq. 7 and the shaping potential of eq. 8–9 (model.md §5), on batched arrays, and the
 opt-in cost terms of R: safety (``RewardConfig.los_penalty``, ``intrusion_penalty``,
-``predicted_penalty``) and efficiency (``maneuver_penalty``, ``exit_penalty``), all in
-:func:`safety_cost`.
+``predicted_penalty``, ``vertical_closing_penalty``) and efficiency (``maneuver_penalty``,
+``exit_penalty``), all in :func:`safety_cost`.
 
 The task (:class:`marl_atc.task.Task`) gets every reward from here: Φ from :func:`potential`
 (its goal distance is :func:`~marl_atc.sim.goal.goal_distance_steps` on the stacked goal
@@ -20,7 +20,7 @@ from marl_atc.sim.goal import at_goal, goal_distance_steps
 from .config import RewardConfig
 
 __all__ = ["RewardConstants", "at_goal", "compute", "goal_distance_steps", "potential",
-           "predicted_threat", "safety_cost", "separation_potential"]
+           "predicted_threat", "safety_cost", "separation_potential", "vertical_closing"]
 
 
 class RewardConstants:
@@ -46,6 +46,7 @@ class RewardConstants:
         self.predicted_cost = rew.predicted_penalty != 0
         self.maneuver_cost = rew.maneuver_penalty != 0
         self.exit_cost = rew.exit_penalty != 0
+        self.closing_cost = rew.vertical_closing_penalty != 0
 
 
 def _constants(rew: RewardConfig | RewardConstants) -> RewardConstants:
@@ -96,6 +97,28 @@ def predicted_threat(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np.nda
     return threat.max(axis=-1)
 
 
+def vertical_closing(z_before_m: np.ndarray, z_after_m: np.ndarray, hdist_m: np.ndarray,
+                     flew: np.ndarray, air: AirspaceConfig, buffer_z_m: float = 100.0
+                     ) -> np.ndarray:
+    """``[B, M]`` 1.0 where the aircraft's own altitude change during the step closed on a
+    neighbour that is, at s', horizontally inside R_C2 and within H_C2 + ``buffer_z_m``
+    vertically; else 0.0.  "Closed": their vertical distance at s' is smaller than it would be
+    had this aircraft not moved (``|dz + own change| > |dz|``), whatever the neighbour did.
+
+    ``z_before_m``, ``z_after_m``: ``[B, M]`` altitudes at s and s'; ``hdist_m``: ``[B, M, M]``
+    horizontal distances at s' (+inf where either slot is empty, and on the diagonal);
+    ``flew``: ``[B, M]`` the same aircraft is in the slot at s and s' (present at both, not
+    spawned during the step).
+    """
+    with np.errstate(invalid="ignore"):     # empty slots hold stale or NaN altitudes
+        own = np.where(flew, z_after_m - z_before_m, 0.0)
+        dz = z_after_m[:, None, :] - z_after_m[:, :, None]          # z_j - z_i at s'
+        closer = np.abs(dz + own[:, :, None]) > np.abs(dz)
+        hit = (closer & (hdist_m < air.c2_radius_m)
+               & (np.abs(dz) <= air.c2_half_height_m + buffer_z_m))
+    return (hit.any(axis=-1) & (own != 0.0)).astype(float)
+
+
 def separation_potential(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np.ndarray,
                          valid_pair: np.ndarray, air: AirspaceConfig, rew: RewardConfig
                          ) -> np.ndarray:
@@ -110,22 +133,27 @@ def separation_potential(t_cpa_s: np.ndarray, miss_h_m: np.ndarray, miss_z_m: np
 
 def safety_cost(new_los: np.ndarray, nearest_c2_norm: np.ndarray, predicted_depth: np.ndarray,
                 rew: RewardConfig, maneuvered: np.ndarray | float = 0.0,
-                bad_exit: np.ndarray | float = 0.0) -> np.ndarray:
+                bad_exit: np.ndarray | float = 0.0, closing: np.ndarray | float = 0.0
+                ) -> np.ndarray:
     """The cost terms of R (``RewardConfig.los_penalty`` …), per aircraft at s':
 
     ``los_penalty·new_los + intrusion_penalty·clip(1 − nearest_c2_norm, 0, 1)
-    + predicted_penalty·predicted_depth + maneuver_penalty·maneuvered + exit_penalty·bad_exit``.
+    + predicted_penalty·predicted_depth + vertical_closing_penalty·closing
+    + maneuver_penalty·maneuvered + exit_penalty·bad_exit``.
 
     ``new_los``: how many pairs of the aircraft entered C2 during the step;
     ``nearest_c2_norm``: min over neighbours of max(d_h/R_C2, d_z/H_C2) (≥ 1, or +inf, outside
     C2: no intrusion cost); ``predicted_depth``: :func:`predicted_threat` with margin 1 (and
     ``RewardConfig.predicted_buffer_z_m``);
     ``maneuvered``: the aircraft was controllable and flew an action other than 0;
-    ``bad_exit``: it exited during the step away from its desired state (not :func:`at_goal`).
+    ``bad_exit``: it exited during the step away from its desired state (not :func:`at_goal`);
+    ``closing``: :func:`vertical_closing` (0 when its term is off).
     """
     depth = np.clip(1.0 - nearest_c2_norm, 0.0, 1.0)
     cost = (rew.los_penalty * new_los + rew.intrusion_penalty * depth
             + rew.predicted_penalty * predicted_depth)
+    if rew.vertical_closing_penalty:
+        cost = cost + rew.vertical_closing_penalty * closing
     if rew.maneuver_penalty:
         cost = cost + rew.maneuver_penalty * maneuvered
     if rew.exit_penalty:

@@ -55,6 +55,7 @@ class Task:
         self.phi = np.zeros((0, 0))
         self._consts: tuple[tuple, terms.TermConstants] | None = None
         self._n_conf0: np.ndarray | None = None
+        self._z0_m: np.ndarray | None = None
         self._done_any = False
         # Observation noise: the seed rows of the next generators, and the generators (built
         # at the first noisy observation, one per airspace; None while the observation has
@@ -82,9 +83,11 @@ class Task:
 
     def begin_step(self, sim: BatchedAirspace) -> None:
         """Note what the reward needs from the step's start: the conflict counts (for the LoS
-        penalty) and whether some airspace is frozen."""
+        penalty), the altitudes (for the vertical-closing cost) and whether some airspace is
+        frozen."""
         c = self._constants(sim)
         self._n_conf0 = sim.n_conflicts.copy() if c.rew.los_cost else None
+        self._z0_m = sim.state.z_m.copy() if c.rew.closing_cost else None
         self._done_any = bool(np.count_nonzero(sim.done))
 
     def rewards(self, sim: BatchedAirspace, res: StepResult) -> np.ndarray:
@@ -100,10 +103,15 @@ class Task:
         gone_any = any_crash or bool(np.count_nonzero(res.exited))
         maneuvered = res.actions != 0 if c.rew.maneuver_cost else c.zero
         bad_exit = res.exited & ~res.goal if c.rew.exit_cost and gone_any else c.zero
+        if c.rew.closing_cost:
+            flew = res.was_present & sim.state.present & ~res.spawned
+            closed = terms.closing(sim.state, self.reward, sim.config.airspace, self._z0_m, flew)
+        else:
+            closed = c.zero
         reward, self.phi = terms.rewards(
             sim.state, sim.config, self.reward, c, phi_before,
             (res.was_present, res.was_controllable, res.goal),
-            res.crashed if any_crash else None, self._n_conf0, (maneuvered, bad_exit))
+            res.crashed if any_crash else None, self._n_conf0, (maneuvered, bad_exit), closed)
         return reward
 
     def seed(self, n_airspaces: int, seed: int | None = None,

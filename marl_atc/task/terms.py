@@ -21,6 +21,7 @@ from .reward import (
     predicted_threat,
     safety_cost,
     separation_potential,
+    vertical_closing,
 )
 
 if TYPE_CHECKING:
@@ -29,7 +30,8 @@ if TYPE_CHECKING:
 
     from .config import RewardConfig
 
-__all__ = ["TermConstants", "los_scale", "phi", "rewards", "safety", "separation_term"]
+__all__ = ["TermConstants", "closing", "los_scale", "phi", "rewards", "safety",
+           "separation_term"]
 
 
 class TermConstants:
@@ -70,12 +72,23 @@ def separation_term(s: SimState, sim_cfg: SimConfig, rew: RewardConfig) -> np.nd
     return present_pair_term(s, sim_cfg, term)
 
 
+def closing(s: SimState, rew: RewardConfig, air: AirspaceConfig, z0_m: np.ndarray,
+            flew: np.ndarray) -> np.ndarray:
+    """``reward.vertical_closing`` ``[B, M]`` of the step that led to ``s``: ``z0_m`` the
+    altitudes at its start (padded with NaN when the slots grew), ``flew`` the slots whose
+    aircraft is the same at both ends."""
+    if z0_m.shape != s.z_m.shape:           # slots grew: the new ones were empty
+        z0_m = np.pad(z0_m, ((0, 0), (0, s.n_slots - z0_m.shape[1])), constant_values=np.nan)
+    return vertical_closing(z0_m, s.z_m, s.hdist_m, flew, air, rew.vertical_closing_buffer_z_m)
+
+
 def safety(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
            n_conf0: np.ndarray | None, maneuvered: np.ndarray | float,
-           bad_exit: np.ndarray | float) -> np.ndarray:
+           bad_exit: np.ndarray | float, closed: np.ndarray | float = 0.0) -> np.ndarray:
     """``reward.safety_cost`` of every slot at the current state; ``n_conf0``: the
     ``n_conflicts`` at the step's start (None when ``los_penalty`` is off); ``maneuvered``,
-    ``bad_exit``: the step's efficiency flags ``[B, M]`` (0 when their term is off)."""
+    ``bad_exit``: the step's efficiency flags ``[B, M]`` (0 when their term is off);
+    ``closed``: :func:`closing` (0 when its term is off)."""
     if n_conf0 is None:
         new_los = c.zero
     else:
@@ -93,7 +106,7 @@ def safety(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
         depth = present_pair_term(s, sim_cfg, term)   # an empty slot has no pair: depth 0
     else:
         depth = c.zero
-    return safety_cost(new_los, s.pair_state.near, depth, rew, maneuvered, bad_exit)
+    return safety_cost(new_los, s.pair_state.near, depth, rew, maneuvered, bad_exit, closed)
 
 
 def los_scale(present: np.ndarray, rew: RewardConfig) -> np.ndarray:
@@ -106,17 +119,17 @@ def los_scale(present: np.ndarray, rew: RewardConfig) -> np.ndarray:
 def rewards(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
             phi_before: np.ndarray, flew: tuple[np.ndarray, np.ndarray, np.ndarray],
             crashed: np.ndarray | None, n_conf0: np.ndarray | None,
-            efficiency: tuple[np.ndarray | float, np.ndarray | float]
-            ) -> tuple[np.ndarray, np.ndarray]:
+            efficiency: tuple[np.ndarray | float, np.ndarray | float],
+            closed: np.ndarray | float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """``(r, Φ(s'))``, each ``[B, M]``: ``reward.compute`` of the aircraft that flew the step
     (``flew``: ``(was_present, was_controllable, goal)``, the last their goal flags at s'), with
     Φ(s') of the new state (0 after an exit or a crash: the slot is no longer controllable) and
     ``phi_before`` = Φ(s) (0 where the slot was empty).  ``crashed``: None when nobody crashed;
-    ``efficiency``: ``(maneuvered, bad_exit)``, see :func:`safety`."""
+    ``efficiency``: ``(maneuvered, bad_exit)`` and ``closed``, see :func:`safety`."""
     was_present, was_controllable, goal = flew
     phi_after = phi(s, sim_cfg, rew, c)
     # the safety terms are paid by controllable and uncontrollable aircraft alike
-    cost = safety(s, sim_cfg, rew, c, n_conf0, *efficiency) if c.rew.costs else None
+    cost = safety(s, sim_cfg, rew, c, n_conf0, *efficiency, closed) if c.rew.costs else None
     ps = s.pair_state
     reward = compute(goal, ps.near < c.one if ps.any_c2 else None, was_controllable,
                      phi_before, phi_after, c.rew, crashed=crashed, safety=cost,
