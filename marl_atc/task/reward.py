@@ -113,9 +113,9 @@ def vertical_closing(z_before_m: np.ndarray, z_after_m: np.ndarray, hdist_m: np.
     with np.errstate(invalid="ignore"):     # empty slots hold stale or NaN altitudes
         own = np.where(flew, z_after_m - z_before_m, 0.0)
         dz = z_after_m[:, None, :] - z_after_m[:, :, None]          # z_j - z_i at s'
-        closer = np.abs(dz + own[:, :, None]) > np.abs(dz)
-        hit = (closer & (hdist_m < air.c2_radius_m)
-               & (np.abs(dz) <= air.c2_half_height_m + buffer_z_m))
+        gap = np.abs(dz)
+        closer = np.abs(dz + own[:, :, None]) > gap
+        hit = closer & (hdist_m < air.c2_radius_m) & (gap <= air.c2_half_height_m + buffer_z_m)
     return (hit.any(axis=-1) & (own != 0.0)).astype(float)
 
 

@@ -95,8 +95,7 @@ class Task:
         slot of the aircraft present at its start; Φ moves on to the new state."""
         c = self._constants(sim)
         m = sim.n_slots
-        if self.phi.shape[1] != m:          # the slots grew: the new ones were empty (Φ = 0)
-            self.phi = np.pad(self.phi, ((0, 0), (0, m - self.phi.shape[1])))
+        self.phi = terms.grown_slots(self.phi, m)   # slots that grew were empty (Φ = 0)
         # Φ(s) is 0 in slots that were empty (phi is refreshed with Φ at every update)
         phi_before = np.where(res.was_present, self.phi, c.zero) if self._done_any else self.phi
         any_crash = bool(np.count_nonzero(res.crashed))

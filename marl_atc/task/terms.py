@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 
     from .config import RewardConfig
 
-__all__ = ["TermConstants", "closing", "los_scale", "phi", "rewards", "safety",
+__all__ = ["TermConstants", "closing", "grown_slots", "los_scale", "phi", "rewards", "safety",
            "separation_term"]
 
 
@@ -72,13 +72,20 @@ def separation_term(s: SimState, sim_cfg: SimConfig, rew: RewardConfig) -> np.nd
     return present_pair_term(s, sim_cfg, term)
 
 
+def grown_slots(a: np.ndarray, m: int, fill: float = 0.0) -> np.ndarray:
+    """``a`` ``[B, M0]``, kept from a step's start, padded with ``fill`` to ``m`` slots when the
+    slots grew during the step (the new ones were empty); ``a`` itself otherwise."""
+    if a.shape[1] == m:
+        return a
+    return np.pad(a, ((0, 0), (0, m - a.shape[1])), constant_values=fill)
+
+
 def closing(s: SimState, rew: RewardConfig, air: AirspaceConfig, z0_m: np.ndarray,
             flew: np.ndarray) -> np.ndarray:
     """``reward.vertical_closing`` ``[B, M]`` of the step that led to ``s``: ``z0_m`` the
     altitudes at its start (padded with NaN when the slots grew), ``flew`` the slots whose
     aircraft is the same at both ends."""
-    if z0_m.shape != s.z_m.shape:           # slots grew: the new ones were empty
-        z0_m = np.pad(z0_m, ((0, 0), (0, s.n_slots - z0_m.shape[1])), constant_values=np.nan)
+    z0_m = grown_slots(z0_m, s.n_slots, np.nan)
     return vertical_closing(z0_m, s.z_m, s.hdist_m, flew, air, rew.vertical_closing_buffer_z_m)
 
 
@@ -92,9 +99,7 @@ def safety(s: SimState, sim_cfg: SimConfig, rew: RewardConfig, c: TermConstants,
     if n_conf0 is None:
         new_los = c.zero
     else:
-        if n_conf0.shape != s.n_conflicts.shape:    # slots grew: the new ones are empty
-            n_conf0 = np.pad(n_conf0, ((0, 0), (0, s.n_slots - n_conf0.shape[1])))
-        new_los = s.n_conflicts - n_conf0
+        new_los = s.n_conflicts - grown_slots(n_conf0, s.n_slots)
         if rew.los_penalty_ref_aircraft > 0:
             new_los = new_los * los_scale(s.present, rew)
     if c.rew.predicted_cost:
